@@ -1,0 +1,1 @@
+//! The Cohort runtime: messages, iceoryx2 plumbing, the scheduler, supervision, timing.

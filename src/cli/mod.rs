@@ -1,0 +1,3 @@
+//! Subcommands of the `cohort` program, one module each.
+
+pub mod model;
