@@ -4,6 +4,7 @@
 pub mod arm2r;
 pub mod collective;
 pub mod geometry;
+pub mod hosted;
 pub mod obstacle;
 pub mod params;
 pub mod sensors;

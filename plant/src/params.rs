@@ -154,7 +154,7 @@ impl WmmParams {
 
 /// The configuration form of [`WmmParams`]: every key optional, unknown keys rejected.
 /// `l_c1`/`l_c2` default to half of the (possibly overridden) link lengths.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WmmParamsSpec {
     pub m_w: Option<f64>,
@@ -260,7 +260,7 @@ impl ArmParams {
 }
 
 /// The configuration form of [`ArmParams`].
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ArmParamsSpec {
     pub m_1: Option<f64>,

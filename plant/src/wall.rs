@@ -71,7 +71,7 @@ impl Wall {
 }
 
 /// The configuration form of [`Wall`]: `x_w` required, the rest default to MODEL.md §3.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallSpec {
     pub x_w: f64,

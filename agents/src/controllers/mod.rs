@@ -1,0 +1,59 @@
+//! Every controller the runtime can host, chosen by `kind` in a scenario's
+//! `[agents.controller]` table, and built behind the one [`Controller`] interface.
+
+pub mod cooperative;
+
+use crate::interface::Controller;
+use cohort_plant::collective::PayloadParams;
+use crate::scenario::ObstacleZone;
+use cohort_plant::params::ParamError;
+use serde::Deserialize;
+
+pub use cooperative::{CooperativeController, CooperativeSpec};
+
+/// `[agents.controller]`: which law, with its configuration.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ControllerSpec {
+    /// Cooperative payload transport by WMMs (thesis 4.4, 6.1).
+    Cooperative(CooperativeSpec),
+}
+
+/// What a controller may know a priori besides its own configuration.
+#[derive(Debug, Clone, Copy)]
+pub struct BuildContext<'a> {
+    /// This agent's index among all agents.
+    pub index: usize,
+    pub agents: usize,
+    /// Control period, s.
+    pub period: f64,
+    /// The payload as designed (grasp points, nominal mass), if any.
+    pub payload: Option<&'a PayloadParams>,
+    /// The obstacles known in advance.
+    pub obstacles: &'a [ObstacleZone],
+    /// Where this controller's table is, for error messages (e.g. `agents[1].controller`).
+    pub at: &'a str,
+}
+
+impl ControllerSpec {
+    pub fn build(&self, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>, ParamError> {
+        Ok(match self {
+            ControllerSpec::Cooperative(s) => Box::new(CooperativeController::build(s, ctx)?),
+        })
+    }
+}
+
+impl ControllerSpec {
+    /// The references this controller was given, for the scenario's pass criteria.
+    pub fn references(&self) -> crate::sim::metrics::References {
+        use crate::sim::metrics::{BasePoint, References};
+        match self {
+            ControllerSpec::Cooperative(s) => References {
+                payload: s.payload_reference.pose("payload_reference").ok(),
+                base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Shoulder)),
+                internal_force: Some(s.internal_force),
+                ..References::default()
+            },
+        }
+    }
+}

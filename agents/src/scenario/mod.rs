@@ -1,0 +1,154 @@
+//! Scenario files: parse, validate, build the plant and the agents. Every error names the
+//! file, the line and the field, whether serde or a physical check found it.
+
+mod locate;
+mod spec;
+
+pub use locate::locate;
+pub use spec::*;
+
+use crate::controllers::BuildContext;
+use crate::interface::Agent;
+use cohort_plant::hosted::{PlantKind, PlantModel};
+use cohort_plant::params::{check_positive, ParamError};
+use cohort_plant::sensors::Sensors;
+use std::fmt;
+use std::path::Path;
+
+/// A scenario that could not be loaded: where, which field, what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    pub file: String,
+    pub line: Option<usize>,
+    pub field: Option<String>,
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        if let Some(field) = &self.field {
+            write!(f, ": field `{field}`")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// A loaded, validated scenario: the spec and the file it came from.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub spec: ScenarioSpec,
+    pub file: String,
+    text: String,
+}
+
+/// The plant and the agents of a scenario, ready to run.
+pub struct Setup {
+    pub plant: PlantModel,
+    pub agents: Vec<Agent>,
+    /// Each agent's sensors (noise streams), owned by the plant side.
+    pub sensors: Vec<Sensors>,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError { file: file.clone(), line: None, field: None, message: e.to_string() })?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parses and validates scenario text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| ScenarioError {
+            file: file.to_string(),
+            line: e.span().map(|s| locate::line_of(text, s.start)),
+            field: None,
+            message: e.message().trim().to_string(),
+        })?;
+        let s = Scenario { spec, file: file.to_string(), text: text.to_string() };
+        s.setup()?;
+        Ok(s)
+    }
+
+    /// Turns a validation error into one that points into the file.
+    pub fn error(&self, e: ParamError) -> ScenarioError {
+        ScenarioError { file: self.file.clone(), line: locate(&self.text, &e.field), field: Some(e.field), message: e.message }
+    }
+
+    /// Builds a fresh plant and fresh agents (every run starts from the file's initial state).
+    pub fn setup(&self) -> Result<Setup, ScenarioError> {
+        self.build().map_err(|e| self.error(e))
+    }
+
+    fn build(&self) -> Result<Setup, ParamError> {
+        let s = &self.spec;
+        check_positive("duration", s.duration)?;
+        check_positive("period", s.period)?;
+        let robots: Vec<_> = s.agents.iter().map(|a| a.robot.clone()).collect();
+        let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot"))?;
+        let payload = match (&s.plant.payload, s.plant.kind) {
+            (Some(p), PlantKind::Collective) => Some(p.params(s.agents.len())?),
+            _ => None,
+        };
+        for (k, o) in s.obstacles.iter().enumerate() {
+            cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[0])?;
+            cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[1])?;
+            check_positive(&format!("obstacles[{k}].avoidance"), o.avoidance)?;
+            if !(o.detection > o.avoidance) {
+                return Err(ParamError {
+                    field: format!("obstacles[{k}].detection"),
+                    message: format!("must exceed the avoidance radius {}, got {}", o.avoidance, o.detection),
+                });
+            }
+        }
+        let kind = plant.command_kind();
+        let mut agents = Vec::with_capacity(s.agents.len());
+        for (i, a) in s.agents.iter().enumerate() {
+            let at = format!("agents[{i}].controller");
+            let ctx = BuildContext { index: i, agents: s.agents.len(), period: s.period, payload: payload.as_ref(), obstacles: &s.obstacles, at: &at };
+            let controller = a.controller.build(&ctx)?;
+            if controller.kind() != kind {
+                return Err(ParamError {
+                    field: format!("{at}.kind"),
+                    message: format!("produces {:?} commands but the plant takes {kind:?}", controller.kind()),
+                });
+            }
+            let limits = limits(a.limits.as_deref(), kind.len(), &format!("agents[{i}].limits"))?;
+            agents.push(Agent::new(controller, limits));
+        }
+        for (k, f) in s.faults.iter().enumerate() {
+            if f.agent >= s.agents.len() {
+                return Err(ParamError { field: format!("faults[{k}].agent"), message: format!("no agent {} (there are {})", f.agent, s.agents.len()) });
+            }
+            check_positive(&format!("faults[{k}].at"), f.at)?;
+        }
+        let sensors = (0..s.agents.len()).map(|i| Sensors::new(s.plant.noise, i)).collect();
+        Ok(Setup { plant, agents, sensors })
+    }
+
+    /// Number of control periods in the run.
+    pub fn ticks(&self) -> u64 {
+        (self.spec.duration / self.spec.period).round() as u64
+    }
+}
+
+fn limits(given: Option<&[f64]>, len: usize, field: &str) -> Result<[f64; 4], ParamError> {
+    let mut out = [f64::INFINITY; 4];
+    if let Some(l) = given {
+        if l.len() != len {
+            return Err(ParamError { field: field.into(), message: format!("needs {len} values, got {}", l.len()) });
+        }
+        for (k, &v) in l.iter().enumerate() {
+            check_positive(&format!("{field}[{k}]"), v)?;
+            out[k] = v;
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,360 @@
+//! The pass criteria of SCENARIOS.md, measured on the plant's true state (never on what the
+//! controllers believe) against the references the scenario defines.
+
+use super::{Observer, TickView};
+use crate::payload::GraspMatrix;
+use crate::reference::{PointPath, PosePath};
+use crate::scenario::{CriteriaSpec, ObstacleZone, Scenario};
+use cohort_plant::geometry::rotation;
+use cohort_plant::hosted::PlantModel;
+use cohort_plant::wmm::positions;
+use nalgebra::Vector2;
+
+/// Which point of a robot a base reference or a distance criterion is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BasePoint {
+    /// The shoulder (look-ahead point `P_a`).
+    Shoulder,
+    /// The axle centre: the point the unicycle model of the base moves.
+    Axle,
+}
+
+/// The references one agent's controller was given, as the metrics need them.
+#[derive(Debug, Clone, Default)]
+pub struct References {
+    pub payload: Option<PosePath>,
+    pub base: Option<(PointPath, BasePoint)>,
+    pub ee: Option<PointPath>,
+    /// A unicycle's (or a WMM base's) own tracking reference.
+    pub tracking: Option<PointPath>,
+    pub internal_force: Option<f64>,
+    /// Contact force set-point (the force the arm should push with), N.
+    pub contact_force: Option<f64>,
+}
+
+/// One criterion's verdict.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CriterionResult {
+    pub name: &'static str,
+    pub measured: f64,
+    pub bound: f64,
+    /// `true`: measured must stay at or below bound; `false`: at or above.
+    pub upper: bool,
+    pub passed: bool,
+    pub unit: &'static str,
+}
+
+impl std::fmt::Display for CriterionResult {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let op = if self.upper { "<=" } else { ">=" };
+        let verdict = if self.passed { "pass" } else { "FAIL" };
+        write!(f, "{:<28} {:>12.4e} {op} {:<10.4e} {:<4} {verdict}", self.name, self.measured, self.bound, self.unit)
+    }
+}
+
+/// Running maxima and minima of every configured criterion.
+pub struct Metrics {
+    spec: CriteriaSpec,
+    refs: Vec<References>,
+    obstacles: Vec<ObstacleZone>,
+    grasp: Option<GraspMatrix>,
+    internal: Vec<f64>,
+    applied: Vec<Vector2<f64>>,
+    period: f64,
+    kills: Vec<(u64, usize)>,
+    payload_error: f64,
+    base_error: f64,
+    ee_error: f64,
+    internal_dev: f64,
+    tracking_error: f64,
+    obstacle_distance: f64,
+    robot_distance: f64,
+    speed_excess: f64,
+    last_pose: Vec<Option<[f64; 3]>>,
+    /// Recovery: time the reference last left every detection region, and the worst error
+    /// seen after `exit + within` while still outside.
+    inside_since_exit: bool,
+    exit_time: Option<f64>,
+    recovery_error: f64,
+    exits: u32,
+    /// Contact (S9): first touch, contact lost after it, steady-state window error, overshoot.
+    touched_at: Option<f64>,
+    contact_lost: u32,
+    force_error: f64,
+    overshoot: f64,
+    /// Fault (S11): detection latency per kill, error over the whole run and after recovery.
+    detection: Vec<Option<u64>>,
+    error_throughout: f64,
+    error_after_recovery: f64,
+    duration: f64,
+}
+
+fn world_point(path: &PointPath, t: f64) -> Vector2<f64> {
+    path.position(t)
+}
+
+impl Metrics {
+    pub fn new(scenario: &Scenario) -> Self {
+        let s = &scenario.spec;
+        let n = s.agents.len();
+        let refs: Vec<References> = s.agents.iter().map(|a| a.controller.references()).collect();
+        let grasp = s.plant.payload.as_ref().and_then(|p| p.params(n).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok());
+        let links = grasp.as_ref().map_or(0, |g| g.links().len());
+        let mut kills: Vec<(u64, usize)> = s.faults.iter().map(|f| ((f.at / s.period).round() as u64, f.agent)).collect();
+        kills.sort();
+        Metrics {
+            spec: s.criteria.clone(),
+            refs,
+            obstacles: s.obstacles.clone(),
+            grasp,
+            internal: vec![0.0; links],
+            applied: vec![Vector2::zeros(); n],
+            period: s.period,
+            detection: vec![None; kills.len()],
+            kills,
+            payload_error: 0.0,
+            base_error: 0.0,
+            ee_error: 0.0,
+            internal_dev: 0.0,
+            tracking_error: 0.0,
+            obstacle_distance: f64::INFINITY,
+            robot_distance: f64::INFINITY,
+            speed_excess: 0.0,
+            last_pose: vec![None; n],
+            inside_since_exit: false,
+            exit_time: None,
+            recovery_error: 0.0,
+            exits: 0,
+            touched_at: None,
+            contact_lost: 0,
+            force_error: 0.0,
+            overshoot: 0.0,
+            error_throughout: 0.0,
+            error_after_recovery: 0.0,
+            duration: s.duration,
+        }
+    }
+
+    fn first_fault_time(&self) -> Option<f64> {
+        self.kills.first().map(|&(k, _)| k as f64 * self.period)
+    }
+
+    fn collective(&mut self, v: &TickView<'_>, t: f64) {
+        let PlantModel::Collective { plant, .. } = v.plant else { return };
+        let st = plant.state();
+        let cfg = plant.config();
+        let faulted = self.first_fault_time().is_some_and(|tf| t >= tf);
+        if let (Some(p), Some(path)) = (st.payload, self.refs.first().and_then(|r| r.payload.clone())) {
+            let r = path.pose(t);
+            let e = (Vector2::new(p.pose.x, p.pose.y) - Vector2::new(r.x, r.y)).norm();
+            if let Some(b) = self.spec.payload_error {
+                if t >= b.after && !faulted {
+                    self.payload_error = self.payload_error.max(e);
+                }
+            }
+            self.error_throughout = self.error_throughout.max(e);
+            if let (Some(fc), Some(tf)) = (self.spec.fault, self.first_fault_time()) {
+                if t >= tf + fc.recovery.within {
+                    self.error_after_recovery = self.error_after_recovery.max(e);
+                }
+            }
+            if let (Some(g), Some(b)) = (&self.grasp, self.spec.internal_force) {
+                if t >= b.after && !faulted {
+                    for (a, f) in self.applied.iter_mut().zip(&plant.report().pin_force_world) {
+                        *a = -f;
+                    }
+                    g.decompose(p.pose.z, &self.applied, &mut self.internal);
+                    let set = self.refs.first().and_then(|r| r.internal_force).unwrap_or(0.0);
+                    for f in &self.internal {
+                        self.internal_dev = self.internal_dev.max((f - set).abs());
+                    }
+                }
+            }
+            if let Some(b) = self.spec.ee_error {
+                if t >= b.after {
+                    for (i, a) in st.agents.iter().enumerate() {
+                        if !v.alive[i] {
+                            continue;
+                        }
+                        let ee = positions(&cfg.agents[i], &a.q).ee;
+                        let target = Vector2::new(r.x, r.y) + rotation(r.z) * cfg.payload.as_ref().map_or(Vector2::zeros(), |pl| pl.grasp[i]);
+                        self.ee_error = self.ee_error.max((ee - target).norm());
+                    }
+                }
+            }
+        }
+        if let Some(b) = self.spec.base_error {
+            if t >= b.after {
+                for (i, a) in st.agents.iter().enumerate() {
+                    let Some((path, point)) = self.refs[i].base.clone() else { continue };
+                    if !v.alive[i] {
+                        continue;
+                    }
+                    let pts = positions(&cfg.agents[i], &a.q);
+                    let p = if point == BasePoint::Shoulder { pts.shoulder } else { pts.axle };
+                    self.base_error = self.base_error.max((p - world_point(&path, t)).norm());
+                }
+            }
+        }
+    }
+
+    /// The point of robot `i` that distances and tracking are measured on.
+    fn robot_point(plant: &PlantModel, i: usize) -> Option<Vector2<f64>> {
+        match plant {
+            PlantModel::Collective { plant, .. } => Some(positions(&plant.config().agents[i], &plant.state().agents[i].q).axle),
+            PlantModel::Unicycles { robots, .. } => Some(robots[i].pose().position()),
+            PlantModel::Arm { .. } => None,
+        }
+    }
+
+    fn mobile(&mut self, v: &TickView<'_>, t: f64) {
+        let n = v.alive.len();
+        let mut worst_track: f64 = 0.0;
+        for i in 0..n {
+            let Some(p) = Self::robot_point(v.plant, i) else { return };
+            for o in &self.obstacles {
+                self.obstacle_distance = self.obstacle_distance.min((p - Vector2::from(o.centre)).norm());
+            }
+            for j in i + 1..n {
+                if let Some(q) = Self::robot_point(v.plant, j) {
+                    self.robot_distance = self.robot_distance.min((p - q).norm());
+                }
+            }
+            if let Some(path) = &self.refs[i].tracking {
+                let e = (p - path.position(t)).norm();
+                worst_track = worst_track.max(e);
+                if let Some(b) = self.spec.tracking_error {
+                    if t >= b.after {
+                        self.tracking_error = self.tracking_error.max(e);
+                    }
+                }
+            }
+            if let PlantModel::Unicycles { robots, .. } = v.plant {
+                let pose = robots[i].pose();
+                let now = [pose.x, pose.y, pose.phi];
+                if let Some(prev) = self.last_pose[i] {
+                    let speed = ((now[0] - prev[0]).powi(2) + (now[1] - prev[1]).powi(2)).sqrt() / self.period;
+                    let turn = (now[2] - prev[2]).abs() / self.period;
+                    let l = robots[i].limits();
+                    self.speed_excess = self.speed_excess.max(speed - l.v_max() * (1.0 + 1e-9)).max(turn - l.omega_max() * (1.0 + 1e-9));
+                }
+                self.last_pose[i] = Some(now);
+            }
+        }
+        // Recovery: is any robot's reference inside a detection region now?
+        if let Some(rec) = self.spec.recovery {
+            let inside = (0..n).any(|i| {
+                self.refs[i].tracking.as_ref().is_some_and(|path| {
+                    let r = path.position(t);
+                    self.obstacles.iter().any(|o| (r - Vector2::from(o.centre)).norm() < o.detection)
+                })
+            });
+            if inside {
+                self.inside_since_exit = true;
+                self.exit_time = None;
+            } else if self.inside_since_exit {
+                self.inside_since_exit = false;
+                self.exit_time = Some(t);
+                self.exits += 1;
+            }
+            if let Some(te) = self.exit_time {
+                if t >= te + rec.within {
+                    self.recovery_error = self.recovery_error.max(worst_track);
+                }
+            }
+        }
+    }
+
+    fn arm(&mut self, v: &TickView<'_>, t: f64) {
+        let (PlantModel::Arm { arm, .. }, Some(c)) = (v.plant, self.spec.contact) else { return };
+        let f = -arm.contact_force().x;
+        let fd = self.refs.first().and_then(|r| r.contact_force).unwrap_or(0.0);
+        if self.touched_at.is_none() && f > 0.0 {
+            self.touched_at = Some(t);
+        }
+        if self.touched_at.is_some() {
+            if f <= 0.0 {
+                self.contact_lost += 1;
+            }
+            self.overshoot = self.overshoot.max(f - fd);
+            if t >= self.duration - c.window && fd > 0.0 {
+                self.force_error = self.force_error.max((f - fd).abs() / fd);
+            }
+        }
+    }
+
+    fn faults(&mut self, v: &TickView<'_>) {
+        for (k, &(at, dead)) in self.kills.iter().enumerate() {
+            if self.detection[k].is_some() || v.tick < at {
+                continue;
+            }
+            let everyone = (0..v.alive.len()).filter(|&i| i != dead && v.alive[i]).all(|i| v.agents[i].controller().lost_neighbours() & (1 << dead) != 0);
+            if everyone {
+                self.detection[k] = Some(v.tick - at);
+            }
+        }
+    }
+
+    /// Every configured criterion with its measured value and verdict.
+    pub fn results(&self) -> Vec<CriterionResult> {
+        let mut out = Vec::new();
+        let mut upper = |name, measured: f64, bound: f64, unit| {
+            out.push(CriterionResult { name, measured, bound, upper: true, passed: measured <= bound, unit });
+        };
+        let s = &self.spec;
+        if let Some(b) = s.payload_error {
+            upper("payload_error", self.payload_error, b.max, "m");
+        }
+        if let Some(b) = s.base_error {
+            upper("base_error", self.base_error, b.max, "m");
+        }
+        if let Some(b) = s.ee_error {
+            upper("ee_error", self.ee_error, b.max, "m");
+        }
+        if let Some(b) = s.internal_force {
+            upper("internal_force_deviation", self.internal_dev, b.max, "N");
+        }
+        if let Some(b) = s.tracking_error {
+            upper("tracking_error", self.tracking_error, b.max, "m");
+        }
+        if let Some(r) = s.recovery {
+            upper("recovery_error", if self.exits == 0 { f64::INFINITY } else { self.recovery_error }, r.max, "m");
+        }
+        if s.speed_limits {
+            upper("speed_limit_excess", self.speed_excess.max(0.0), 0.0, "");
+        }
+        if let Some(c) = s.contact {
+            upper("contact_losses", self.contact_lost as f64 + if self.touched_at.is_none() { f64::INFINITY } else { 0.0 }, 0.0, "");
+            upper("steady_force_error", self.force_error, c.force_error, "");
+            upper("force_overshoot", self.overshoot, f64::INFINITY, "N");
+        }
+        if let Some(fc) = s.fault {
+            let worst = self.detection.iter().map(|d| d.map_or(f64::INFINITY, |v| v as f64)).fold(0.0, f64::max);
+            upper("fault_detection_periods", worst, fc.detection_periods as f64, "");
+            upper("payload_error_throughout", self.error_throughout, fc.payload_error_throughout, "m");
+            upper("payload_error_recovered", self.error_after_recovery, fc.recovery.max, "m");
+        }
+        if let Some(d) = s.obstacle_distance {
+            out.push(CriterionResult { name: "obstacle_distance", measured: self.obstacle_distance, bound: d, upper: false, passed: self.obstacle_distance >= d, unit: "m" });
+        }
+        if let Some(d) = s.robot_distance {
+            out.push(CriterionResult { name: "robot_distance", measured: self.robot_distance, bound: d, upper: false, passed: self.robot_distance >= d, unit: "m" });
+        }
+        out
+    }
+
+    /// `true` when every configured criterion held.
+    pub fn passed(&self) -> bool {
+        self.results().iter().all(|r| r.passed)
+    }
+}
+
+impl Observer for Metrics {
+    fn on_tick(&mut self, v: &TickView<'_>) {
+        let t = v.time;
+        self.collective(v, t);
+        self.mobile(v, t);
+        self.arm(v, t);
+        self.faults(v);
+    }
+}

@@ -1,0 +1,159 @@
+//! The in-process closed loop: plant and agents stepped in one thread, in exactly the order
+//! the multi-process runtime uses, so that both produce the same numbers bit for bit.
+//!
+//! Tick `k` (simulated time `t_k = k·T`):
+//! 1. the plant publishes every agent's sensing of state `k` (noise drawn per agent, in
+//!    agent order);
+//! 2. each live agent steps on its sensing and the neighbour publications of tick `k−1`
+//!    (tick 0: none), producing its checked command `k` and its publication `k`;
+//! 3. the plant advances state `k → k+1` holding the commands of tick `k−1` (tick 0: safe),
+//!    one period of command delay as on real drives;
+//! 4. commands `k` become the held commands, publications `k` what neighbours see next.
+//! A killed agent computes and publishes nothing more: its held command is the safe one and
+//! its neighbours keep seeing its last publication, growing stale.
+
+pub mod metrics;
+pub mod record;
+
+use crate::interface::{Agent, Observation, Publication, TickOutcome};
+use crate::scenario::{FaultKind, Scenario, ScenarioError, Setup};
+use cohort_plant::collective::PlantFault;
+use cohort_plant::hosted::{Command, PlantModel, Sensing};
+use cohort_plant::sensors::Sensors;
+
+/// What happened in one tick, for observers (records, metrics).
+pub struct TickView<'a> {
+    pub tick: u64,
+    pub time: f64,
+    /// The plant at state `k` (before it advances).
+    pub plant: &'a PlantModel,
+    pub sensing: &'a [Sensing],
+    /// Each agent's outcome at tick `k`; `None` for dead agents.
+    pub outcomes: &'a [Option<TickOutcome>],
+    /// Which agents are alive at tick `k`.
+    pub alive: &'a [bool],
+    /// The agents themselves, for controller-specific diagnostics.
+    pub agents: &'a [Agent],
+}
+
+/// Anything that watches a run tick by tick.
+pub trait Observer {
+    fn on_tick(&mut self, view: &TickView<'_>);
+}
+
+/// A scenario's plant and agents, closed in one thread.
+pub struct ClosedLoop {
+    plant: PlantModel,
+    agents: Vec<Agent>,
+    sensors: Vec<Sensors>,
+    sensing: Vec<Sensing>,
+    outcomes: Vec<Option<TickOutcome>>,
+    held: Vec<Option<Command>>,
+    seen: Vec<Option<Publication>>,
+    alive: Vec<bool>,
+    /// `(tick, agent)` kills still to come.
+    kills: Vec<(u64, usize)>,
+    tick: u64,
+}
+
+impl ClosedLoop {
+    pub fn new(scenario: &Scenario) -> Result<Self, ScenarioError> {
+        let Setup { plant, agents, sensors } = scenario.setup()?;
+        let n = agents.len();
+        // Placeholders, overwritten at the start of every tick (no noise is drawn for them).
+        let sensing = (0..n).map(|i| plant.sense(i, &mut Sensors::new(Default::default(), i))).collect();
+        let period = scenario.spec.period;
+        let mut kills: Vec<(u64, usize)> = scenario
+            .spec
+            .faults
+            .iter()
+            .filter(|f| f.kind == FaultKind::Kill)
+            .map(|f| ((f.at / period).round() as u64, f.agent))
+            .collect();
+        kills.sort();
+        Ok(ClosedLoop {
+            plant,
+            agents,
+            sensors,
+            sensing,
+            outcomes: vec![None; n],
+            held: vec![None; n],
+            seen: vec![None; n],
+            alive: vec![true; n],
+            kills,
+            tick: 0,
+        })
+    }
+
+    pub fn tick_count(&self) -> u64 {
+        self.tick
+    }
+
+    pub fn plant(&self) -> &PlantModel {
+        &self.plant
+    }
+
+    pub fn agents(&self) -> &[Agent] {
+        &self.agents
+    }
+
+    /// Runs one tick (see the module doc for the order). Allocation-free.
+    pub fn step(&mut self, observer: &mut dyn Observer) -> Result<(), PlantFault> {
+        let k = self.tick;
+        let time = k as f64 * self.plant.period();
+        for i in 0..self.agents.len() {
+            self.sensing[i] = self.plant.sense(i, &mut self.sensors[i]);
+        }
+        while let Some(&(at, agent)) = self.kills.first() {
+            if at > k {
+                break;
+            }
+            self.alive[agent] = false;
+            self.kills.remove(0);
+        }
+        for i in 0..self.agents.len() {
+            if !self.alive[i] {
+                self.outcomes[i] = None;
+                continue;
+            }
+            let obs = Observation { tick: k, time, own: &self.sensing[i], neighbours: &self.seen };
+            self.outcomes[i] = Some(self.agents[i].tick(&obs));
+        }
+        observer.on_tick(&TickView {
+            tick: k,
+            time,
+            plant: &self.plant,
+            sensing: &self.sensing,
+            outcomes: &self.outcomes,
+            alive: &self.alive,
+            agents: &self.agents,
+        });
+        self.plant.step(&self.held)?;
+        for i in 0..self.agents.len() {
+            match &self.outcomes[i] {
+                Some(o) => {
+                    self.held[i] = o.command;
+                    self.seen[i] = Some(o.publication);
+                }
+                None => self.held[i] = None,
+            }
+        }
+        self.tick += 1;
+        Ok(())
+    }
+
+    /// Runs `ticks` ticks.
+    pub fn run(&mut self, ticks: u64, observer: &mut dyn Observer) -> Result<(), PlantFault> {
+        for _ in 0..ticks {
+            self.step(observer)?;
+        }
+        Ok(())
+    }
+}
+
+/// An observer that does nothing (throughput runs).
+pub struct Quiet;
+
+impl Observer for Quiet {
+    fn on_tick(&mut self, _: &TickView<'_>) {}
+}

@@ -1,0 +1,43 @@
+//! Closed loop, in-process and lock-step: every shipped scenario meets every criterion of
+//! its file (SCENARIOS.md), measured on the plant's true state.
+
+use cohort_agents::scenario::Scenario;
+use cohort_agents::sim::metrics::Metrics;
+use cohort_agents::sim::ClosedLoop;
+use std::path::PathBuf;
+
+fn scenario(name: &str) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name);
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn run(name: &str) -> Metrics {
+    let s = scenario(name);
+    let mut sim = ClosedLoop::new(&s).unwrap();
+    let mut m = Metrics::new(&s);
+    sim.run(s.ticks(), &mut m).unwrap_or_else(|e| panic!("{name}: plant fault {e}"));
+    println!("{} — {}", s.spec.id, s.spec.title);
+    for r in m.results() {
+        println!("  {r}");
+    }
+    let refused: u64 = sim.agents().iter().map(|a| a.refusals()).sum();
+    assert_eq!(refused, 0, "{name}: commands refused");
+    assert!(!m.results().is_empty(), "{name} configures no criteria");
+    m
+}
+
+fn assert_passes(name: &str) {
+    let m = run(name);
+    let failed: Vec<String> = m.results().iter().filter(|r| !r.passed).map(|r| r.to_string()).collect();
+    assert!(failed.is_empty(), "{name} failed:\n{}", failed.join("\n"));
+}
+
+#[test]
+fn s5_two_wmms_carry_a_bar() {
+    assert_passes("s05_two_wmm_bar.toml");
+}
+
+#[test]
+fn s6_mass_uncertainty_stays_bounded() {
+    assert_passes("s06_mass_uncertainty.toml");
+}

@@ -1,0 +1,72 @@
+//! The plant as the runtime hosts it: one [`PlantModel`] whatever the case study, driven by
+//! fixed-size [`Command`]s and read through per-agent [`Sensing`] (state vs command interfaces).
+
+mod model;
+mod spec;
+
+pub use model::{PlantModel, PlantStatus};
+pub use spec::{ArmSpec, Elbow as ElbowSpec, PayloadSpec, PlantKind, PlantSpec, RobotSpec};
+
+use crate::sensors::{ArmObservation, WmmObservation};
+use nalgebra::Vector3;
+
+/// What a command drives; it fixes how many of [`Command::values`] are used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandKind {
+    /// A WMM's motor torques `[τ_R, τ_L, τ_1, τ_2]`, N·m.
+    WmmTorques,
+    /// A fixed-base arm's joint torques `[τ_1, τ_2]`, N·m.
+    ArmTorques,
+    /// A unicycle's `[v, ω]`, m/s and rad/s.
+    UnicycleVelocity,
+}
+
+impl CommandKind {
+    pub fn len(self) -> usize {
+        match self {
+            CommandKind::WmmTorques => 4,
+            CommandKind::ArmTorques | CommandKind::UnicycleVelocity => 2,
+        }
+    }
+
+    /// The safe command: zero torque, or standing still.
+    pub fn safe(self) -> Command {
+        Command { kind: self, values: [0.0; 4] }
+    }
+}
+
+/// A fixed-size command; unused trailing values are zero.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    pub kind: CommandKind,
+    pub values: [f64; 4],
+}
+
+impl Command {
+    pub fn wmm(tau: [f64; 4]) -> Self {
+        Command { kind: CommandKind::WmmTorques, values: tau }
+    }
+
+    pub fn arm(tau: [f64; 2]) -> Self {
+        Command { kind: CommandKind::ArmTorques, values: [tau[0], tau[1], 0.0, 0.0] }
+    }
+
+    pub fn unicycle(v: f64, omega: f64) -> Self {
+        Command { kind: CommandKind::UnicycleVelocity, values: [v, omega, 0.0, 0.0] }
+    }
+
+    /// The used values.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.values[..self.kind.len()]
+    }
+}
+
+/// An agent's own sensor readings at one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sensing {
+    Wmm(WmmObservation),
+    Arm(ArmObservation),
+    /// A unicycle's pose `(x, y, φ)`.
+    Unicycle(Vector3<f64>),
+}
+
