@@ -1,6 +1,7 @@
 //! `cohort`: the one program of the Cohort runtime. Every role and tool is a subcommand.
 
 mod cli;
+mod figures;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -17,6 +18,10 @@ enum Command {
     /// Evaluate a plant model at one state, for controller design and cross-checks.
     #[command(subcommand)]
     Model(cli::model::ModelCommand),
+    /// Run a scenario in-process (plant and agents in one thread, lock-step) and check it.
+    Simulate(cli::simulate::SimulateArgs),
+    /// Validate scenario files without running them.
+    Check(cli::simulate::CheckArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,5 +36,7 @@ fn main() -> ExitCode {
     };
     match cli.command {
         Command::Model(cmd) => cli::model::run(cmd),
+        Command::Simulate(args) => cli::simulate::simulate(&args),
+        Command::Check(args) => cli::simulate::check(&args),
     }
 }

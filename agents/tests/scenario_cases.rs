@@ -41,3 +41,15 @@ fn s5_two_wmms_carry_a_bar() {
 fn s6_mass_uncertainty_stays_bounded() {
     assert_passes("s06_mass_uncertainty.toml");
 }
+
+#[test]
+fn s10_rings_of_three_to_eight() {
+    for n in [3, 4, 6, 8] {
+        assert_passes(&format!("s10_ring_{n}.toml"));
+    }
+}
+
+#[test]
+fn s11_the_others_carry_on_when_one_agent_dies() {
+    assert_passes("s11_agent_failure.toml");
+}

@@ -1,3 +1,4 @@
 //! Subcommands of the `cohort` program, one module each.
 
 pub mod model;
+pub mod simulate;

@@ -1,0 +1,191 @@
+//! A run's time series, one named column per signal: the true state, the references, the
+//! commands and the forces of every tick. Kept in memory for plots, exports and equivalence
+//! checks (the runtime writes the same columns to MCAP).
+
+use super::metrics::{BasePoint, References};
+use super::{Observer, TickView};
+use crate::payload::GraspMatrix;
+use crate::scenario::Scenario;
+use cohort_plant::geometry::rotation;
+use cohort_plant::hosted::PlantModel;
+use cohort_plant::wmm::positions;
+use nalgebra::Vector2;
+
+/// Named columns of equal length, one row per tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Record {
+    pub names: Vec<String>,
+    pub columns: Vec<Vec<f64>>,
+}
+
+impl Record {
+    /// The column called `name`, if recorded.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.names.iter().position(|n| n == name).map(|i| self.columns[i].as_slice())
+    }
+
+    pub fn rows(&self) -> usize {
+        self.columns.first().map_or(0, Vec::len)
+    }
+
+    /// Rows as CSV with a header line (full `f64` precision).
+    pub fn to_csv(&self) -> String {
+        let mut s = self.names.join(",");
+        s.push('\n');
+        for r in 0..self.rows() {
+            let row: Vec<String> = self.columns.iter().map(|c| format!("{:?}", c[r])).collect();
+            s.push_str(&row.join(","));
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Records every tick of a closed loop into a [`Record`].
+pub struct Recorder {
+    pub record: Record,
+    refs: Vec<References>,
+    grasp: Option<GraspMatrix>,
+    internal: Vec<f64>,
+    applied: Vec<Vector2<f64>>,
+    /// Keep one tick in `every` (1: all).
+    every: u64,
+    row: Vec<f64>,
+}
+
+impl Recorder {
+    pub fn new(scenario: &Scenario, every: u64) -> Self {
+        let s = &scenario.spec;
+        let n = s.agents.len();
+        let grasp = s.plant.payload.as_ref().and_then(|p| p.params(n).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok());
+        let links = grasp.as_ref().map_or(0, |g| g.links().len());
+        Recorder {
+            record: Record::default(),
+            refs: s.agents.iter().map(|a| a.controller.references()).collect(),
+            grasp,
+            internal: vec![0.0; links],
+            applied: vec![Vector2::zeros(); n],
+            every: every.max(1),
+            row: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, first: bool, name: impl FnOnce() -> String, value: f64) {
+        if first {
+            self.record.names.push(name());
+            self.record.columns.push(Vec::new());
+        }
+        self.row.push(value);
+    }
+
+    fn collect(&mut self, v: &TickView<'_>, first: bool) {
+        let t = v.time;
+        self.push(first, || "time".into(), t);
+        match v.plant {
+            PlantModel::Collective { plant, .. } => {
+                let st = plant.state();
+                let cfg = plant.config();
+                if let Some(p) = st.payload {
+                    self.push(first, || "payload.x".into(), p.pose.x);
+                    self.push(first, || "payload.y".into(), p.pose.y);
+                    self.push(first, || "payload.psi".into(), p.pose.z);
+                    if let Some(path) = self.refs.first().and_then(|r| r.payload.clone()) {
+                        let r = path.pose(t);
+                        self.push(first, || "payload_ref.x".into(), r.x);
+                        self.push(first, || "payload_ref.y".into(), r.y);
+                        self.push(first, || "payload_ref.psi".into(), r.z);
+                    }
+                    if let Some(g) = self.grasp.clone() {
+                        for (a, f) in self.applied.iter_mut().zip(&plant.report().pin_force_world) {
+                            *a = -f;
+                        }
+                        g.decompose(p.pose.z, &self.applied, &mut self.internal);
+                        for (l, &(j, k)) in g.links().iter().enumerate() {
+                            let f = self.internal[l];
+                            self.push(first, || format!("internal.{j}-{k}"), f);
+                        }
+                    }
+                }
+                for (i, a) in st.agents.iter().enumerate() {
+                    let pts = positions(&cfg.agents[i], &a.q);
+                    for (name, val) in [("x", a.q[0]), ("y", a.q[1]), ("phi", a.q[2]), ("theta1", a.q[5]), ("theta2", a.q[6])] {
+                        self.push(first, || format!("agent{i}.{name}"), val);
+                    }
+                    for (name, p) in [("ee", pts.ee), ("shoulder", pts.shoulder), ("axle", pts.axle)] {
+                        self.push(first, || format!("agent{i}.{name}.x"), p.x);
+                        self.push(first, || format!("agent{i}.{name}.y"), p.y);
+                    }
+                    if let Some((path, point)) = self.refs[i].base.clone() {
+                        let r = path.position(t);
+                        let label = if point == BasePoint::Shoulder { "shoulder" } else { "axle" };
+                        self.push(first, || format!("agent{i}.{label}_ref.x"), r.x);
+                        self.push(first, || format!("agent{i}.{label}_ref.y"), r.y);
+                    }
+                    if let (Some(path), Some(pl)) = (self.refs[i].payload.clone(), cfg.payload.as_ref()) {
+                        let r = path.pose(t);
+                        let ee = Vector2::new(r.x, r.y) + rotation(r.z) * pl.grasp[i];
+                        self.push(first, || format!("agent{i}.ee_ref.x"), ee.x);
+                        self.push(first, || format!("agent{i}.ee_ref.y"), ee.y);
+                    }
+                    let f = plant.report().pin_force_world[i];
+                    self.push(first, || format!("agent{i}.pin_force.x"), f.x);
+                    self.push(first, || format!("agent{i}.pin_force.y"), f.y);
+                }
+            }
+            PlantModel::Unicycles { robots, .. } => {
+                for (i, r) in robots.iter().enumerate() {
+                    let p = r.pose();
+                    self.push(first, || format!("agent{i}.x"), p.x);
+                    self.push(first, || format!("agent{i}.y"), p.y);
+                    self.push(first, || format!("agent{i}.phi"), p.phi);
+                    if let Some(path) = self.refs[i].tracking.clone() {
+                        let r = path.position(t);
+                        self.push(first, || format!("agent{i}.ref.x"), r.x);
+                        self.push(first, || format!("agent{i}.ref.y"), r.y);
+                    }
+                }
+            }
+            PlantModel::Arm { arm, .. } => {
+                let q = arm.q();
+                let qd = arm.qd();
+                let ee = arm.points().ee;
+                let f = arm.contact_force();
+                for (name, val) in [("q1", q.x), ("q2", q.y), ("qd1", qd.x), ("qd2", qd.y), ("ee.x", ee.x), ("ee.y", ee.y), ("contact.x", f.x), ("contact.y", f.y)] {
+                    self.push(first, || format!("agent0.{name}"), val);
+                }
+            }
+        }
+        for (i, o) in v.outcomes.iter().enumerate() {
+            let c = o.and_then(|o| o.command);
+            for k in 0..v.plant.command_kind().len() {
+                let val = c.map_or(0.0, |c| c.values[k]);
+                self.push(first, || format!("agent{i}.command[{k}]"), val);
+            }
+            self.push(first, || format!("agent{i}.alive"), if v.alive[i] { 1.0 } else { 0.0 });
+        }
+    }
+}
+
+impl Observer for Recorder {
+    fn on_tick(&mut self, v: &TickView<'_>) {
+        if v.tick % self.every != 0 {
+            return;
+        }
+        let first = self.record.names.is_empty();
+        self.row.clear();
+        self.collect(v, first);
+        for (col, val) in self.record.columns.iter_mut().zip(&self.row) {
+            col.push(*val);
+        }
+    }
+}
+
+/// Several observers at once (metrics and a recorder, say).
+pub struct Both<'a, A: Observer, B: Observer>(pub &'a mut A, pub &'a mut B);
+
+impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
+    fn on_tick(&mut self, v: &TickView<'_>) {
+        self.0.on_tick(v);
+        self.1.on_tick(v);
+    }
+}

@@ -1,0 +1,106 @@
+//! `cohort simulate SCENARIO`: the in-process closed loop (plant and agents in one thread, the
+//! runtime's tick order, lock-step), with the scenario's criteria, a CSV record and figures.
+//! `cohort check SCENARIO` validates a file without running it.
+
+use clap::Args;
+use cohort_agents::scenario::Scenario;
+use cohort_agents::sim::metrics::Metrics;
+use cohort_agents::sim::record::{Both, Recorder};
+use cohort_agents::sim::ClosedLoop;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// Scenario file (TOML), e.g. scenarios/s05_two_wmm_bar.toml.
+    pub scenario: PathBuf,
+    /// Where the record and figures go (default: runs/<scenario id>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Simulated seconds to run instead of the scenario's duration.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Record one tick in this many (the criteria always see every tick).
+    #[arg(long, default_value_t = 10)]
+    pub record_every: u64,
+}
+
+#[derive(Args)]
+pub struct CheckArgs {
+    /// Scenario files to validate.
+    #[arg(required = true)]
+    pub scenarios: Vec<PathBuf>,
+}
+
+pub fn check(args: &CheckArgs) -> ExitCode {
+    let mut ok = true;
+    for path in &args.scenarios {
+        match Scenario::load(path) {
+            Ok(s) => println!("{}: ok ({}, {} agents, {} s)", path.display(), s.spec.id, s.spec.agents.len(), s.spec.duration),
+            Err(e) => {
+                eprintln!("{e}");
+                ok = false;
+            }
+        }
+    }
+    if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    }
+}
+
+pub fn simulate(args: &SimulateArgs) -> ExitCode {
+    let scenario = match Scenario::load(&args.scenario) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&scenario, args) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("cohort simulate: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
+    let spec = &scenario.spec;
+    let ticks = match args.duration {
+        Some(d) if d.is_finite() && d > 0.0 => (d / spec.period).round() as u64,
+        Some(d) => return Err(format!("--duration must be a positive number of seconds, got {d}")),
+        None => scenario.ticks(),
+    };
+    let out = args.out.clone().unwrap_or_else(|| Path::new("runs").join(spec.id.to_lowercase()));
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut sim = ClosedLoop::new(scenario).map_err(|e| e.to_string())?;
+    let mut metrics = Metrics::new(scenario);
+    let mut recorder = Recorder::new(scenario, args.record_every);
+    println!("{} — {}: {} agents, {} ticks of {} ms (lock-step, in-process)", spec.id, spec.title, spec.agents.len(), ticks, spec.period * 1e3);
+    let started = Instant::now();
+    let fault = sim.run(ticks, &mut Both(&mut metrics, &mut recorder)).err();
+    let wall = started.elapsed().as_secs_f64();
+    let simulated = sim.tick_count() as f64 * spec.period;
+    println!("simulated {simulated:.3} s in {wall:.2} s wall ({:.1}× real time)", simulated / wall.max(1e-9));
+    if let Some(f) = &fault {
+        println!("plant fault at t = {simulated:.3} s: {f}");
+    }
+    let refused: u64 = sim.agents().iter().map(|a| a.refusals()).sum();
+    println!("commands refused: {refused}");
+    println!("\ncriterion                        measured    bound");
+    let results = metrics.results();
+    for r in &results {
+        println!("{r}");
+    }
+    let csv = out.join("record.csv");
+    std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
+    println!("\nrecord: {}", csv.display());
+    let passed = fault.is_none() && refused == 0 && results.iter().all(|r| r.passed);
+    println!("{}", if passed { "PASS" } else { "FAIL" });
+    Ok(passed)
+}
