@@ -53,3 +53,8 @@ fn s10_rings_of_three_to_eight() {
 fn s11_the_others_carry_on_when_one_agent_dies() {
     assert_passes("s11_agent_failure.toml");
 }
+
+#[test]
+fn s9_arm_regulates_force_on_a_wall() {
+    assert_passes("s09_force_control.toml");
+}

@@ -2,6 +2,7 @@
 //! `[agents.controller]` table, and built behind the one [`Controller`] interface.
 
 pub mod cooperative;
+pub mod hybrid_impedance;
 
 use crate::interface::Controller;
 use cohort_plant::collective::PayloadParams;
@@ -17,6 +18,8 @@ pub use cooperative::{CooperativeController, CooperativeSpec};
 pub enum ControllerSpec {
     /// Cooperative payload transport by WMMs (thesis 4.4, 6.1).
     Cooperative(CooperativeSpec),
+    /// Hybrid impedance force control of the fixed-base arm against a wall (thesis 7.5).
+    HybridImpedance(crate::force::HybridImpedanceConfig),
 }
 
 /// What a controller may know a priori besides its own configuration.
@@ -39,6 +42,7 @@ impl ControllerSpec {
     pub fn build(&self, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>, ParamError> {
         Ok(match self {
             ControllerSpec::Cooperative(s) => Box::new(CooperativeController::build(s, ctx)?),
+            ControllerSpec::HybridImpedance(c) => Box::new(hybrid_impedance::HybridImpedanceController::build(c, ctx)?),
         })
     }
 }
@@ -54,6 +58,7 @@ impl ControllerSpec {
                 internal_force: Some(s.internal_force),
                 ..References::default()
             },
+            ControllerSpec::HybridImpedance(c) => References { contact_force: Some(c.f_d), ..References::default() },
         }
     }
 }

@@ -93,10 +93,11 @@ fn default_normal() -> [f64; 2] {
 }
 
 /// Everything the controller needs; see the module doc for which fields are required.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HybridImpedanceConfig {
     /// Control period, s (S9: 0.001).
+    #[serde(default)]
     pub period: f64,
     /// Magnitude of the force the EE should push into the wall with, N (> 0; S9: 10). The wall's
     /// force on the EE is then `−f_d · normal`.
