@@ -58,3 +58,10 @@ fn s11_the_others_carry_on_when_one_agent_dies() {
 fn s9_arm_regulates_force_on_a_wall() {
     assert_passes("s09_force_control.toml");
 }
+
+#[test]
+fn s1_to_s4_unicycles() {
+    for f in ["s01_unicycle_circle.toml", "s02_unicycle_obstacle.toml", "s03_unicycles_head_on.toml", "s04_leader_follower.toml"] {
+        assert_passes(f);
+    }
+}

@@ -3,6 +3,7 @@
 
 pub mod cooperative;
 pub mod hybrid_impedance;
+pub mod unicycle;
 
 use crate::interface::Controller;
 use cohort_plant::collective::PayloadParams;
@@ -20,6 +21,10 @@ pub enum ControllerSpec {
     Cooperative(CooperativeSpec),
     /// Hybrid impedance force control of the fixed-base arm against a wall (thesis 7.5).
     HybridImpedance(crate::force::HybridImpedanceConfig),
+    /// A unicycle tracking a path with collision avoidance (thesis 5.2–5.3).
+    UnicycleTracking(crate::unicycle::TrackingConfig),
+    /// A unicycle holding a formation slot or following a leader (thesis 5.4).
+    Formation(crate::unicycle::FormationConfig),
 }
 
 /// What a controller may know a priori besides its own configuration.
@@ -36,6 +41,9 @@ pub struct BuildContext<'a> {
     pub obstacles: &'a [ObstacleZone],
     /// Where this controller's table is, for error messages (e.g. `agents[1].controller`).
     pub at: &'a str,
+    /// The agent's command limits (its guard refuses anything beyond them): velocity
+    /// controllers saturate to them, torque controllers leave a refusal to report a fault.
+    pub limits: [f64; 4],
 }
 
 impl ControllerSpec {
@@ -43,6 +51,8 @@ impl ControllerSpec {
         Ok(match self {
             ControllerSpec::Cooperative(s) => Box::new(CooperativeController::build(s, ctx)?),
             ControllerSpec::HybridImpedance(c) => Box::new(hybrid_impedance::HybridImpedanceController::build(c, ctx)?),
+            ControllerSpec::UnicycleTracking(c) => Box::new(unicycle::UnicycleTracking::build(c, ctx)?),
+            ControllerSpec::Formation(c) => Box::new(unicycle::UnicycleFormation::build(c, ctx)?),
         })
     }
 }
@@ -59,6 +69,11 @@ impl ControllerSpec {
                 ..References::default()
             },
             ControllerSpec::HybridImpedance(c) => References { contact_force: Some(c.f_d), ..References::default() },
+            ControllerSpec::UnicycleTracking(c) => References { tracking: c.reference.point("reference").ok(), ..References::default() },
+            ControllerSpec::Formation(c) => References {
+                formation: c.leader.map(|l| (l, nalgebra::Vector2::from(c.offset))),
+                ..References::default()
+            },
         }
     }
 }

@@ -112,7 +112,8 @@ impl Scenario {
         let mut agents = Vec::with_capacity(s.agents.len());
         for (i, a) in s.agents.iter().enumerate() {
             let at = format!("agents[{i}].controller");
-            let ctx = BuildContext { index: i, agents: s.agents.len(), period: s.period, payload: payload.as_ref(), obstacles: &s.obstacles, at: &at };
+            let limits = limits(a.limits.as_deref(), kind.len(), &format!("agents[{i}].limits"))?;
+            let ctx = BuildContext { index: i, agents: s.agents.len(), period: s.period, payload: payload.as_ref(), obstacles: &s.obstacles, at: &at, limits };
             let controller = a.controller.build(&ctx)?;
             if controller.kind() != kind {
                 return Err(ParamError {
@@ -120,7 +121,6 @@ impl Scenario {
                     message: format!("produces {:?} commands but the plant takes {kind:?}", controller.kind()),
                 });
             }
-            let limits = limits(a.limits.as_deref(), kind.len(), &format!("agents[{i}].limits"))?;
             agents.push(Agent::new(controller, limits));
         }
         for (k, f) in s.faults.iter().enumerate() {

@@ -135,6 +135,9 @@ pub struct CriteriaSpec {
     /// Every robot's position error vs its own tracking reference, m.
     #[serde(default)]
     pub tracking_error: Option<Bound>,
+    /// Every follower's distance from its slot next to its leader's true pose, m.
+    #[serde(default)]
+    pub formation_error: Option<Bound>,
     /// No robot point ever closer than this to an obstacle centre, m.
     #[serde(default)]
     pub obstacle_distance: Option<f64>,

@@ -30,6 +30,8 @@ pub struct References {
     pub internal_force: Option<f64>,
     /// Contact force set-point (the force the arm should push with), N.
     pub contact_force: Option<f64>,
+    /// Formation slot: the leader's index and this robot's offset in the leader's frame.
+    pub formation: Option<(usize, Vector2<f64>)>,
 }
 
 /// One criterion's verdict.
@@ -67,6 +69,7 @@ pub struct Metrics {
     ee_error: f64,
     internal_dev: f64,
     tracking_error: f64,
+    formation_error: f64,
     obstacle_distance: f64,
     robot_distance: f64,
     speed_excess: f64,
@@ -117,6 +120,7 @@ impl Metrics {
             ee_error: 0.0,
             internal_dev: 0.0,
             tracking_error: 0.0,
+            formation_error: 0.0,
             obstacle_distance: f64::INFINITY,
             robot_distance: f64::INFINITY,
             speed_excess: 0.0,
@@ -229,6 +233,13 @@ impl Metrics {
                     }
                 }
             }
+            if let (PlantModel::Unicycles { robots, .. }, Some((leader, offset)), Some(b)) = (v.plant, self.refs[i].formation, self.spec.formation_error) {
+                let l = robots[leader].pose();
+                let slot = l.position() + rotation(l.phi) * offset;
+                if t >= b.after {
+                    self.formation_error = self.formation_error.max((p - slot).norm());
+                }
+            }
             if let PlantModel::Unicycles { robots, .. } = v.plant {
                 let pose = robots[i].pose();
                 let now = [pose.x, pose.y, pose.phi];
@@ -316,6 +327,9 @@ impl Metrics {
         }
         if let Some(b) = s.tracking_error {
             upper("tracking_error", self.tracking_error, b.max, "m");
+        }
+        if let Some(b) = s.formation_error {
+            upper("formation_error", self.formation_error, b.max, "m");
         }
         if let Some(r) = s.recovery {
             upper("recovery_error", if self.exits == 0 { f64::INFINITY } else { self.recovery_error }, r.max, "m");
