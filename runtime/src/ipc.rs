@@ -1,0 +1,169 @@
+//! iceoryx2 plumbing: one configuration per run (its own prefix, so runs and tests in
+//! parallel never meet), nodes with our own signal handling, and every publish–subscribe
+//! service paired with an event service of the same name (a subscriber cannot wake a
+//! WaitSet; the event can). Services are sized from the agent count.
+
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+pub type Svc = ipc::Service;
+
+/// Event id a child sends on `ready` once its ports exist.
+pub const READY: usize = 1;
+
+/// Names and sizes of one run's services.
+#[derive(Debug, Clone)]
+pub struct RunIpc {
+    pub prefix: String,
+    pub agents: usize,
+    config: Config,
+}
+
+/// A publisher with its paired notifier.
+pub struct Outlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    pub publisher: Publisher<Svc, T, ()>,
+    pub notifier: Notifier<Svc>,
+}
+
+/// A subscriber with its paired listener.
+pub struct Inlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    pub subscriber: Subscriber<Svc, T, ()>,
+    pub listener: Listener<Svc>,
+}
+
+fn err(what: &str, e: impl std::fmt::Debug) -> String {
+    format!("{what}: {e:?}")
+}
+
+impl RunIpc {
+    /// The run with iceoryx2 prefix `prefix` (e.g. `cohort_1234_5678_`) and `agents` agents.
+    pub fn new(prefix: &str, agents: usize) -> Result<Self, String> {
+        let mut config = Config::default();
+        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err("iceoryx2 prefix", e))?;
+        Ok(RunIpc { prefix: prefix.to_string(), agents, config })
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// Processes that may touch a service: every agent, the plant, the scheduler, io.
+    fn max_nodes(&self) -> usize {
+        self.agents + 4
+    }
+
+    pub fn node(&self, name: &str) -> Result<Node<Svc>, String> {
+        NodeBuilder::new()
+            .name(&NodeName::new(name).map_err(|e| err("node name", e))?)
+            .config(&self.config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| err("node", e))
+    }
+
+    fn pubsub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        node: &Node<Svc>,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, String> {
+        node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
+            .publish_subscribe::<T>()
+            .max_publishers(self.agents + 2)
+            .max_subscribers(self.agents + 4)
+            .max_nodes(self.max_nodes())
+            .history_size(0)
+            .subscriber_max_buffer_size(16)
+            .open_or_create()
+            .map_err(|e| err(name, e))
+    }
+
+    fn event(&self, node: &Node<Svc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, String> {
+        node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
+            .event()
+            .max_notifiers(self.agents + 4)
+            .max_listeners(self.agents + 4)
+            .max_nodes(self.max_nodes())
+            .open_or_create()
+            .map_err(|e| err(name, e))
+    }
+
+    pub fn outlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, node: &Node<Svc>, name: &str) -> Result<Outlet<T>, String> {
+        let publisher = self.pubsub::<T>(node, name)?.publisher_builder().create().map_err(|e| err(name, e))?;
+        let notifier = self.event(node, name)?.notifier_builder().create().map_err(|e| err(name, e))?;
+        Ok(Outlet { publisher, notifier })
+    }
+
+    pub fn inlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, node: &Node<Svc>, name: &str) -> Result<Inlet<T>, String> {
+        let subscriber = self.pubsub::<T>(node, name)?.subscriber_builder().create().map_err(|e| err(name, e))?;
+        let listener = self.event(node, name)?.listener_builder().create().map_err(|e| err(name, e))?;
+        Ok(Inlet { subscriber, listener })
+    }
+
+    pub fn notifier(&self, node: &Node<Svc>, name: &str) -> Result<Notifier<Svc>, String> {
+        self.event(node, name)?.notifier_builder().create().map_err(|e| err(name, e))
+    }
+
+    pub fn listener(&self, node: &Node<Svc>, name: &str) -> Result<Listener<Svc>, String> {
+        self.event(node, name)?.listener_builder().create().map_err(|e| err(name, e))
+    }
+}
+
+/// Service names of a run (the prefix already isolates runs).
+pub mod names {
+    pub const TICK: &str = "cohort/tick";
+    pub const COMMAND: &str = "cohort/command";
+    pub const PLANT: &str = "cohort/plant";
+    pub const READY: &str = "cohort/ready";
+
+    pub fn sensor(agent: usize) -> String {
+        format!("cohort/sensor/{agent}")
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
+    /// Loans a sample, zero-fills it in shared memory, lets `fill` write the fields in place,
+    /// sends it and wakes the listeners. Our messages are plain data: all-zero is valid.
+    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<(), String> {
+        let mut sample = self.publisher.loan_uninit().map_err(|e| err("loan", e))?;
+        // SAFETY: every message type is #[repr(C)] of integers and floats, for which the
+        // all-zero bit pattern is a valid value; the pointer is the loaned payload.
+        let mut sample = unsafe {
+            sample.payload_mut().as_mut_ptr().write_bytes(0, 1);
+            sample.assume_init()
+        };
+        fill(sample.payload_mut());
+        sample.send().map_err(|e| err("send", e))?;
+        self.notifier.notify().map_err(|e| err("notify", e))?;
+        Ok(())
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
+    /// Calls `each` for every sample waiting, oldest first. Never blocks.
+    pub fn drain(&self, mut each: impl FnMut(&T)) -> Result<usize, String> {
+        let mut n = 0;
+        while let Some(s) = self.subscriber.receive().map_err(|e| err("receive", e))? {
+            each(s.payload());
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Waits for a notification (at most `timeout`), then clears pending ones.
+    pub fn wait(&self, timeout: Option<Duration>) -> Result<(), String> {
+        match timeout {
+            Some(t) => self.listener.timed_wait(|_| {}, t).map(|_| ()).map_err(|e| err("wait", e)),
+            None => self.listener.blocking_wait(|_| {}).map(|_| ()).map_err(|e| err("wait", e)),
+        }
+    }
+
+    /// Clears pending notifications without blocking.
+    pub fn clear(&self) -> Result<(), String> {
+        self.listener.try_wait(|_| {}).map(|_| ()).map_err(|e| err("try_wait", e))
+    }
+}

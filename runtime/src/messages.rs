@@ -1,0 +1,207 @@
+//! The fixed-size messages of a run, written in place into iceoryx2 shared memory. Plain
+//! `#[repr(C)]` data with stable type names: no heap, no `nalgebra` types (converted at the
+//! edge, here), so processes built separately still agree on the layout.
+
+use cohort_agents::interface::Publication;
+use cohort_plant::hosted::{Command, CommandKind, Sensing};
+use cohort_plant::sensors::{ArmObservation, WmmObservation};
+use iceoryx2::prelude::ZeroCopySend;
+use nalgebra::{SVector, Vector2, Vector3, Vector4};
+
+/// The scheduler's release of tick `tick`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Tick")]
+#[repr(C)]
+pub struct TickMsg {
+    pub tick: u64,
+    /// Release time on CLOCK_MONOTONIC, ns.
+    pub release_ns: u64,
+    /// Bit `i`: agent `i` is faulted; its actuators are held in their safe state.
+    pub safe_mask: u64,
+    /// 1: the run is over; every process finishes and exits.
+    pub stop: u32,
+    pub _pad: u32,
+}
+
+/// What a plant knows about one agent at one tick: its sensing (noisy, what the agent gets)
+/// and the truth (for the record).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Sensor")]
+#[repr(C)]
+pub struct SensorMsg {
+    pub tick: u64,
+    /// When the plant published it, ns.
+    pub stamp_ns: u64,
+    pub agent: u32,
+    /// [`SENSE_WMM`], [`SENSE_ARM`] or [`SENSE_UNICYCLE`].
+    pub kind: u32,
+    pub sensed: [f64; 16],
+    pub truth: [f64; 16],
+    /// 1: the run is over.
+    pub stop: u32,
+    pub _pad: u32,
+}
+
+pub const SENSE_WMM: u32 = 0;
+pub const SENSE_ARM: u32 = 1;
+pub const SENSE_UNICYCLE: u32 = 2;
+
+/// What an agent tells its neighbours, in message form.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("cohort::Publication")]
+#[repr(C)]
+pub struct PublicationMsg {
+    pub tick: u64,
+    pub pose: [f64; 3],
+    pub velocity: [f64; 2],
+    pub ee: [f64; 2],
+    pub ee_velocity: [f64; 2],
+    pub healthy: u32,
+    pub _pad: u32,
+}
+
+/// One agent's answer to one tick: its checked command (or a refusal), its publication and
+/// its timing.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::Command")]
+#[repr(C)]
+pub struct CommandMsg {
+    pub tick: u64,
+    /// When the sensing it answers was published, and when this was, ns.
+    pub sensor_stamp_ns: u64,
+    pub stamp_ns: u64,
+    /// Time spent in the controller step, ns.
+    pub compute_ns: u64,
+    pub agent: u32,
+    /// [`CommandKind`] as 0/1/2; ignored when `refused` is 1.
+    pub kind: u32,
+    pub values: [f64; 4],
+    /// 1: the guard refused the command; the actuators go to their safe state.
+    pub refused: u32,
+    pub _pad: u32,
+    /// Neighbours this agent has given up on (bit per agent).
+    pub lost_mask: u64,
+    pub publication: PublicationMsg,
+}
+
+/// The plant's own state at one tick, for the record (payload pose and twist; contact force).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("cohort::PlantState")]
+#[repr(C)]
+pub struct PlantMsg {
+    pub tick: u64,
+    pub time: f64,
+    pub payload: [f64; 6],
+    pub contact: [f64; 2],
+    /// Commands the plant refused this tick (wrong kind, non-finite).
+    pub refused: u32,
+    pub has_payload: u32,
+}
+
+pub fn kind_code(k: CommandKind) -> u32 {
+    match k {
+        CommandKind::WmmTorques => 0,
+        CommandKind::ArmTorques => 1,
+        CommandKind::UnicycleVelocity => 2,
+    }
+}
+
+pub fn kind_from_code(c: u32) -> Option<CommandKind> {
+    match c {
+        0 => Some(CommandKind::WmmTorques),
+        1 => Some(CommandKind::ArmTorques),
+        2 => Some(CommandKind::UnicycleVelocity),
+        _ => None,
+    }
+}
+
+/// Packs a sensing into message values (bit-exact copies).
+pub fn pack_sensing(s: &Sensing) -> (u32, [f64; 16]) {
+    let mut v = [0.0; 16];
+    match s {
+        Sensing::Wmm(o) => {
+            v[..7].copy_from_slice(o.q.as_slice());
+            v[7..11].copy_from_slice(o.zd.as_slice());
+            v[11..13].copy_from_slice(o.pin_force_world.as_slice());
+            v[13..15].copy_from_slice(o.pin_force_link2.as_slice());
+            (SENSE_WMM, v)
+        }
+        Sensing::Arm(o) => {
+            v[..2].copy_from_slice(o.q.as_slice());
+            v[2..4].copy_from_slice(o.qd.as_slice());
+            v[4..6].copy_from_slice(o.contact_force.as_slice());
+            (SENSE_ARM, v)
+        }
+        Sensing::Unicycle(p) => {
+            v[..3].copy_from_slice(p.as_slice());
+            (SENSE_UNICYCLE, v)
+        }
+    }
+}
+
+/// The inverse of [`pack_sensing`]; `None` for an unknown kind (a malformed message).
+pub fn unpack_sensing(kind: u32, v: &[f64; 16]) -> Option<Sensing> {
+    match kind {
+        SENSE_WMM => Some(Sensing::Wmm(WmmObservation {
+            q: SVector::<f64, 7>::from_column_slice(&v[..7]),
+            zd: Vector4::from_column_slice(&v[7..11]),
+            pin_force_world: Vector2::new(v[11], v[12]),
+            pin_force_link2: Vector2::new(v[13], v[14]),
+        })),
+        SENSE_ARM => Some(Sensing::Arm(ArmObservation {
+            q: Vector2::new(v[0], v[1]),
+            qd: Vector2::new(v[2], v[3]),
+            contact_force: Vector2::new(v[4], v[5]),
+        })),
+        SENSE_UNICYCLE => Some(Sensing::Unicycle(Vector3::new(v[0], v[1], v[2]))),
+        _ => None,
+    }
+}
+
+impl From<&Publication> for PublicationMsg {
+    fn from(p: &Publication) -> Self {
+        PublicationMsg { tick: p.tick, pose: p.pose, velocity: p.velocity, ee: p.ee, ee_velocity: p.ee_velocity, healthy: u32::from(p.healthy), _pad: 0 }
+    }
+}
+
+impl From<&PublicationMsg> for Publication {
+    fn from(p: &PublicationMsg) -> Self {
+        Publication { tick: p.tick, pose: p.pose, velocity: p.velocity, ee: p.ee, ee_velocity: p.ee_velocity, healthy: p.healthy != 0 }
+    }
+}
+
+impl CommandMsg {
+    /// The command it carries, if any (refused or malformed: none).
+    pub fn command(&self) -> Option<Command> {
+        if self.refused != 0 {
+            return None;
+        }
+        kind_from_code(self.kind).map(|kind| Command { kind, values: self.values })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensing_round_trips_bit_for_bit() {
+        let o = WmmObservation {
+            q: SVector::<f64, 7>::from([0.1, -0.2, 0.3, 1e-300, -0.0, 7.0, f64::MIN_POSITIVE]),
+            zd: Vector4::new(1.0, 2.0, 3.0, 4.0),
+            pin_force_world: Vector2::new(5.5, -6.25),
+            pin_force_link2: Vector2::new(0.125, 9.0),
+        };
+        for s in [Sensing::Wmm(o), Sensing::Unicycle(Vector3::new(1.0, 2.0, -3.0)), Sensing::Arm(ArmObservation { q: Vector2::new(1.0, 2.0), qd: Vector2::new(3.0, 4.0), contact_force: Vector2::new(-5.0, 0.0) })] {
+            let (k, v) = pack_sensing(&s);
+            assert_eq!(unpack_sensing(k, &v), Some(s));
+        }
+        assert_eq!(unpack_sensing(9, &[0.0; 16]), None);
+    }
+
+    #[test]
+    fn publications_round_trip() {
+        let p = Publication { tick: 9, pose: [1.0, 2.0, 3.0], velocity: [4.0, 5.0], ee: [6.0, 7.0], ee_velocity: [8.0, 9.0], healthy: true };
+        assert_eq!(Publication::from(&PublicationMsg::from(&p)), p);
+    }
+}

@@ -1,0 +1,79 @@
+//! Real-time set-up of a process: lock memory, raise to `SCHED_FIFO`, pin to a core. Each step
+//! is applied where permitted; where not (no root, no rtprio limit, one core), the reason is
+//! returned once for the caller to report, and the run carries on at normal priority.
+
+/// What was asked of the operating system and what it granted.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RealtimeReport {
+    pub locked_memory: Result<(), String>,
+    pub priority: Option<Result<i32, String>>,
+    pub cpu: Option<Result<usize, String>>,
+}
+
+impl Default for RealtimeRequest {
+    fn default() -> Self {
+        RealtimeRequest { lock_memory: true, priority: None, cpu: None }
+    }
+}
+
+/// What a process would like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RealtimeRequest {
+    pub lock_memory: bool,
+    /// `SCHED_FIFO` priority 1–99.
+    pub priority: Option<i32>,
+    pub cpu: Option<usize>,
+}
+
+fn errno() -> String {
+    std::io::Error::last_os_error().to_string()
+}
+
+/// Applies `req` to the calling thread (and, for memory, the whole process).
+pub fn apply(req: &RealtimeRequest) -> RealtimeReport {
+    let locked_memory = if req.lock_memory {
+        // SAFETY: mlockall takes flags only; failure is reported, not fatal.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+            Ok(())
+        } else {
+            Err(format!("mlockall: {}", errno()))
+        }
+    } else {
+        Ok(())
+    };
+    let priority = req.priority.map(|prio| {
+        let param = libc::sched_param { sched_priority: prio };
+        // SAFETY: valid sched_param for the calling thread (pid 0).
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+            Ok(prio)
+        } else {
+            Err(format!("SCHED_FIFO {prio}: {} (needs root or an rtprio limit: ulimit -r)", errno()))
+        }
+    });
+    let cpu = req.cpu.map(|cpu| {
+        let cores = core_affinity::get_core_ids().unwrap_or_default();
+        match cores.iter().find(|c| c.id == cpu) {
+            Some(&c) if core_affinity::set_for_current(c) => Ok(cpu),
+            Some(_) => Err(format!("pinning to CPU {cpu} refused")),
+            None => Err(format!("no CPU {cpu} (this machine has {})", cores.len())),
+        }
+    });
+    RealtimeReport { locked_memory, priority, cpu }
+}
+
+impl RealtimeReport {
+    /// One line per refusal, for the single report a run gives.
+    pub fn refusals(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Err(e) = &self.locked_memory {
+            v.push(e.clone());
+        }
+        if let Some(Err(e)) = &self.priority {
+            v.push(e.clone());
+        }
+        if let Some(Err(e)) = &self.cpu {
+            v.push(e.clone());
+        }
+        v
+    }
+}
