@@ -6,28 +6,25 @@
 
 use cohort_agents::interface::{Agent, Observation, Publication};
 use cohort_agents::scenario::Scenario;
-use cohort_agents::sim::{ClosedLoop, Observer, TickView};
+use cohort_agents::sim::{ClosedLoop, Quiet};
 use cohort_plant::hosted::Sensing;
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Captures each tick's sensing and the publications the agents saw.
-struct Capture {
-    agent: usize,
-    frames: Vec<(u64, f64, Sensing, Vec<Option<Publication>>)>,
-    seen: Vec<Option<Publication>>,
-}
+/// One tick's observation of one agent, owned.
+type Frame = (u64, f64, Sensing, Vec<Option<Publication>>);
 
-impl Observer for Capture {
-    fn on_tick(&mut self, v: &TickView<'_>) {
-        self.frames.push((v.tick, v.time, v.sensing[self.agent], self.seen.clone()));
-        for (s, o) in self.seen.iter_mut().zip(v.outcomes) {
-            if let Some(o) = o {
-                *s = Some(o.publication);
-            }
-        }
-    }
+/// Runs `ticks` ticks and keeps what agent `agent` observed at each.
+fn capture(sim: &mut ClosedLoop, agent: usize, ticks: u64, period: f64) -> Vec<Frame> {
+    (0..ticks)
+        .map(|_| {
+            let seen = sim.seen().to_vec();
+            let k = sim.tick_count();
+            sim.step(&mut Quiet).unwrap();
+            (k, k as f64 * period, sim.sensing()[agent], seen)
+        })
+        .collect()
 }
 
 fn percentiles(mut ns: Vec<u64>) -> (u64, u64, u64, u64) {
@@ -40,15 +37,13 @@ fn bench(file: &str, agent: usize, warm_ticks: u64, samples: usize) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(file);
     let s = Scenario::load(&path).expect("scenario");
     let mut sim = ClosedLoop::new(&s).unwrap();
-    let n = s.spec.agents.len();
-    let mut cap = Capture { agent, frames: Vec::new(), seen: vec![None; n] };
-    sim.run(warm_ticks, &mut cohort_agents::sim::Quiet).unwrap();
-    sim.run(1000, &mut cap).unwrap();
+    sim.run(warm_ticks, &mut Quiet).unwrap();
+    let frames = capture(&mut sim, agent, 1000, s.spec.period);
     let mut setup = s.setup().unwrap();
     let a: &mut Agent = &mut setup.agents[agent];
     let mut ns = Vec::with_capacity(samples);
     for k in 0..samples {
-        let (tick, time, sensing, seen) = &cap.frames[k % cap.frames.len()];
+        let (tick, time, sensing, seen) = &frames[k % frames.len()];
         let obs = Observation { tick: *tick, time: *time, own: sensing, neighbours: seen };
         let t0 = Instant::now();
         let out = a.tick(black_box(&obs));

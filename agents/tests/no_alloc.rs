@@ -61,3 +61,20 @@ fn cooperative_closed_loop_allocates_nothing() {
     let _ = steady_state_allocations("s05_two_wmm_bar.toml", false);
     assert!(allocations() > before);
 }
+
+#[test]
+fn metrics_and_recorder_allocate_nothing_either() {
+    use cohort_agents::sim::metrics::Metrics;
+    use cohort_agents::sim::record::{Both, Recorder};
+    for file in ["s05_two_wmm_bar.toml", "s11_agent_failure.toml", "s03_unicycles_head_on.toml", "s09_force_control.toml"] {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(file);
+        let s = Scenario::load(&path).unwrap();
+        let mut sim = ClosedLoop::new(&s).unwrap();
+        let mut m = Metrics::new(&s);
+        let mut r = Recorder::new(&s, 1);
+        sim.run(10, &mut Both(&mut m, &mut r)).unwrap();
+        let before = allocations();
+        sim.run(1000, &mut Both(&mut m, &mut r)).unwrap();
+        assert_eq!(allocations() - before, 0, "{file}");
+    }
+}

@@ -4,6 +4,7 @@
 pub mod cooperative;
 pub mod hybrid_impedance;
 pub mod unicycle;
+pub mod wmm_motion;
 
 use crate::interface::Controller;
 use cohort_plant::collective::PayloadParams;
@@ -25,6 +26,8 @@ pub enum ControllerSpec {
     UnicycleTracking(crate::unicycle::TrackingConfig),
     /// A unicycle holding a formation slot or following a leader (thesis 5.4).
     Formation(crate::unicycle::FormationConfig),
+    /// A free WMM: base on law 4 with avoidance, arm on its EE path, computed torque (thesis 6.2).
+    WmmMotion(wmm_motion::WmmMotionSpec),
 }
 
 /// What a controller may know a priori besides its own configuration.
@@ -53,6 +56,7 @@ impl ControllerSpec {
             ControllerSpec::HybridImpedance(c) => Box::new(hybrid_impedance::HybridImpedanceController::build(c, ctx)?),
             ControllerSpec::UnicycleTracking(c) => Box::new(unicycle::UnicycleTracking::build(c, ctx)?),
             ControllerSpec::Formation(c) => Box::new(unicycle::UnicycleFormation::build(c, ctx)?),
+            ControllerSpec::WmmMotion(s) => Box::new(wmm_motion::WmmMotionController::build(s, ctx)?),
         })
     }
 }
@@ -72,6 +76,12 @@ impl ControllerSpec {
             ControllerSpec::UnicycleTracking(c) => References { tracking: c.reference.point("reference").ok(), ..References::default() },
             ControllerSpec::Formation(c) => References {
                 formation: c.leader.map(|l| (l, nalgebra::Vector2::from(c.offset))),
+                ..References::default()
+            },
+            ControllerSpec::WmmMotion(s) => References {
+                tracking: s.base_reference.point("base_reference").ok(),
+                base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Axle)),
+                ee: s.ee_reference.point("ee_reference").ok(),
                 ..References::default()
             },
         }

@@ -148,7 +148,7 @@ impl Metrics {
         let st = plant.state();
         let cfg = plant.config();
         let faulted = self.first_fault_time().is_some_and(|tf| t >= tf);
-        if let (Some(p), Some(path)) = (st.payload, self.refs.first().and_then(|r| r.payload.clone())) {
+        if let (Some(p), Some(path)) = (st.payload, self.refs.first().and_then(|r| r.payload.as_ref())) {
             let r = path.pose(t);
             let e = (Vector2::new(p.pose.x, p.pose.y) - Vector2::new(r.x, r.y)).norm();
             if let Some(b) = self.spec.payload_error {
@@ -177,7 +177,7 @@ impl Metrics {
             if let Some(b) = self.spec.ee_error {
                 if t >= b.after {
                     for (i, a) in st.agents.iter().enumerate() {
-                        if !v.alive[i] {
+                        if v.safe[i] {
                             continue;
                         }
                         let ee = positions(&cfg.agents[i], &a.q).ee;
@@ -187,16 +187,27 @@ impl Metrics {
                 }
             }
         }
+        // Free WMMs (no payload): each EE against its own `References.ee`.
+        if let (None, Some(b)) = (st.payload, self.spec.ee_error) {
+            if t >= b.after {
+                for (i, a) in st.agents.iter().enumerate() {
+                    let Some(path) = &self.refs[i].ee else { continue };
+                    if !v.safe[i] {
+                        self.ee_error = self.ee_error.max((positions(&cfg.agents[i], &a.q).ee - path.position(t)).norm());
+                    }
+                }
+            }
+        }
         if let Some(b) = self.spec.base_error {
             if t >= b.after {
                 for (i, a) in st.agents.iter().enumerate() {
-                    let Some((path, point)) = self.refs[i].base.clone() else { continue };
-                    if !v.alive[i] {
+                    let Some((path, point)) = self.refs[i].base.as_ref() else { continue };
+                    if v.safe[i] {
                         continue;
                     }
                     let pts = positions(&cfg.agents[i], &a.q);
-                    let p = if point == BasePoint::Shoulder { pts.shoulder } else { pts.axle };
-                    self.base_error = self.base_error.max((p - world_point(&path, t)).norm());
+                    let p = if *point == BasePoint::Shoulder { pts.shoulder } else { pts.axle };
+                    self.base_error = self.base_error.max((p - world_point(path, t)).norm());
                 }
             }
         }
@@ -212,7 +223,7 @@ impl Metrics {
     }
 
     fn mobile(&mut self, v: &TickView<'_>, t: f64) {
-        let n = v.alive.len();
+        let n = v.safe.len();
         let mut worst_track: f64 = 0.0;
         for i in 0..n {
             let Some(p) = Self::robot_point(v.plant, i) else { return };
@@ -296,12 +307,12 @@ impl Metrics {
 
     fn faults(&mut self, v: &TickView<'_>) {
         for (k, &(at, dead)) in self.kills.iter().enumerate() {
-            if self.detection[k].is_some() || v.tick < at {
+            if self.detection[k].is_some() || v.lost_as_of < at {
                 continue;
             }
-            let everyone = (0..v.alive.len()).filter(|&i| i != dead && v.alive[i]).all(|i| v.agents[i].controller().lost_neighbours() & (1 << dead) != 0);
+            let everyone = (0..v.safe.len()).filter(|&i| i != dead && !v.safe[i]).all(|i| v.lost[i] & (1 << dead) != 0);
             if everyone {
-                self.detection[k] = Some(v.tick - at);
+                self.detection[k] = Some(v.lost_as_of - at);
             }
         }
     }

@@ -21,19 +21,21 @@ use cohort_plant::collective::PlantFault;
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_plant::sensors::Sensors;
 
-/// What happened in one tick, for observers (records, metrics).
+/// What the plant side knows at tick `k`, just before it advances: exactly what the plant
+/// process of a multi-process run has at that moment, so both record the same.
 pub struct TickView<'a> {
     pub tick: u64,
     pub time: f64,
     /// The plant at state `k` (before it advances).
     pub plant: &'a PlantModel,
     pub sensing: &'a [Sensing],
-    /// Each agent's outcome at tick `k`; `None` for dead agents.
-    pub outcomes: &'a [Option<TickOutcome>],
-    /// Which agents are alive at tick `k`.
-    pub alive: &'a [bool],
-    /// The agents themselves, for controller-specific diagnostics.
-    pub agents: &'a [Agent],
+    /// The commands applied from state `k` to `k+1` (computed at tick `k−1`; `None`: safe).
+    pub applied: &'a [Option<Command>],
+    /// `true`: the agent's actuators are held in their safe state (it died or was faulted).
+    pub safe: &'a [bool],
+    /// Bit `j` of entry `i`: agent `i` has given up on agent `j`, as of tick `lost_as_of`.
+    pub lost: &'a [u64],
+    pub lost_as_of: u64,
 }
 
 /// Anything that watches a run tick by tick.
@@ -53,6 +55,10 @@ pub struct ClosedLoop {
     alive: Vec<bool>,
     /// `(tick, agent)` kills still to come.
     kills: Vec<(u64, usize)>,
+    /// Lost-neighbour masks reported with the commands now held (tick `k−1`).
+    lost: Vec<u64>,
+    lost_next: Vec<u64>,
+    safe: Vec<bool>,
     tick: u64,
 }
 
@@ -81,6 +87,9 @@ impl ClosedLoop {
             seen: vec![None; n],
             alive: vec![true; n],
             kills,
+            lost: vec![0; n],
+            lost_next: vec![0; n],
+            safe: vec![false; n],
             tick: 0,
         })
     }
@@ -95,6 +104,16 @@ impl ClosedLoop {
 
     pub fn agents(&self) -> &[Agent] {
         &self.agents
+    }
+
+    /// The publications the agents will see at the next tick.
+    pub fn seen(&self) -> &[Option<Publication>] {
+        &self.seen
+    }
+
+    /// Every agent's sensing of the last tick run.
+    pub fn sensing(&self) -> &[Sensing] {
+        &self.sensing
     }
 
     /// Runs one tick (see the module doc for the order). Allocation-free.
@@ -118,15 +137,17 @@ impl ClosedLoop {
             }
             let obs = Observation { tick: k, time, own: &self.sensing[i], neighbours: &self.seen };
             self.outcomes[i] = Some(self.agents[i].tick(&obs));
+            self.lost_next[i] = self.agents[i].controller().lost_neighbours();
         }
         observer.on_tick(&TickView {
             tick: k,
             time,
             plant: &self.plant,
             sensing: &self.sensing,
-            outcomes: &self.outcomes,
-            alive: &self.alive,
-            agents: &self.agents,
+            applied: &self.held,
+            safe: &self.safe,
+            lost: &self.lost,
+            lost_as_of: k.saturating_sub(1),
         });
         self.plant.step(&self.held)?;
         for i in 0..self.agents.len() {
@@ -135,9 +156,13 @@ impl ClosedLoop {
                     self.held[i] = o.command;
                     self.seen[i] = Some(o.publication);
                 }
-                None => self.held[i] = None,
+                None => {
+                    self.held[i] = None;
+                    self.safe[i] = true;
+                }
             }
         }
+        self.lost.copy_from_slice(&self.lost_next);
         self.tick += 1;
         Ok(())
     }

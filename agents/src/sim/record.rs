@@ -1,5 +1,5 @@
 //! A run's time series, one named column per signal: the true state, the references, the
-//! commands and the forces of every tick. Kept in memory for plots, exports and equivalence
+//! commands applied and the forces of every tick. Kept in memory for plots, exports and equivalence
 //! checks (the runtime writes the same columns to MCAP).
 
 use super::metrics::{BasePoint, References};
@@ -51,6 +51,8 @@ pub struct Recorder {
     /// Keep one tick in `every` (1: all).
     every: u64,
     row: Vec<f64>,
+    /// Rows reserved up front, so recording a run of the scenario's length never allocates.
+    capacity: usize,
 }
 
 impl Recorder {
@@ -67,6 +69,7 @@ impl Recorder {
             applied: vec![Vector2::zeros(); n],
             every: every.max(1),
             row: Vec::new(),
+            capacity: (scenario.ticks() / every.max(1)) as usize + 2,
         }
     }
 
@@ -89,21 +92,21 @@ impl Recorder {
                     self.push(first, || "payload.x".into(), p.pose.x);
                     self.push(first, || "payload.y".into(), p.pose.y);
                     self.push(first, || "payload.psi".into(), p.pose.z);
-                    if let Some(path) = self.refs.first().and_then(|r| r.payload.clone()) {
-                        let r = path.pose(t);
+                    if let Some(r) = self.refs.first().and_then(|r| r.payload.as_ref()).map(|path| path.pose(t)) {
                         self.push(first, || "payload_ref.x".into(), r.x);
                         self.push(first, || "payload_ref.y".into(), r.y);
                         self.push(first, || "payload_ref.psi".into(), r.z);
                     }
-                    if let Some(g) = self.grasp.clone() {
+                    if let Some(g) = self.grasp.as_ref() {
                         for (a, f) in self.applied.iter_mut().zip(&plant.report().pin_force_world) {
                             *a = -f;
                         }
                         g.decompose(p.pose.z, &self.applied, &mut self.internal);
-                        for (l, &(j, k)) in g.links().iter().enumerate() {
-                            let f = self.internal[l];
-                            self.push(first, || format!("internal.{j}-{k}"), f);
-                        }
+                    }
+                    for l in 0..self.internal.len() {
+                        let f = self.internal[l];
+                        let links = self.grasp.as_ref().map(|g| g.links()[l]).unwrap_or((0, 0));
+                        self.push(first, || format!("internal.{}-{}", links.0, links.1), f);
                     }
                 }
                 for (i, a) in st.agents.iter().enumerate() {
@@ -115,17 +118,21 @@ impl Recorder {
                         self.push(first, || format!("agent{i}.{name}.x"), p.x);
                         self.push(first, || format!("agent{i}.{name}.y"), p.y);
                     }
-                    if let Some((path, point)) = self.refs[i].base.clone() {
-                        let r = path.position(t);
+                    if let Some((r, point)) = self.refs[i].base.as_ref().map(|(path, point)| (path.position(t), *point)) {
                         let label = if point == BasePoint::Shoulder { "shoulder" } else { "axle" };
                         self.push(first, || format!("agent{i}.{label}_ref.x"), r.x);
                         self.push(first, || format!("agent{i}.{label}_ref.y"), r.y);
                     }
-                    if let (Some(path), Some(pl)) = (self.refs[i].payload.clone(), cfg.payload.as_ref()) {
-                        let r = path.pose(t);
+                    if let (Some(r), Some(pl)) = (self.refs[i].payload.as_ref().map(|path| path.pose(t)), cfg.payload.as_ref()) {
                         let ee = Vector2::new(r.x, r.y) + rotation(r.z) * pl.grasp[i];
                         self.push(first, || format!("agent{i}.ee_ref.x"), ee.x);
                         self.push(first, || format!("agent{i}.ee_ref.y"), ee.y);
+                    }
+                    if cfg.payload.is_none() {
+                        if let Some(r) = self.refs[i].ee.as_ref().map(|path| path.position(t)) {
+                            self.push(first, || format!("agent{i}.ee_ref.x"), r.x);
+                            self.push(first, || format!("agent{i}.ee_ref.y"), r.y);
+                        }
                     }
                     let f = plant.report().pin_force_world[i];
                     self.push(first, || format!("agent{i}.pin_force.x"), f.x);
@@ -138,8 +145,7 @@ impl Recorder {
                     self.push(first, || format!("agent{i}.x"), p.x);
                     self.push(first, || format!("agent{i}.y"), p.y);
                     self.push(first, || format!("agent{i}.phi"), p.phi);
-                    if let Some(path) = self.refs[i].tracking.clone() {
-                        let r = path.position(t);
+                    if let Some(r) = self.refs[i].tracking.as_ref().map(|path| path.position(t)) {
                         self.push(first, || format!("agent{i}.ref.x"), r.x);
                         self.push(first, || format!("agent{i}.ref.y"), r.y);
                     }
@@ -155,13 +161,12 @@ impl Recorder {
                 }
             }
         }
-        for (i, o) in v.outcomes.iter().enumerate() {
-            let c = o.and_then(|o| o.command);
+        for (i, c) in v.applied.iter().enumerate() {
             for k in 0..v.plant.command_kind().len() {
                 let val = c.map_or(0.0, |c| c.values[k]);
                 self.push(first, || format!("agent{i}.command[{k}]"), val);
             }
-            self.push(first, || format!("agent{i}.alive"), if v.alive[i] { 1.0 } else { 0.0 });
+            self.push(first, || format!("agent{i}.safe"), if v.safe[i] { 1.0 } else { 0.0 });
         }
     }
 }
@@ -174,6 +179,11 @@ impl Observer for Recorder {
         let first = self.record.names.is_empty();
         self.row.clear();
         self.collect(v, first);
+        if first {
+            for col in self.record.columns.iter_mut() {
+                col.reserve(self.capacity);
+            }
+        }
         for (col, val) in self.record.columns.iter_mut().zip(&self.row) {
             col.push(*val);
         }

@@ -2,6 +2,7 @@
 //! cooperative payload-transport agent (thesis 4.4, 6.1).
 
 pub mod cooperative;
+pub mod motion;
 pub mod operational;
 
 pub use operational::OperationalSpace;
