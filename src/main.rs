@@ -1,6 +1,8 @@
 //! `cohort`: the one program of the Cohort runtime. Every role and tool is a subcommand.
 
 mod cli;
+mod launch;
+mod roles;
 mod figures;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +24,11 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Validate scenario files without running them.
     Check(cli::simulate::CheckArgs),
+    /// Run a scenario as separate processes over iceoryx2 shared memory, paced and timed.
+    Launch(launch::LaunchArgs),
+    /// A process of a run (started by `launch`).
+    #[command(subcommand, hide = true)]
+    Role(cli::role::RoleCommand),
 }
 
 fn main() -> ExitCode {
@@ -38,5 +45,7 @@ fn main() -> ExitCode {
         Command::Model(cmd) => cli::model::run(cmd),
         Command::Simulate(args) => cli::simulate::simulate(&args),
         Command::Check(args) => cli::simulate::check(&args),
+        Command::Launch(args) => launch::launch(&args),
+        Command::Role(cmd) => cli::role::run(cmd),
     }
 }

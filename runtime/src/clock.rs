@@ -72,6 +72,18 @@ impl Pacer {
         let woke = wait_until(release, self.strategy);
         woke.saturating_sub(release)
     }
+
+    /// Overrun policy "shift": after waking more than a period late (the machine stalled),
+    /// later releases move by the lateness instead of bursting to catch up, so every tick
+    /// still gives the agents a full period. Returns `true` when it shifted.
+    pub fn shift_after_overrun(&mut self, lateness_ns: u64) -> bool {
+        if lateness_ns > self.period_ns {
+            self.start_ns += lateness_ns;
+            true
+        } else {
+            false
+        }
+    }
 }
 
 #[cfg(test)]

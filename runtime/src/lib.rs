@@ -6,4 +6,5 @@ pub mod clock;
 pub mod ipc;
 pub mod messages;
 pub mod realtime;
+pub mod record;
 pub mod stats;

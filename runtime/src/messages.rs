@@ -18,6 +18,9 @@ pub struct TickMsg {
     pub release_ns: u64,
     /// Bit `i`: agent `i` is faulted; its actuators are held in their safe state.
     pub safe_mask: u64,
+    /// Bit `i`: agent `i`'s command of tick `tick − 1` is in and is to be applied (the
+    /// scheduler's verdict, so that every process agrees whatever order samples arrive in).
+    pub apply_mask: u64,
     /// 1: the run is over; every process finishes and exits.
     pub stop: u32,
     pub _pad: u32,
@@ -37,6 +40,8 @@ pub struct SensorMsg {
     pub kind: u32,
     pub sensed: [f64; 16],
     pub truth: [f64; 16],
+    /// The tick's `apply_mask`: whose publications of tick `tick − 1` the agent must use.
+    pub fresh_mask: u64,
     /// 1: the run is over.
     pub stop: u32,
     pub _pad: u32,

@@ -100,6 +100,10 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     let csv = out.join("record.csv");
     std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
     println!("\nrecord: {}", csv.display());
+    match crate::figures::write_figures(&recorder.record, spec, &out) {
+        Ok(paths) => paths.iter().for_each(|p| println!("figure: {}", p.display())),
+        Err(e) => eprintln!("figures: {e}"),
+    }
     let passed = fault.is_none() && refused == 0 && results.iter().all(|r| r.passed);
     println!("{}", if passed { "PASS" } else { "FAIL" });
     Ok(passed)

@@ -75,6 +75,9 @@ pub enum FaultKind {
     /// The agent's process dies: it computes and publishes nothing more; its drives go to
     /// zero torque and its robot stays in the plant as a passive body.
     Kill,
+    /// The agent's process is stopped (SIGSTOP): alive but silent. In-process it is a kill;
+    /// across processes it is caught by missed deadlines rather than by process death.
+    Freeze,
 }
 
 /// A bound that must hold from `after` seconds on.

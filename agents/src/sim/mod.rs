@@ -73,7 +73,8 @@ impl ClosedLoop {
             .spec
             .faults
             .iter()
-            .filter(|f| f.kind == FaultKind::Kill)
+            // A frozen agent answers no more either: in one thread the two are the same.
+            .filter(|f| matches!(f.kind, FaultKind::Kill | FaultKind::Freeze))
             .map(|f| ((f.at / period).round() as u64, f.agent))
             .collect();
         kills.sort();

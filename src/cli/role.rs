@@ -1,0 +1,64 @@
+//! `cohort role …`: the child processes `cohort launch` starts (not for people to run).
+
+use clap::{Args, Subcommand};
+use cohort_runtime::realtime::RealtimeRequest;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args, Clone)]
+pub struct Common {
+    #[arg(long)]
+    scenario: PathBuf,
+    /// The run's iceoryx2 prefix.
+    #[arg(long)]
+    prefix: String,
+    /// The run's output directory.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long)]
+    period: Option<f64>,
+    #[arg(long)]
+    priority: Option<i32>,
+    #[arg(long)]
+    cpu: Option<usize>,
+}
+
+#[derive(Subcommand)]
+pub enum RoleCommand {
+    /// The plant: physics, sensing, the record.
+    Plant(Common),
+    /// One agent's controller.
+    Agent {
+        #[arg(long)]
+        index: usize,
+        #[command(flatten)]
+        common: Common,
+    },
+}
+
+pub fn run(cmd: RoleCommand) -> ExitCode {
+    crate::roles::child_setup();
+    let result = match cmd {
+        RoleCommand::Plant(c) => crate::roles::plant::run(&crate::roles::plant::PlantArgs {
+            scenario: c.scenario,
+            prefix: c.prefix,
+            out: c.out,
+            period: c.period,
+            realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
+        }),
+        RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&crate::roles::agent::AgentArgs {
+            scenario: c.scenario,
+            prefix: c.prefix,
+            index,
+            period: c.period,
+            realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
+        }),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::from(3)
+        }
+    }
+}

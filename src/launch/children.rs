@@ -1,0 +1,83 @@
+//! Starting and watching the child processes of a run: one binary, re-executed per role, its
+//! stderr forwarded line by line (prefixed with the role) and kept for error reports.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+
+/// One child process and the tail of what it said on stderr.
+pub struct ChildProc {
+    pub role: String,
+    pub child: Child,
+    pub log: Arc<Mutex<Vec<String>>>,
+    /// Set once the process is known to have exited.
+    pub exited: Option<std::process::ExitStatus>,
+}
+
+impl ChildProc {
+    pub fn spawn(role: &str, args: &[String]) -> Result<Self, String> {
+        let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
+        let mut child = Command::new(exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("{role}: could not start: {e}"))?;
+        let log = Arc::new(Mutex::new(Vec::new()));
+        if let Some(err) = child.stderr.take() {
+            let (log, role) = (log.clone(), role.to_string());
+            std::thread::spawn(move || {
+                for line in BufReader::new(err).lines().map_while(Result::ok) {
+                    eprintln!("[{role}] {line}");
+                    if let Ok(mut l) = log.lock() {
+                        l.push(line);
+                        if l.len() > 20 {
+                            l.remove(0);
+                        }
+                    }
+                }
+            });
+        }
+        Ok(ChildProc { role: role.to_string(), child, log, exited: None })
+    }
+
+    /// `true` while the process runs (reaps it once it has exited).
+    pub fn alive(&mut self) -> bool {
+        if self.exited.is_some() {
+            return false;
+        }
+        match self.child.try_wait() {
+            Ok(Some(status)) => {
+                self.exited = Some(status);
+                false
+            }
+            _ => true,
+        }
+    }
+
+    pub fn signal(&self, sig: libc::c_int) {
+        // SAFETY: kill with a pid we own (our child) and a valid signal number.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, sig);
+        }
+    }
+
+    /// The last stderr lines, for a report.
+    pub fn last_words(&self) -> String {
+        self.log.lock().map(|l| l.join(" | ")).unwrap_or_default()
+    }
+
+    /// Waits up to `timeout` for a clean exit, then kills.
+    pub fn finish(&mut self, timeout: std::time::Duration) {
+        let start = std::time::Instant::now();
+        while self.alive() && start.elapsed() < timeout {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        if self.alive() {
+            self.signal(libc::SIGCONT);
+            let _ = self.child.kill();
+            self.exited = self.child.wait().ok();
+        }
+    }
+}

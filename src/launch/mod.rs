@@ -1,0 +1,203 @@
+//! `cohort launch SCENARIO`: the runtime. A supervisor (this process) starts the plant and one
+//! process per agent, paces them through iceoryx2 shared memory, and proves with latency
+//! histograms that each period met its budget. The summary compares the run against the
+//! scenario's criteria; the exit code is 0 only when it completed cleanly and they held.
+
+mod children;
+mod scheduler;
+mod signals;
+mod summary;
+
+use crate::roles;
+use children::ChildProc;
+use clap::{Args, ValueEnum};
+use cohort_agents::scenario::FaultKind;
+use cohort_runtime::clock::WaitStrategy;
+use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
+use cohort_runtime::messages::{CommandMsg, TickMsg};
+use scheduler::{LoopConfig, Mode, Ports, Progress};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ModeArg {
+    /// Wall-clock pacing on absolute deadlines.
+    Realtime,
+    /// No sleeping: tick k+1 as soon as every command of k is in (reproducible).
+    Lockstep,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum WaitArg {
+    /// Sleep in the kernel (default).
+    Blocking,
+    /// Busy-poll, for isolated cores.
+    Spinning,
+}
+
+#[derive(Args)]
+pub struct LaunchArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: ModeArg,
+    /// Simulated seconds to run instead of the scenario's duration.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Control period in seconds instead of the scenario's.
+    #[arg(long)]
+    pub period: Option<f64>,
+    /// Directory for the record, histograms and summary (default runs/<id>).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "blocking")]
+    pub wait: WaitArg,
+    /// Consecutive deadline misses after which an agent is faulted (its drives held safe).
+    #[arg(long, default_value_t = 3)]
+    pub fault_after: u32,
+    /// SCHED_FIFO priorities scheduler/plant/agents; 0 leaves normal scheduling.
+    #[arg(long, default_value_t = 80)]
+    pub priority: i32,
+    /// Pin the scheduler, the plant and the agents to these CPUs (e.g. 1,1,0).
+    #[arg(long, value_delimiter = ',')]
+    pub cpus: Option<Vec<usize>>,
+}
+
+/// Arguments a child needs to join this run.
+fn child_args(args: &LaunchArgs, prefix: &str, out: &std::path::Path, role: &[String], prio: Option<i32>, cpu: Option<usize>) -> Vec<String> {
+    let mut a = vec!["role".to_string()];
+    a.extend_from_slice(role);
+    a.extend(["--scenario".into(), args.scenario.display().to_string(), "--prefix".into(), prefix.into(), "--out".into(), out.display().to_string()]);
+    if let Some(p) = args.period {
+        a.extend(["--period".into(), p.to_string()]);
+    }
+    if let Some(p) = prio {
+        a.extend(["--priority".into(), p.to_string()]);
+    }
+    if let Some(c) = cpu {
+        a.extend(["--cpu".into(), c.to_string()]);
+    }
+    a
+}
+
+pub fn launch(args: &LaunchArgs) -> ExitCode {
+    match run(args) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("cohort launch: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: &LaunchArgs) -> Result<bool, String> {
+    let scenario = roles::load(&args.scenario, args.period).map_err(|e| e.to_string())?;
+    scenario.setup().map_err(|e| e.to_string())?;
+    let spec = &scenario.spec;
+    let ticks = match args.duration {
+        Some(d) if d.is_finite() && d > 0.0 => (d / spec.period).round() as u64,
+        Some(d) => return Err(format!("--duration must be positive seconds, got {d}")),
+        None => scenario.ticks(),
+    };
+    let out = args.record.clone().unwrap_or_else(|| PathBuf::from("runs").join(spec.id.to_lowercase()));
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let stale = cohort_runtime::cleanup::remove_stale();
+    if !stale.is_empty() {
+        eprintln!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
+    }
+    let prefix = cohort_runtime::cleanup::new_prefix();
+    signals::install();
+    let result = supervise(args, &scenario, &prefix, &out, ticks);
+    let removed = cohort_runtime::cleanup::remove_prefix(&prefix);
+    let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
+    if !left.is_empty() {
+        eprintln!("warning: could not remove {} shared-memory files: {left:?}", left.len());
+    }
+    let _ = removed;
+    result
+}
+
+fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, prefix: &str, out: &std::path::Path, ticks: u64) -> Result<bool, String> {
+    let spec = &scenario.spec;
+    let n = spec.agents.len();
+    let ipc = RunIpc::new(prefix, n)?;
+    let node = ipc.node("scheduler")?;
+    let tick_out: Outlet<TickMsg> = ipc.outlet(&node, names::TICK)?;
+    let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
+    let ready = ipc.listener(&node, names::READY)?;
+    let prio = |offset: i32| (args.priority > 0).then_some((args.priority - offset).max(1));
+    let cpu = |k: usize| args.cpus.as_ref().and_then(|c| c.get(k).copied());
+    let mut plant = ChildProc::spawn("plant", &child_args(args, prefix, out, &["plant".into()], prio(10), cpu(1)))?;
+    let mut agents = Vec::with_capacity(n);
+    for i in 0..n {
+        agents.push(ChildProc::spawn(&format!("agent {i}"), &child_args(args, prefix, out, &["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)))?);
+    }
+    // Every child says when its ports exist; one that dies first is reported with its words.
+    let mut ready_count = 0;
+    let t0 = std::time::Instant::now();
+    while ready_count < n + 1 {
+        ready.timed_wait(|_| ready_count += 1, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
+        let failed = std::iter::once(&mut plant).chain(agents.iter_mut()).find_map(|c| {
+            (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words()))
+        });
+        if let Some(why) = failed {
+            // Give the stderr forwarder a moment to catch the child's last words.
+            std::thread::sleep(Duration::from_millis(50));
+            stop_all(&tick_out, &mut plant, &mut agents);
+            return Err(why);
+        }
+        if t0.elapsed() > Duration::from_secs(20) || signals::stop_requested() {
+            stop_all(&tick_out, &mut plant, &mut agents);
+            return Err("children did not come up within 20 s".into());
+        }
+    }
+    let rt = cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
+    let refusals = rt.refusals();
+    let mode = match args.mode {
+        ModeArg::Realtime => Mode::Realtime,
+        ModeArg::Lockstep => Mode::Lockstep,
+    };
+    let injections = spec
+        .faults
+        .iter()
+        .map(|f| ((f.at / spec.period).round() as u64, f.agent, if f.kind == FaultKind::Kill { libc::SIGKILL } else { libc::SIGSTOP }))
+        .collect();
+    let cfg = LoopConfig {
+        mode,
+        ticks,
+        period: Duration::from_secs_f64(spec.period),
+        wait: match args.wait {
+            WaitArg::Blocking => WaitStrategy::Blocking,
+            WaitArg::Spinning => WaitStrategy::Spinning,
+        },
+        fault_after: args.fault_after.max(1),
+        injections,
+    };
+    let progress = Arc::new(Progress::default());
+    let show = summary::progress_thread(progress.clone(), ticks, spec.period);
+    println!("{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes", spec.id, spec.title, n, ticks, spec.period * 1e3, mode, n + 2);
+    for r in &refusals {
+        println!("real-time set-up: {r}; running at normal priority");
+    }
+    let started = std::time::Instant::now();
+    let result = scheduler::run(&cfg, &Ports { ticks: &tick_out, commands: &commands }, &mut plant, &mut agents, &progress);
+    let wall = started.elapsed();
+    show.store(false, Ordering::Relaxed);
+    stop_all(&tick_out, &mut plant, &mut agents);
+    let result = result?;
+    summary::report(scenario, out, &result, wall, mode)
+}
+
+/// Tells the plant (and through it every agent) to finish, then waits, then kills.
+fn stop_all(tick_out: &Outlet<TickMsg>, plant: &mut ChildProc, agents: &mut [ChildProc]) {
+    let _ = tick_out.send_with(|t| t.stop = 1);
+    plant.finish(Duration::from_secs(10));
+    for a in agents.iter_mut() {
+        a.signal(libc::SIGCONT);
+        a.finish(Duration::from_secs(2));
+    }
+}

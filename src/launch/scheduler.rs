@@ -1,0 +1,236 @@
+//! The tick loop (ARCHITECTURE.md "The tick"): release tick k on its absolute deadline (real
+//! time) or as soon as every command of k−1 is in (lock-step), count deadline misses per
+//! agent, fault an agent after a run of misses or when its process dies, and time it all.
+
+use super::children::ChildProc;
+use super::signals::stop_requested;
+use cohort_runtime::clock::{now_ns, Pacer, WaitStrategy};
+use cohort_runtime::ipc::{Inlet, Outlet};
+use cohort_runtime::messages::{CommandMsg, TickMsg};
+use cohort_runtime::stats::Latency;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// Misses in the first ticks (cold caches, first page faults) are counted, never faulted.
+const GRACE_TICKS: u64 = 100;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+}
+
+/// What the loop is asked to do.
+pub struct LoopConfig {
+    pub mode: Mode,
+    pub ticks: u64,
+    pub period: Duration,
+    pub wait: WaitStrategy,
+    /// Consecutive misses after which an agent is faulted.
+    pub fault_after: u32,
+    /// `(tick, agent, signal)`: faults the scenario injects into real processes.
+    pub injections: Vec<(u64, usize, libc::c_int)>,
+}
+
+/// Live figures for the progress line.
+#[derive(Default)]
+pub struct Progress {
+    pub tick: AtomicU64,
+    pub misses: AtomicU64,
+    pub worst_ns: AtomicU64,
+}
+
+/// Everything the loop measured.
+pub struct LoopResult {
+    pub ticks_done: u64,
+    pub wake: Latency,
+    pub end_to_end: Latency,
+    pub compute: Vec<Latency>,
+    pub state_to_command: Vec<Latency>,
+    pub misses: Vec<u64>,
+    /// Tick at which each agent was faulted, and why.
+    pub faults: Vec<Option<(u64, String)>>,
+    pub plant_died: Option<String>,
+    pub interrupted: bool,
+    /// Ticks the scheduler itself woke more than a period late (machine stalls), and the
+    /// time the schedule was shifted by for them.
+    pub overruns: u64,
+    pub shifted_ns: u64,
+}
+
+pub struct Ports<'a> {
+    pub ticks: &'a Outlet<TickMsg>,
+    pub commands: &'a Inlet<CommandMsg>,
+}
+
+fn record(res: &mut LoopResult, c: &CommandMsg) {
+    let i = c.agent as usize;
+    if i < res.compute.len() {
+        res.compute[i].record(c.compute_ns);
+        res.state_to_command[i].record(c.stamp_ns.saturating_sub(c.sensor_stamp_ns));
+    }
+}
+
+pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &mut [ChildProc], progress: &Progress) -> Result<LoopResult, String> {
+    let n = agents.len();
+    let mut res = LoopResult {
+        ticks_done: 0,
+        wake: Latency::new("scheduler wake-up"),
+        end_to_end: Latency::new("end-to-end tick"),
+        compute: (0..n).map(|i| Latency::new(format!("agent {i} compute"))).collect(),
+        state_to_command: (0..n).map(|i| Latency::new(format!("agent {i} state→command"))).collect(),
+        misses: vec![0; n],
+        faults: vec![None; n],
+        plant_died: None,
+        interrupted: false,
+        overruns: 0,
+        shifted_ns: 0,
+    };
+    let mut in_row = vec![0u32; n];
+    let mut got = vec![false; n];
+    let mut stamp = vec![0u64; n];
+    let mut injections = cfg.injections.clone();
+    injections.sort();
+    let mut pacer = Pacer::new(cfg.period, Duration::from_millis(50), cfg.wait);
+    let mut release_prev = 0u64;
+    for k in 0..cfg.ticks {
+        if stop_requested() {
+            res.interrupted = true;
+            break;
+        }
+        while let Some(&(at, j, sig)) = injections.first() {
+            if at > k {
+                break;
+            }
+            agents[j].signal(sig);
+            injections.remove(0);
+            if cfg.mode == Mode::Lockstep && sig == libc::SIGKILL {
+                // Reap it before releasing the tick, so it cannot answer this one.
+                let t0 = now_ns();
+                while agents[j].alive() && now_ns() - t0 < 1_000_000_000 {
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+            }
+        }
+        let release = match cfg.mode {
+            Mode::Realtime => {
+                let late = pacer.wait(k);
+                res.wake.record(late);
+                if pacer.shift_after_overrun(late) {
+                    res.overruns += 1;
+                    res.shifted_ns += late;
+                }
+                pacer.release(k)
+            }
+            Mode::Lockstep => now_ns(),
+        };
+        if cfg.mode == Mode::Realtime && k > 0 {
+            // Commands of tick k−1 are in time when published before this release.
+            ports.commands.drain(|c| {
+                let i = c.agent as usize;
+                if i < n && c.tick + 1 == k && !got[i] {
+                    got[i] = c.stamp_ns <= release;
+                    stamp[i] = c.stamp_ns;
+                    record(&mut res, c);
+                }
+            })?;
+            account(&mut res, &mut in_row, &got, &stamp, release_prev, if k > GRACE_TICKS { cfg.fault_after } else { u32::MAX }, k - 1, agents, progress);
+        }
+        if !plant.alive() {
+            res.plant_died = Some(format!("plant process exited at tick {k}: {}", plant.last_words()));
+            break;
+        }
+        let mask = res.faults.iter().enumerate().filter(|(_, f)| f.is_some()).fold(0u64, |m, (i, _)| m | (1 << i.min(63)));
+        let apply = if k == 0 { 0 } else { got.iter().enumerate().filter(|(_, &g)| g).fold(0u64, |m, (i, _)| m | (1 << i.min(63))) };
+        ports.ticks.send_with(|t| {
+            t.tick = k;
+            t.release_ns = release;
+            t.safe_mask = mask;
+            t.apply_mask = apply & !mask;
+        })?;
+        got.iter_mut().for_each(|g| *g = false);
+        if cfg.mode == Mode::Lockstep {
+            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, plant)?;
+            if res.plant_died.is_some() {
+                break;
+            }
+        }
+        release_prev = release;
+        res.ticks_done = k + 1;
+        progress.tick.store(k + 1, Ordering::Relaxed);
+    }
+    Ok(res)
+}
+
+/// Real time: misses of tick `k` (not in before the next release), faults after a run of them.
+#[allow(clippy::too_many_arguments)]
+fn account(res: &mut LoopResult, in_row: &mut [u32], got: &[bool], stamp: &[u64], release: u64, fault_after: u32, k: u64, agents: &mut [ChildProc], progress: &Progress) {
+    let mut last = 0;
+    for i in 0..in_row.len() {
+        if res.faults[i].is_some() {
+            continue;
+        }
+        if got[i] {
+            in_row[i] = 0;
+            last = last.max(stamp[i]);
+        } else {
+            in_row[i] += 1;
+            res.misses[i] += 1;
+            progress.misses.fetch_add(1, Ordering::Relaxed);
+            if !agents[i].alive() {
+                res.faults[i] = Some((k, format!("process exited ({:?})", agents[i].exited)));
+            } else if in_row[i] >= fault_after {
+                res.faults[i] = Some((k, format!("{} deadline misses in a row", in_row[i])));
+            }
+        }
+    }
+    if last > 0 {
+        let e2e = last.saturating_sub(release);
+        res.end_to_end.record(e2e);
+        progress.worst_ns.fetch_max(e2e, Ordering::Relaxed);
+    }
+}
+
+/// Lock-step: wait until every live agent answered tick `k`; a dead process is faulted, a
+/// silent one (stopped) after two seconds without progress.
+#[allow(clippy::too_many_arguments)]
+fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], plant: &mut ChildProc) -> Result<(), String> {
+    let n = got.len();
+    let mut quiet_since = now_ns();
+    loop {
+        ports.commands.drain(|c| {
+            let i = c.agent as usize;
+            if i < n && c.tick == k && !got[i] {
+                got[i] = true;
+                stamp[i] = c.stamp_ns;
+                record(res, c);
+            }
+        })?;
+        let pending = (0..n).filter(|&i| res.faults[i].is_none() && !got[i]).count();
+        if pending == 0 {
+            let last = (0..n).filter(|&i| got[i]).map(|i| stamp[i]).max().unwrap_or(release);
+            res.end_to_end.record(last.saturating_sub(release));
+            return Ok(());
+        }
+        ports.commands.wait(Some(Duration::from_millis(50)))?;
+        if !plant.alive() {
+            res.plant_died = Some(format!("plant process exited at tick {k}: {}", plant.last_words()));
+            return Ok(());
+        }
+        for i in 0..n {
+            if res.faults[i].is_none() && !got[i] && !agents[i].alive() {
+                res.faults[i] = Some((k, format!("process exited ({:?})", agents[i].exited)));
+            }
+        }
+        if got.iter().any(|&g| g) {
+            quiet_since = now_ns();
+        }
+        if now_ns() - quiet_since > 2_000_000_000 {
+            for i in 0..n {
+                if res.faults[i].is_none() && !got[i] {
+                    res.faults[i] = Some((k, "no command for 2 s (stopped?)".into()));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,125 @@
+//! The end of a run: the timing table (p50 … p99.99, max, misses), the criteria the plant
+//! judged, where the record and histograms went, and the verdict. A progress line while it
+//! runs, only when stdout is a terminal.
+
+use super::scheduler::{LoopResult, Mode, Progress};
+use cohort_agents::scenario::Scenario;
+use cohort_runtime::stats::{table_header, table_row, Latency};
+use std::io::{IsTerminal, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Prints `t = … s, ticks, misses, worst` twice a second; returns the flag that stops it.
+pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicBool> {
+    let on = Arc::new(AtomicBool::new(std::io::stdout().is_terminal()));
+    let flag = on.clone();
+    std::thread::spawn(move || {
+        let mut printed = false;
+        while flag.load(Ordering::Relaxed) {
+            let k = p.tick.load(Ordering::Relaxed);
+            print!(
+                "\r  t = {:8.3} s  tick {k:>8}/{ticks}  misses {:>6}  worst tick {:>8.1} µs ",
+                k as f64 * period,
+                p.misses.load(Ordering::Relaxed),
+                p.worst_ns.load(Ordering::Relaxed) as f64 / 1000.0
+            );
+            let _ = std::io::stdout().flush();
+            printed = true;
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        if printed {
+            println!();
+        }
+    });
+    on
+}
+
+fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
+    std::fs::write(dir.join(file), l.percentile_distribution()).map_err(|e| format!("{file}: {e}"))
+}
+
+pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, mode: Mode) -> Result<bool, String> {
+    let spec = &scenario.spec;
+    let simulated = r.ticks_done as f64 * spec.period;
+    println!("\nran {} ticks ({simulated:.3} s simulated) in {:.3} s wall ({:.1}× real time){}", r.ticks_done, wall.as_secs_f64(), simulated / wall.as_secs_f64().max(1e-9), if r.interrupted { ", interrupted" } else { "" });
+    println!("\n{}", table_header());
+    if mode == Mode::Realtime {
+        println!("{}", table_row("scheduler wake-up", &r.wake.summary(), None));
+    }
+    let total_misses: u64 = r.misses.iter().sum();
+    println!("{}", table_row("end-to-end tick", &r.end_to_end.summary(), (mode == Mode::Realtime).then_some(total_misses)));
+    for i in 0..r.compute.len() {
+        println!("{}", table_row(&format!("agent {i} compute"), &r.compute[i].summary(), None));
+        println!("{}", table_row(&format!("agent {i} state→command"), &r.state_to_command[i].summary(), (mode == Mode::Realtime).then_some(r.misses[i])));
+    }
+    if mode == Mode::Realtime {
+        println!("scheduler overruns (woke > 1 period late, schedule shifted): {} ({:.1} ms in all)", r.overruns, r.shifted_ns as f64 / 1e6);
+    }
+    let budget_ok = r.end_to_end.summary().max < (spec.period * 1e9) as u64;
+    println!("control budget {:.1} ms: {}", spec.period * 1e3, if budget_ok { "every measured tick's end-to-end latency was below it" } else { "exceeded (see max)" });
+
+    // Histograms and a JSON summary beside the record.
+    write_histogram(out, "end_to_end.hgrm", &r.end_to_end)?;
+    if mode == Mode::Realtime {
+        write_histogram(out, "wake_up.hgrm", &r.wake)?;
+    }
+    for i in 0..r.compute.len() {
+        write_histogram(out, &format!("agent{i}_compute.hgrm"), &r.compute[i])?;
+        write_histogram(out, &format!("agent{i}_state_to_command.hgrm"), &r.state_to_command[i])?;
+    }
+    let planned: Vec<usize> = spec.faults.iter().map(|f| f.agent).collect();
+    let unexpected: Vec<String> = r
+        .faults
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.as_ref().filter(|_| !planned.contains(&i)).map(|(k, why)| format!("agent {i} faulted at tick {k}: {why}")))
+        .collect();
+    for (i, f) in r.faults.iter().enumerate() {
+        if let Some((k, why)) = f {
+            println!("fault: agent {i} at tick {k} (t = {:.3} s): {why}; its actuators held safe{}", *k as f64 * spec.period, if planned.contains(&i) { " (injected by the scenario)" } else { "" });
+        }
+    }
+    if let Some(p) = &r.plant_died {
+        println!("fault: {p}");
+    }
+    let timing = serde_json::json!({
+        "mode": format!("{mode:?}"),
+        "ticks": r.ticks_done,
+        "period_s": spec.period,
+        "wake_up_ns": (mode == Mode::Realtime).then(|| r.wake.summary()),
+        "end_to_end_ns": r.end_to_end.summary(),
+        "agents": (0..r.compute.len()).map(|i| serde_json::json!({"compute_ns": r.compute[i].summary(), "state_to_command_ns": r.state_to_command[i].summary(), "misses": r.misses[i], "fault": r.faults[i].as_ref().map(|(k, w)| serde_json::json!({"tick": k, "why": w}))})).collect::<Vec<_>>(),
+        "interrupted": r.interrupted,
+        "overruns": r.overruns,
+        "shifted_ns": r.shifted_ns,
+    });
+    std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default()).map_err(|e| format!("timing.json: {e}"))?;
+
+    // The plant judged the criteria on the true state.
+    let verdict: serde_json::Value = std::fs::read_to_string(out.join("criteria.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or("the plant wrote no criteria.json")?;
+    println!("\ncriterion                        measured    bound");
+    let mut all = true;
+    for c in verdict["criteria"].as_array().cloned().unwrap_or_default() {
+        let passed = c["passed"].as_bool().unwrap_or(false);
+        all &= passed;
+        println!(
+            "{:<28} {:>12.4e} {} {:<10.4e} {:<4} {}",
+            c["name"].as_str().unwrap_or("?"),
+            c["measured"].as_f64().unwrap_or(f64::NAN),
+            if c["upper"].as_bool().unwrap_or(true) { "<=" } else { ">=" },
+            c["bound"].as_f64().unwrap_or(f64::NAN),
+            c["unit"].as_str().unwrap_or(""),
+            if passed { "pass" } else { "FAIL" }
+        );
+    }
+    println!("\nrecord: {0}/record.mcap, {0}/record.csv; histograms: {0}/*.hgrm; summary: {0}/timing.json", out.display());
+    let completed = !r.interrupted && r.plant_died.is_none() && verdict["fault"].is_null() && r.ticks_done > 0;
+    let ok = completed && unexpected.is_empty() && all;
+    println!("{}", if ok { "PASS" } else { "FAIL" });
+    Ok(ok)
+}

@@ -1,0 +1,105 @@
+//! An agent process: on each sensor message it brings its neighbours' publications up to the
+//! previous tick, steps its controller behind the command guard and publishes the command
+//! with its publication and timing.
+
+use super::load;
+use cohort_agents::interface::{Observation, Publication};
+use cohort_runtime::clock::now_ns;
+use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
+use cohort_runtime::messages::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
+use std::path::PathBuf;
+
+pub struct AgentArgs {
+    pub scenario: PathBuf,
+    pub prefix: String,
+    pub index: usize,
+    pub period: Option<f64>,
+    pub realtime: cohort_runtime::realtime::RealtimeRequest,
+}
+
+pub fn run(args: &AgentArgs) -> Result<(), String> {
+    let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
+    let mut setup = scenario.setup().map_err(|e| e.to_string())?;
+    let n = setup.agents.len();
+    if args.index >= n {
+        return Err(format!("no agent {} in a scenario of {n}", args.index));
+    }
+    let mut agent = setup.agents.swap_remove(args.index);
+    drop(setup);
+    let me = args.index;
+    let period = scenario.spec.period;
+    let ipc = RunIpc::new(&args.prefix, n)?;
+    let node = ipc.node(&format!("agent-{me}"))?;
+    let sensor: Inlet<SensorMsg> = ipc.inlet(&node, &names::sensor(me))?;
+    let neighbours: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
+    let out: Outlet<CommandMsg> = ipc.outlet(&node, names::COMMAND)?;
+    let ready = ipc.notifier(&node, names::READY)?;
+    // Per neighbour, the two newest publications: at tick k the view is the newest before k,
+    // whatever a faster neighbour has already published for k.
+    let mut latest: Vec<Option<Publication>> = vec![None; n];
+    let mut previous: Vec<Option<Publication>> = vec![None; n];
+    let mut seen: Vec<Option<Publication>> = vec![None; n];
+    let report = cohort_runtime::realtime::apply(&args.realtime);
+    for r in report.refusals() {
+        eprintln!("agent {me}: {r}; carrying on");
+    }
+    ready.notify().map_err(|e| format!("ready: {e:?}"))?;
+    loop {
+        sensor.wait(None)?;
+        let mut newest: Option<SensorMsg> = None;
+        sensor.drain(|m| newest = Some(*m))?;
+        let Some(msg) = newest else { continue };
+        if msg.stop != 0 {
+            return Ok(());
+        }
+        let k = msg.tick;
+        // Wait (briefly) for every neighbour publication of tick k−1 the scheduler has seen:
+        // a sample reaches its subscribers one after another.
+        let want = msg.fresh_mask & !(1u64 << me.min(63));
+        let deadline = now_ns() + 5_000_000;
+        loop {
+            neighbours.drain(|c| {
+                let j = c.agent as usize;
+                if j < n && j != me && latest[j].is_none_or(|p| p.tick < c.tick) {
+                    previous[j] = latest[j];
+                    latest[j] = Some(Publication::from(&c.publication));
+                }
+            })?;
+            let have = (0..n).filter(|&j| latest[j].is_some_and(|p| p.tick + 1 >= k)).fold(0u64, |m, j| m | (1 << j.min(63)));
+            if have & want == want || now_ns() > deadline {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        for j in 0..n {
+            seen[j] = match latest[j] {
+                Some(p) if p.tick < k => Some(p),
+                _ => previous[j].filter(|p| p.tick < k),
+            };
+        }
+        let Some(own) = unpack_sensing(msg.kind, &msg.sensed) else {
+            eprintln!("agent {me}: malformed sensor message (kind {}) at tick {k}: ignored", msg.kind);
+            continue;
+        };
+        let t0 = now_ns();
+        let outcome = agent.tick(&Observation { tick: k, time: k as f64 * period, own: &own, neighbours: &seen });
+        let compute = now_ns() - t0;
+        let lost = agent.controller().lost_neighbours();
+        out.send_with(|m| {
+            m.tick = k;
+            m.sensor_stamp_ns = msg.stamp_ns;
+            m.compute_ns = compute;
+            m.agent = me as u32;
+            match outcome.command {
+                Some(c) => {
+                    m.kind = kind_code(c.kind);
+                    m.values = c.values;
+                }
+                None => m.refused = 1,
+            }
+            m.lost_mask = lost;
+            m.publication = PublicationMsg::from(&outcome.publication);
+            m.stamp_ns = now_ns();
+        })?;
+    }
+}

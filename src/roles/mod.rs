@@ -1,0 +1,28 @@
+//! The processes of a run, each a thin loop around a pure core: the plant (physics, sensing,
+//! the record) and one agent per robot. `cohort launch` starts them as `cohort role …`.
+
+pub mod agent;
+pub mod plant;
+
+use cohort_agents::scenario::{Scenario, ScenarioError};
+use std::path::Path;
+
+/// Common start of every child: Ctrl-C in the terminal reaches the whole process group, but
+/// only the supervisor acts on it (it stops the run in order); a child whose supervisor dies
+/// is killed by the kernel, so no orphan keeps shared memory alive.
+pub fn child_setup() {
+    // SAFETY: plain signal-disposition and prctl calls with constant arguments.
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_IGN);
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+    }
+}
+
+/// Loads the scenario every process of a run shares, with the launch's period override.
+pub fn load(path: &Path, period: Option<f64>) -> Result<Scenario, ScenarioError> {
+    let mut s = Scenario::load(path)?;
+    if let Some(p) = period {
+        s.spec.period = p;
+    }
+    Ok(s)
+}

@@ -1,0 +1,194 @@
+//! The plant process: on each tick it takes the commands of the previous tick, publishes every
+//! agent's sensing, advances the physics one period and records the run. The same observers
+//! as the in-process loop judge and record it, from the same view, so both agree bit for bit.
+
+use super::load;
+use cohort_agents::sim::metrics::Metrics;
+use cohort_agents::sim::record::{Both, Recorder};
+use cohort_agents::sim::{Observer, TickView};
+use cohort_plant::hosted::{Command, PlantModel, Sensing};
+use cohort_runtime::clock::now_ns;
+use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
+use cohort_runtime::messages::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
+use std::path::{Path, PathBuf};
+
+pub struct PlantArgs {
+    pub scenario: PathBuf,
+    pub prefix: String,
+    pub out: PathBuf,
+    pub period: Option<f64>,
+    pub realtime: cohort_runtime::realtime::RealtimeRequest,
+}
+
+/// The true state the record keeps per agent.
+fn truth(plant: &PlantModel, i: usize) -> [f64; 16] {
+    let mut v = [0.0; 16];
+    match plant {
+        PlantModel::Collective { plant, .. } => {
+            let a = &plant.state().agents[i];
+            v[..7].copy_from_slice(a.q.as_slice());
+            v[7..11].copy_from_slice(a.zd.as_slice());
+            v[11..13].copy_from_slice(plant.report().pin_force_world[i].as_slice());
+        }
+        PlantModel::Unicycles { robots, .. } => {
+            let p = robots[i].pose();
+            v[..3].copy_from_slice(&[p.x, p.y, p.phi]);
+        }
+        PlantModel::Arm { arm, .. } => {
+            v[..2].copy_from_slice(arm.q().as_slice());
+            v[2..4].copy_from_slice(arm.qd().as_slice());
+            v[4..6].copy_from_slice(arm.contact_force().as_slice());
+        }
+    }
+    v
+}
+
+pub fn run(args: &PlantArgs) -> Result<(), String> {
+    let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
+    let setup = scenario.setup().map_err(|e| e.to_string())?;
+    let mut plant = setup.plant;
+    let mut sensors = setup.sensors;
+    let n = plant.agents();
+    let ipc = RunIpc::new(&args.prefix, n)?;
+    let node = ipc.node("plant")?;
+    let ticks: Inlet<TickMsg> = ipc.inlet(&node, names::TICK)?;
+    let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
+    let sensor_out: Vec<Outlet<SensorMsg>> = (0..n).map(|i| ipc.outlet(&node, &names::sensor(i))).collect::<Result<_, _>>()?;
+    let plant_out: Outlet<PlantMsg> = ipc.outlet(&node, names::PLANT)?;
+    let ready = ipc.notifier(&node, names::READY)?;
+
+    let mut metrics = Metrics::new(&scenario);
+    let mut recorder = Recorder::new(&scenario, 1);
+    let mut held: Vec<Option<Command>> = vec![None; n];
+    let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
+    let mut safe = vec![false; n];
+    let mut lost = vec![0u64; n];
+    let mut sensing: Vec<Sensing> = (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
+    let report = cohort_runtime::realtime::apply(&args.realtime);
+    for r in report.refusals() {
+        eprintln!("plant: {r}; carrying on");
+    }
+    ready.notify().map_err(|e| format!("ready: {e:?}"))?;
+    let mut fault: Option<String> = None;
+    let mut ticks_done = 0u64;
+    'run: loop {
+        ticks.wait(None)?;
+        let mut batch = [None; 4];
+        let mut count = 0;
+        ticks.drain(|t| {
+            if count < batch.len() {
+                batch[count] = Some(*t);
+                count += 1;
+            }
+        })?;
+        for t in batch.iter().take(count).flatten() {
+            if t.stop != 0 {
+                break 'run;
+            }
+            let k = t.tick;
+            // Commands of tick k−1 become the held ones; a missing one holds the previous.
+            for f in fresh.iter_mut() {
+                *f = None;
+            }
+            // A sample reaches its subscribers one after another: wait (briefly) for every
+            // command the scheduler has already seen, so all processes apply the same set.
+            let want = t.apply_mask;
+            let deadline = now_ns() + 5_000_000;
+            loop {
+                commands.drain(|c| {
+                    if (c.agent as usize) < n && c.tick + 1 == k {
+                        fresh[c.agent as usize] = Some(*c);
+                    }
+                })?;
+                let have = fresh.iter().enumerate().filter(|(_, f)| f.is_some()).fold(0u64, |m, (i, _)| m | (1 << i.min(63)));
+                if have & want == want || now_ns() > deadline {
+                    break;
+                }
+                std::hint::spin_loop();
+            }
+            for (i, f) in fresh.iter_mut().enumerate() {
+                if want & (1 << i.min(63)) == 0 {
+                    *f = None;
+                }
+            }
+            for i in 0..n {
+                if let Some(c) = &fresh[i] {
+                    held[i] = c.command();
+                    lost[i] = c.lost_mask;
+                }
+                if t.safe_mask & (1 << i.min(63)) != 0 {
+                    held[i] = None;
+                    safe[i] = true;
+                }
+            }
+            for i in 0..n {
+                sensing[i] = plant.sense(i, &mut sensors[i]);
+                let (kind, sensed) = pack_sensing(&sensing[i]);
+                let truth = truth(&plant, i);
+                sensor_out[i].send_with(|m| {
+                    m.tick = k;
+                    m.stamp_ns = now_ns();
+                    m.agent = i as u32;
+                    m.kind = kind;
+                    m.sensed = sensed;
+                    m.truth = truth;
+                    m.fresh_mask = want;
+                })?;
+            }
+            plant_out.send_with(|m| {
+                m.tick = k;
+                m.time = plant.time();
+                if let PlantModel::Collective { plant, .. } = &plant {
+                    if let Some(p) = plant.state().payload {
+                        m.has_payload = 1;
+                        m.payload[..3].copy_from_slice(p.pose.as_slice());
+                        m.payload[3..].copy_from_slice(p.velocity.as_slice());
+                    }
+                }
+                if let PlantModel::Arm { arm, .. } = &plant {
+                    m.contact.copy_from_slice(arm.contact_force().as_slice());
+                }
+            })?;
+            let view = TickView {
+                tick: k,
+                time: k as f64 * scenario.spec.period,
+                plant: &plant,
+                sensing: &sensing,
+                applied: &held,
+                safe: &safe,
+                lost: &lost,
+                lost_as_of: k.saturating_sub(1),
+            };
+            Both(&mut metrics, &mut recorder).on_tick(&view);
+            if let Err(e) = plant.step(&held) {
+                fault = Some(format!("plant fault at tick {k}: {e}"));
+                break 'run;
+            }
+            ticks_done = k + 1;
+        }
+    }
+    for o in &sensor_out {
+        let _ = o.send_with(|m| m.stop = 1);
+    }
+    write_outputs(&args.out, &scenario.spec.id, &metrics, &recorder, ticks_done, fault.as_deref())?;
+    match fault {
+        Some(f) => Err(f),
+        None => Ok(()),
+    }
+}
+
+/// The record (CSV and MCAP) and the criteria verdict, written after the loop.
+fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, ticks: u64, fault: Option<&str>) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let csv = out.join("record.csv");
+    std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
+    cohort_runtime::record::write_mcap(&out.join("record.mcap"), id, &recorder.record).map_err(|e| format!("record.mcap: {e}"))?;
+    let results: Vec<serde_json::Value> = metrics
+        .results()
+        .iter()
+        .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit}))
+        .collect();
+    let verdict = serde_json::json!({"ticks": ticks, "fault": fault, "criteria": results});
+    std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default()).map_err(|e| format!("criteria.json: {e}"))?;
+    Ok(())
+}
