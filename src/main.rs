@@ -26,6 +26,10 @@ enum Command {
     Check(cli::simulate::CheckArgs),
     /// Run a scenario as separate processes over iceoryx2 shared memory, paced and timed.
     Launch(launch::LaunchArgs),
+    /// Export a run's record (e.g. as CSV for spreadsheets).
+    Export(cli::run_tools::ExportArgs),
+    /// Draw a run's figures from its record.
+    Plot(cli::run_tools::PlotArgs),
     /// A process of a run (started by `launch`).
     #[command(subcommand, hide = true)]
     Role(cli::role::RoleCommand),
@@ -47,5 +51,7 @@ fn main() -> ExitCode {
         Command::Check(args) => cli::simulate::check(&args),
         Command::Launch(args) => launch::launch(&args),
         Command::Role(cmd) => cli::role::run(cmd),
+        Command::Export(args) => cli::run_tools::export(&args),
+        Command::Plot(args) => cli::run_tools::plot(&args),
     }
 }

@@ -2,4 +2,5 @@
 
 pub mod model;
 pub mod role;
+pub mod run_tools;
 pub mod simulate;

@@ -105,6 +105,8 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     };
     let out = args.record.clone().unwrap_or_else(|| PathBuf::from("runs").join(spec.id.to_lowercase()));
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
+    std::fs::copy(&args.scenario, out.join("scenario.toml")).map_err(|e| format!("{}: {e}", out.display()))?;
     let stale = cohort_runtime::cleanup::remove_stale();
     if !stale.is_empty() {
         eprintln!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
@@ -140,7 +142,7 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     let mut ready_count = 0;
     let t0 = std::time::Instant::now();
     while ready_count < n + 1 {
-        ready.timed_wait(|_| ready_count += 1, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
+        ready.timed_wait(|a| ready_count += a.count.max(1) as usize, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
         let failed = std::iter::once(&mut plant).chain(agents.iter_mut()).find_map(|c| {
             (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words()))
         });

@@ -128,8 +128,9 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
             // Commands of tick k−1 are in time when published before this release.
             ports.commands.drain(|c| {
                 let i = c.agent as usize;
-                if i < n && c.tick + 1 == k && !got[i] {
-                    got[i] = c.stamp_ns <= release;
+                // A late command is a miss, not an answer: it is neither timed nor applied.
+                if i < n && c.tick + 1 == k && !got[i] && c.stamp_ns <= release {
+                    got[i] = true;
                     stamp[i] = c.stamp_ns;
                     record(&mut res, c);
                 }

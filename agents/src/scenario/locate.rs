@@ -33,6 +33,28 @@ pub fn line_of(text: &str, at: usize) -> usize {
     text[..at.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
 }
 
+/// Tagged tables (`[agents.controller]`) are buffered by serde, so its errors point at the
+/// table's header: look inside that table for the offending literal the message quotes, or
+/// the unknown key it names, and point there instead.
+pub fn refine_line(text: &str, line: usize, message: &str) -> usize {
+    let lines: Vec<&str> = text.lines().collect();
+    if !lines.get(line - 1).is_some_and(|l| l.trim_start().starts_with('[')) {
+        return line;
+    }
+    let quoted = |open: char, close: char| message.split_once(open).and_then(|(_, r)| r.split_once(close)).map(|(x, _)| x.to_string());
+    let needle = if message.starts_with("unknown field") { quoted('`', '`').map(|k| format!("{k} ")) } else { quoted('"', '"').map(|v| format!("\"{v}\"")).or_else(|| quoted('`', '`')) };
+    let Some(needle) = needle else { return line };
+    for (i, l) in lines.iter().enumerate().skip(line) {
+        if l.trim_start().starts_with('[') {
+            break;
+        }
+        if l.contains(needle.as_str()) || (needle.ends_with(' ') && l.trim_start().starts_with(needle.trim_end()) && l.contains('=')) {
+            return i + 1;
+        }
+    }
+    line
+}
+
 /// The line of the deepest part of `path` present in `text`; `None` if not even the first is.
 pub fn locate(text: &str, path: &str) -> Option<usize> {
     let root = DeTable::parse(text).ok()?;

@@ -66,11 +66,12 @@ impl Scenario {
 
     /// Parses and validates scenario text; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| ScenarioError {
-            file: file.to_string(),
-            line: e.span().map(|s| locate::line_of(text, s.start)),
-            field: None,
-            message: e.message().trim().to_string(),
+        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| {
+            let message = e.message().trim().to_string();
+            let line = e.span().map(|s| locate::line_of(text, s.start)).map(|l| locate::refine_line(text, l, &message));
+            // serde names the type, not the key: the key is on the line it points at.
+            let field = line.and_then(|l| text.lines().nth(l - 1)).and_then(|l| l.split_once('=')).map(|(k, _)| k.trim().to_string()).filter(|k| !k.is_empty() && !k.starts_with('['));
+            ScenarioError { file: file.to_string(), line, field, message }
         })?;
         let s = Scenario { spec, file: file.to_string(), text: text.to_string() };
         s.setup()?;

@@ -90,6 +90,9 @@ pub struct Metrics {
     error_throughout: f64,
     error_after_recovery: f64,
     duration: f64,
+    /// Simulated time of the last tick seen: a bound whose window the run never reached
+    /// was not measured, and does not pass.
+    last_t: f64,
 }
 
 fn world_point(path: &PointPath, t: f64) -> Vector2<f64> {
@@ -136,6 +139,7 @@ impl Metrics {
             error_throughout: 0.0,
             error_after_recovery: 0.0,
             duration: s.duration,
+            last_t: f64::NEG_INFINITY,
         }
     }
 
@@ -324,23 +328,25 @@ impl Metrics {
             out.push(CriterionResult { name, measured, bound, upper: true, passed: measured <= bound, unit });
         };
         let s = &self.spec;
+        // Not reached: reported as NaN, which passes no bound.
+        let reached = |b: crate::scenario::Bound, v: f64| if self.last_t >= b.after { v } else { f64::NAN };
         if let Some(b) = s.payload_error {
-            upper("payload_error", self.payload_error, b.max, "m");
+            upper("payload_error", reached(b, self.payload_error), b.max, "m");
         }
         if let Some(b) = s.base_error {
-            upper("base_error", self.base_error, b.max, "m");
+            upper("base_error", reached(b, self.base_error), b.max, "m");
         }
         if let Some(b) = s.ee_error {
-            upper("ee_error", self.ee_error, b.max, "m");
+            upper("ee_error", reached(b, self.ee_error), b.max, "m");
         }
         if let Some(b) = s.internal_force {
-            upper("internal_force_deviation", self.internal_dev, b.max, "N");
+            upper("internal_force_deviation", reached(b, self.internal_dev), b.max, "N");
         }
         if let Some(b) = s.tracking_error {
-            upper("tracking_error", self.tracking_error, b.max, "m");
+            upper("tracking_error", reached(b, self.tracking_error), b.max, "m");
         }
         if let Some(b) = s.formation_error {
-            upper("formation_error", self.formation_error, b.max, "m");
+            upper("formation_error", reached(b, self.formation_error), b.max, "m");
         }
         if let Some(r) = s.recovery {
             upper("recovery_error", if self.exits == 0 { f64::INFINITY } else { self.recovery_error }, r.max, "m");
@@ -377,6 +383,7 @@ impl Metrics {
 impl Observer for Metrics {
     fn on_tick(&mut self, v: &TickView<'_>) {
         let t = v.time;
+        self.last_t = t;
         self.collective(v, t);
         self.mobile(v, t);
         self.arm(v, t);

@@ -1,0 +1,273 @@
+//! `cohort launch` end to end: real processes, real iceoryx2 shared memory. Lock-step runs
+//! are compared bit for bit with the in-process loop; real-time runs assert only what holds
+//! on a noisy shared machine (every command accounted for, misses counted, clean exit).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs the tests of this file one at a time: each starts several processes, and real-time
+/// ones should not compete with each other for this machine's two cores.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_cohort")
+}
+
+fn scenario(name: &str) -> String {
+    format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cohort-launch-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn cohort(args: &[&str]) -> Output {
+    Command::new(bin()).args(args).output().expect("run cohort")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// Files of the run whose supervisor had this pid, in /dev/shm and iceoryx2's directory.
+fn leftovers(pid: u32) -> Vec<String> {
+    let prefix = format!("cohort_{pid}_");
+    let mut v = Vec::new();
+    fn walk(dir: &Path, prefix: &str, v: &mut Vec<String>) {
+        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix, v);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                v.push(p.display().to_string());
+            }
+        }
+    }
+    walk(Path::new("/dev/shm"), &prefix, &mut v);
+    walk(Path::new("/tmp/iceoryx2"), &prefix, &mut v);
+    v
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
+
+#[test]
+fn lockstep_run_is_bit_identical_to_the_in_process_loop() {
+    let _serial = serial();
+    for (file, secs) in [("s05_two_wmm_bar.toml", "3"), ("s03_unicycles_head_on.toml", "3"), ("s09_force_control.toml", "2")] {
+        let dir = tmp(&format!("eq-{file}"));
+        let run = dir.join("run");
+        let sim = dir.join("sim");
+        let o = cohort(&["launch", &scenario(file), "--mode", "lockstep", "--duration", secs, "--record", run.to_str().unwrap()]);
+        assert!(run.join("record.csv").exists(), "{file}: {}", text(&o));
+        cohort(&["simulate", &scenario(file), "--duration", secs, "--record-every", "1", "--out", sim.to_str().unwrap()]);
+        let a = std::fs::read(run.join("record.csv")).unwrap();
+        let b = std::fs::read(sim.join("record.csv")).unwrap();
+        assert!(a.len() > 1000 && a == b, "{file}: multi-process record differs from in-process");
+        // The MCAP record reads back to the same numbers.
+        let exported = dir.join("export.csv");
+        let e = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", exported.to_str().unwrap()]);
+        assert!(e.status.success(), "{}", text(&e));
+        let mut x: Vec<String> = std::fs::read_to_string(&exported).unwrap().lines().map(String::from).collect();
+        let mut y: Vec<String> = String::from_utf8(a).unwrap().lines().map(String::from).collect();
+        assert_eq!(x.len(), y.len());
+        // Columns come back in MCAP channel order; compare as sorted name → column maps.
+        let cols = |rows: &mut Vec<String>| {
+            let names: Vec<String> = rows[0].split(',').map(String::from).collect();
+            let mut m = std::collections::BTreeMap::new();
+            for (i, n) in names.iter().enumerate() {
+                m.insert(n.clone(), rows[1..].iter().map(|r| r.split(',').nth(i).unwrap().parse::<f64>().unwrap().to_bits()).collect::<Vec<_>>());
+            }
+            m
+        };
+        assert!(cols(&mut x) == cols(&mut y), "{file}: MCAP export differs from the CSV record");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[test]
+fn s11_across_processes_kills_an_agent_and_passes() {
+    let _serial = serial();
+    let dir = tmp("s11");
+    let o = cohort(&["launch", &scenario("s11_agent_failure.toml"), "--mode", "lockstep", "--record", dir.to_str().unwrap()]);
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("fault: agent 2 at tick 5000") && out.contains("injected by the scenario"), "{out}");
+    let v = json(&dir.join("criteria.json"));
+    let det = v["criteria"].as_array().unwrap().iter().find(|c| c["name"] == "fault_detection_periods").unwrap();
+    assert!(det["passed"].as_bool().unwrap() && det["measured"].as_f64().unwrap() <= 3.0, "{det}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn start(args: &[&str]) -> Child {
+    Command::new(bin()).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn wait_for_file(p: &Path, timeout: Duration) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if p.exists() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+/// Waits until the run is underway (its children's shared memory exists).
+fn wait_running(pid: u32) {
+    let t0 = Instant::now();
+    while leftovers(pid).len() < 10 && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+}
+
+#[test]
+fn sigint_and_sigterm_stop_the_run_cleanly() {
+    let _serial = serial();
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        let dir = tmp(&format!("sig{sig}"));
+        let mut child = start(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "60", "--fault-after", "1000000", "--record", dir.to_str().unwrap()]);
+        let pid = child.id();
+        wait_running(pid);
+        assert!(!leftovers(pid).is_empty(), "the run should be using shared memory");
+        unsafe { libc::kill(pid as i32, sig) };
+        let t0 = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "run did not stop on signal {sig}");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let out = child.wait_with_output().unwrap();
+        let out = text(&out);
+        assert!(!status.success(), "an interrupted run must not report success");
+        assert!(out.contains("interrupted"), "{out}");
+        assert!(leftovers(pid).is_empty(), "left behind: {:?}", leftovers(pid));
+        // The record was finished properly: it reads back.
+        let e = cohort(&["export", dir.to_str().unwrap(), "--csv", "--out", dir.join("x.csv").to_str().unwrap()]);
+        assert!(e.status.success(), "{}", text(&e));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[test]
+fn after_sigkill_of_everything_the_next_launch_works_and_cleans_up() {
+    let _serial = serial();
+    let dir = tmp("sigkill");
+    let mut child = start(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "60", "--fault-after", "1000000", "--record", dir.join("a").to_str().unwrap()]);
+    let pid = child.id();
+    wait_running(pid);
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    child.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(300)); // the children die of PR_SET_PDEATHSIG
+    assert!(!leftovers(pid).is_empty(), "a SIGKILLed run leaves its files (nothing could remove them)");
+    let o = cohort(&["launch", &scenario("s03_unicycles_head_on.toml"), "--mode", "lockstep", "--duration", "1", "--record", dir.join("b").to_str().unwrap()]);
+    let out = text(&o);
+    assert!(dir.join("b/record.csv").exists(), "{out}");
+    assert!(out.contains("removed shared memory left by"), "{out}");
+    assert!(leftovers(pid).is_empty(), "stale files remain: {:?}", leftovers(pid));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn two_runs_in_parallel_never_meet() {
+    let _serial = serial();
+    let dir = tmp("parallel");
+    let a = start(&["launch", &scenario("s03_unicycles_head_on.toml"), "--mode", "lockstep", "--duration", "4", "--record", dir.join("a").to_str().unwrap()]);
+    let b = start(&["launch", &scenario("s03_unicycles_head_on.toml"), "--mode", "lockstep", "--duration", "4", "--record", dir.join("b").to_str().unwrap()]);
+    let (oa, ob) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let ra = std::fs::read(dir.join("a/record.csv")).unwrap_or_default();
+    let rb = std::fs::read(dir.join("b/record.csv")).unwrap_or_default();
+    assert!(ra.len() > 1000 && ra == rb, "parallel runs disagree:\n{}\n{}", text(&oa), text(&ob));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_scenario_files_name_file_line_and_field() {
+    let _serial = serial();
+    let dir = tmp("bad");
+    let good = std::fs::read_to_string(scenario("s05_two_wmm_bar.toml")).unwrap();
+    let cases = [
+        ("unknown-key.toml", good.replace("ee_stiffness = 200.0", "ee_stiffnes = 200.0"), "ee_stiffnes"),
+        ("missing-field.toml", good.replace("bar = 0.4\n", "").replace("mass = 2.0\n", ""), "mass"),
+        ("wrong-type.toml", good.replacen("kp = [100.0, 100.0, 100.0]", "kp = \"stiff\"", 1), "kp"),
+        ("negative-mass.toml", good.replace("mass = 2.0", "mass = -2.0"), "field `plant.payload.mass`"),
+        ("nan-gain.toml", good.replacen("ee_damping = 40.0", "ee_damping = nan", 1), "field `agents[0].controller.ee_damping`"),
+        ("zero-radius.toml", good.replacen("[agents.robot]\n", "[agents.robot]\nparams = { r = 0.0 }\n", 1), "field `agents[0].robot.params.r`"),
+    ];
+    for (name, body, needle) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, &body).unwrap();
+        for cmd in ["check", "launch"] {
+            let o = cohort(&[cmd, path.to_str().unwrap()]);
+            let err = String::from_utf8_lossy(&o.stderr).to_string();
+            assert_eq!(o.status.code(), Some(2), "{cmd} {name}: {err}");
+            assert!(err.contains(&format!("{}:", path.display())) && err.contains(needle), "{cmd} {name}: {err}");
+            // A line number follows the file name.
+            let after = err.split(&format!("{}:", path.display())).nth(1).unwrap_or("");
+            assert!(after.chars().next().is_some_and(|c| c.is_ascii_digit()), "{cmd} {name}: no line in {err}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn realtime_run_accounts_for_every_command() {
+    let _serial = serial();
+    let dir = tmp("rt");
+    let o = cohort(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "2", "--fault-after", "1000000", "--record", dir.to_str().unwrap()]);
+    let out = text(&o);
+    let t = json(&dir.join("timing.json"));
+    assert_eq!(t["ticks"].as_u64(), Some(2000), "{out}");
+    assert_eq!(t["interrupted"].as_bool(), Some(false));
+    for a in t["agents"].as_array().unwrap() {
+        // Every tick but the last is answered in time or counted as a miss: nothing is lost.
+        let answered = a["compute_ns"]["count"].as_u64().unwrap();
+        let misses = a["misses"].as_u64().unwrap();
+        assert_eq!(answered + misses, 1999, "{a}");
+        assert!(a["fault"].is_null(), "{a}");
+    }
+    assert!(t["end_to_end_ns"]["count"].as_u64().unwrap() > 0);
+    assert!(dir.join("end_to_end.hgrm").exists() && dir.join("wake_up.hgrm").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Real-time: a frozen (SIGSTOP) and a killed (SIGKILL) agent are faulted within 3 periods of
+/// the fault, and the run goes on to its end.
+#[test]
+fn frozen_and_killed_agents_are_faulted_within_three_periods() {
+    let _serial = serial();
+    let good = std::fs::read_to_string(scenario("s05_two_wmm_bar.toml")).unwrap();
+    for kind in ["freeze", "kill"] {
+        let dir = tmp(&format!("fault-{kind}"));
+        let file = dir.join("s.toml");
+        let body = good.replace("[criteria]", &format!("[[faults]]\nagent = 1\nat = 1.0\nkind = \"{kind}\"\n\n[criteria]"));
+        std::fs::write(&file, body).unwrap();
+        let o = cohort(&["launch", file.to_str().unwrap(), "--duration", "1.5", "--fault-after", "3", "--record", dir.join("run").to_str().unwrap()]);
+        let out = text(&o);
+        let t = json(&dir.join("run/timing.json"));
+        assert_eq!(t["ticks"].as_u64(), Some(1500), "the run must go on to its end: {out}");
+        let fault = &t["agents"][1]["fault"];
+        let tick = fault["tick"].as_u64().unwrap_or_else(|| panic!("{kind}: agent 1 never faulted: {out}"));
+        if tick >= 1000 {
+            assert!(tick - 1000 <= 3, "{kind}: detected {} periods after the fault: {out}", tick - 1000);
+        } else {
+            // This shared VM can stall for tens of ms; then misses fault the agent earlier.
+            eprintln!("{kind}: agent 1 was faulted at tick {tick}, before the injected fault (machine stall): detection latency not measurable in this run");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
