@@ -30,6 +30,8 @@ enum Command {
     Export(cli::run_tools::ExportArgs),
     /// Draw a run's figures from its record.
     Plot(cli::run_tools::PlotArgs),
+    /// Re-run a run's recorded observations through its controllers and report divergence.
+    Replay(cli::replay::ReplayArgs),
     /// A process of a run (started by `launch`).
     #[command(subcommand, hide = true)]
     Role(cli::role::RoleCommand),
@@ -53,5 +55,6 @@ fn main() -> ExitCode {
         Command::Role(cmd) => cli::role::run(cmd),
         Command::Export(args) => cli::run_tools::export(&args),
         Command::Plot(args) => cli::run_tools::plot(&args),
+        Command::Replay(args) => cli::replay::replay(&args),
     }
 }

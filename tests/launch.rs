@@ -271,3 +271,21 @@ fn frozen_and_killed_agents_are_faulted_within_three_periods() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+#[test]
+fn replay_reproduces_a_lockstep_run_and_catches_a_changed_controller() {
+    let _serial = serial();
+    let dir = tmp("replay");
+    let o = cohort(&["launch", &scenario("s11_agent_failure.toml"), "--mode", "lockstep", "--duration", "6", "--record", dir.to_str().unwrap()]);
+    assert!(dir.join("record.mcap").exists(), "{}", text(&o));
+    let r = cohort(&["replay", dir.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert_eq!(text(&r).matches("reproduced bit for bit").count(), 4, "{}", text(&r));
+    // The same observations through a controller with another gain must diverge.
+    let s = std::fs::read_to_string(dir.join("scenario.toml")).unwrap();
+    std::fs::write(dir.join("scenario.toml"), s.replacen("ee_stiffness = 200.0", "ee_stiffness = 201.0", 1)).unwrap();
+    let r = cohort(&["replay", dir.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(1), "{}", text(&r));
+    assert!(text(&r).contains("agent 0:") && text(&r).contains("commands differ"), "{}", text(&r));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

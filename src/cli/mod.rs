@@ -1,6 +1,7 @@
 //! Subcommands of the `cohort` program, one module each.
 
 pub mod model;
+pub mod replay;
 pub mod role;
 pub mod run_tools;
 pub mod simulate;

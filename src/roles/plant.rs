@@ -63,6 +63,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
     let mut safe = vec![false; n];
     let mut lost = vec![0u64; n];
+    let mut seen: Vec<Option<cohort_agents::interface::Publication>> = vec![None; n];
     let mut sensing: Vec<Sensing> = (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
     let report = cohort_runtime::realtime::apply(&args.realtime);
     for r in report.refusals() {
@@ -115,6 +116,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 if let Some(c) = &fresh[i] {
                     held[i] = c.command();
                     lost[i] = c.lost_mask;
+                    seen[i] = Some(cohort_agents::interface::Publication::from(&c.publication));
                 }
                 if t.safe_mask & (1 << i.min(63)) != 0 {
                     held[i] = None;
@@ -158,6 +160,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 safe: &safe,
                 lost: &lost,
                 lost_as_of: k.saturating_sub(1),
+                seen: &seen,
             };
             Both(&mut metrics, &mut recorder).on_tick(&view);
             if let Err(e) = plant.step(&held) {

@@ -363,7 +363,11 @@ impl Metrics {
             let worst = self.detection.iter().map(|d| d.map_or(f64::INFINITY, |v| v as f64)).fold(0.0, f64::max);
             upper("fault_detection_periods", worst, fc.detection_periods as f64, "");
             upper("payload_error_throughout", self.error_throughout, fc.payload_error_throughout, "m");
-            upper("payload_error_recovered", self.error_after_recovery, fc.recovery.max, "m");
+            let recovered = match self.first_fault_time() {
+                Some(tf) if self.last_t >= tf + fc.recovery.within => self.error_after_recovery,
+                _ => f64::NAN,
+            };
+            upper("payload_error_recovered", recovered, fc.recovery.max, "m");
         }
         if let Some(d) = s.obstacle_distance {
             out.push(CriterionResult { name: "obstacle_distance", measured: self.obstacle_distance, bound: d, upper: false, passed: self.obstacle_distance >= d, unit: "m" });

@@ -36,6 +36,8 @@ pub struct TickView<'a> {
     /// Bit `j` of entry `i`: agent `i` has given up on agent `j`, as of tick `lost_as_of`.
     pub lost: &'a [u64],
     pub lost_as_of: u64,
+    /// The publications the agents saw at this tick (those of tick `k−1`, stale for the dead).
+    pub seen: &'a [Option<Publication>],
 }
 
 /// Anything that watches a run tick by tick.
@@ -149,6 +151,7 @@ impl ClosedLoop {
             safe: &self.safe,
             lost: &self.lost,
             lost_as_of: k.saturating_sub(1),
+            seen: &self.seen,
         });
         self.plant.step(&self.held)?;
         for i in 0..self.agents.len() {

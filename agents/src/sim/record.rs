@@ -161,6 +161,20 @@ impl Recorder {
                 }
             }
         }
+        // What each agent observed, so `cohort replay` can feed it to the controllers again.
+        for (i, sensing) in v.sensing.iter().enumerate() {
+            let (values, len) = sensing_values(sensing);
+            for (k, &val) in values.iter().take(len).enumerate() {
+                self.push(first, || format!("agent{i}.sensed[{k}]"), val);
+            }
+            let p = v.seen[i];
+            let pv = p.map_or([f64::NAN; 11], |p| {
+                [p.tick as f64, p.pose[0], p.pose[1], p.pose[2], p.velocity[0], p.velocity[1], p.ee[0], p.ee[1], p.ee_velocity[0], p.ee_velocity[1], f64::from(u8::from(p.healthy))]
+            });
+            for (k, &val) in pv.iter().enumerate() {
+                self.push(first, || format!("agent{i}.published[{k}]"), val);
+            }
+        }
         for (i, c) in v.applied.iter().enumerate() {
             for k in 0..v.plant.command_kind().len() {
                 let val = c.map_or(0.0, |c| c.values[k]);
@@ -186,6 +200,31 @@ impl Observer for Recorder {
         }
         for (col, val) in self.record.columns.iter_mut().zip(&self.row) {
             col.push(*val);
+        }
+    }
+}
+
+/// A sensing as plain values (the order of the message layout) and how many are used.
+pub fn sensing_values(s: &cohort_plant::hosted::Sensing) -> ([f64; 15], usize) {
+    use cohort_plant::hosted::Sensing;
+    let mut v = [0.0; 15];
+    match s {
+        Sensing::Wmm(o) => {
+            v[..7].copy_from_slice(o.q.as_slice());
+            v[7..11].copy_from_slice(o.zd.as_slice());
+            v[11..13].copy_from_slice(o.pin_force_world.as_slice());
+            v[13..15].copy_from_slice(o.pin_force_link2.as_slice());
+            (v, 15)
+        }
+        Sensing::Arm(o) => {
+            v[..2].copy_from_slice(o.q.as_slice());
+            v[2..4].copy_from_slice(o.qd.as_slice());
+            v[4..6].copy_from_slice(o.contact_force.as_slice());
+            (v, 6)
+        }
+        Sensing::Unicycle(p) => {
+            v[..3].copy_from_slice(p.as_slice());
+            (v, 3)
         }
     }
 }

@@ -1,0 +1,120 @@
+//! `cohort replay RUN`: feeds each agent's recorded observations (its sensing and the
+//! neighbour publications it saw) to a fresh copy of its controller and compares the
+//! commands with those the run applied one tick later. A lock-step run replays bit for bit;
+//! a real-time run shows where misses made the run differ from its controllers' intent.
+
+use clap::Args;
+use cohort_agents::interface::{Observation, Publication};
+use cohort_agents::scenario::Scenario;
+use cohort_plant::hosted::{PlantKind, Sensing};
+use cohort_plant::sensors::{ArmObservation, WmmObservation};
+use nalgebra::{SVector, Vector2, Vector3, Vector4};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args)]
+pub struct ReplayArgs {
+    /// The run's directory (record.mcap and scenario.toml).
+    pub run: PathBuf,
+}
+
+fn sensing(kind: PlantKind, v: &[f64]) -> Sensing {
+    match kind {
+        PlantKind::Collective => Sensing::Wmm(WmmObservation {
+            q: SVector::<f64, 7>::from_column_slice(&v[..7]),
+            zd: Vector4::from_column_slice(&v[7..11]),
+            pin_force_world: Vector2::new(v[11], v[12]),
+            pin_force_link2: Vector2::new(v[13], v[14]),
+        }),
+        PlantKind::Arm => Sensing::Arm(ArmObservation { q: Vector2::new(v[0], v[1]), qd: Vector2::new(v[2], v[3]), contact_force: Vector2::new(v[4], v[5]) }),
+        PlantKind::Unicycles => Sensing::Unicycle(Vector3::new(v[0], v[1], v[2])),
+    }
+}
+
+fn publication(v: &[f64]) -> Option<Publication> {
+    (!v[0].is_nan()).then(|| Publication {
+        tick: v[0] as u64,
+        pose: [v[1], v[2], v[3]],
+        velocity: [v[4], v[5]],
+        ee: [v[6], v[7]],
+        ee_velocity: [v[8], v[9]],
+        healthy: v[10] != 0.0,
+    })
+}
+
+pub fn replay(args: &ReplayArgs) -> ExitCode {
+    match run(args) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("cohort replay: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: &ReplayArgs) -> Result<bool, String> {
+    let record = cohort_runtime::record::read_mcap(&args.run.join("record.mcap"))?;
+    let scenario = Scenario::load(&args.run.join("scenario.toml")).map_err(|e| e.to_string())?;
+    let mut setup = scenario.setup().map_err(|e| e.to_string())?;
+    let kind = scenario.spec.plant.kind;
+    let n = setup.agents.len();
+    let rows = record.rows();
+    let col = |name: String| record.column(&name).ok_or(format!("record has no column {name}"));
+    let sensed_len = match kind {
+        PlantKind::Collective => 15,
+        PlantKind::Arm => 6,
+        PlantKind::Unicycles => 3,
+    };
+    let cmd_len = setup.plant.command_kind().len();
+    let mut sensed = Vec::new();
+    let mut published = Vec::new();
+    let mut applied = Vec::new();
+    let mut safe = Vec::new();
+    for i in 0..n {
+        sensed.push((0..sensed_len).map(|k| col(format!("agent{i}.sensed[{k}]"))).collect::<Result<Vec<_>, _>>()?);
+        published.push((0..11).map(|k| col(format!("agent{i}.published[{k}]"))).collect::<Result<Vec<_>, _>>()?);
+        applied.push((0..cmd_len).map(|k| col(format!("agent{i}.command[{k}]"))).collect::<Result<Vec<_>, _>>()?);
+        safe.push(col(format!("agent{i}.safe"))?);
+    }
+    let period = scenario.spec.period;
+    let mut diverged = vec![0u64; n];
+    let mut first = vec![None; n];
+    let mut worst = vec![0.0f64; n];
+    let mut compared = 0u64;
+    let mut buf = [0.0; 15];
+    let mut seen: Vec<Option<Publication>> = vec![None; n];
+    for k in 0..rows.saturating_sub(1) {
+        for j in 0..n {
+            let p: Vec<f64> = published[j].iter().map(|c| c[k]).collect();
+            seen[j] = publication(&p);
+        }
+        for i in 0..n {
+            if safe[i][k] != 0.0 || safe[i][k + 1] != 0.0 {
+                continue;
+            }
+            for (b, c) in buf.iter_mut().zip(&sensed[i]) {
+                *b = c[k];
+            }
+            let own = sensing(kind, &buf);
+            let out = setup.agents[i].tick(&Observation { tick: k as u64, time: k as f64 * period, own: &own, neighbours: &seen });
+            let values = out.command.map_or([0.0; 4], |c| c.values);
+            compared += 1;
+            let diff = (0..cmd_len).map(|c| (values[c] - applied[i][c][k + 1]).abs()).fold(0.0, f64::max);
+            let same = (0..cmd_len).all(|c| values[c].to_bits() == applied[i][c][k + 1].to_bits());
+            if !same {
+                diverged[i] += 1;
+                first[i].get_or_insert(k);
+                worst[i] = worst[i].max(diff);
+            }
+        }
+    }
+    println!("replayed {compared} agent-ticks of {} ({} ticks)", scenario.spec.id, rows);
+    for i in 0..n {
+        match first[i] {
+            None => println!("agent {i}: every command reproduced bit for bit"),
+            Some(k) => println!("agent {i}: {} commands differ, first at tick {k}, largest difference {:.3e}", diverged[i], worst[i]),
+        }
+    }
+    Ok(diverged.iter().all(|&d| d == 0))
+}
