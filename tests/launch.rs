@@ -289,3 +289,36 @@ fn replay_reproduces_a_lockstep_run_and_catches_a_changed_controller() {
     assert!(text(&r).contains("agent 0:") && text(&r).contains("commands differ"), "{}", text(&r));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A real-time run applies exactly the lock-step run's commands until its first deadline miss,
+/// so its states agree bit for bit up to there (ARCHITECTURE.md: a real-time run with zero
+/// misses produces the same states as lock-step).
+#[test]
+fn realtime_states_equal_lockstep_states_until_the_first_miss() {
+    let _serial = serial();
+    let dir = tmp("rt-vs-ls");
+    let file = scenario("s03_unicycles_head_on.toml");
+    cohort(&["launch", &file, "--mode", "lockstep", "--duration", "1.5", "--record", dir.join("ls").to_str().unwrap()]);
+    cohort(&["launch", &file, "--duration", "1.5", "--fault-after", "1000000", "--record", dir.join("rt").to_str().unwrap()]);
+    let rows = |p: &Path| -> (Vec<String>, Vec<Vec<String>>) {
+        let text = std::fs::read_to_string(p).unwrap();
+        let mut lines = text.lines();
+        let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        (head, lines.map(|l| l.split(',').map(String::from).collect()).collect())
+    };
+    let (h, ls) = rows(&dir.join("ls/record.csv"));
+    let (h2, rt) = rows(&dir.join("rt/record.csv"));
+    assert_eq!(h, h2);
+    assert_eq!(ls.len(), rt.len());
+    let fresh: Vec<usize> = h.iter().enumerate().filter(|(_, n)| n.ends_with(".fresh")).map(|(i, _)| i).collect();
+    assert_eq!(fresh.len(), 2);
+    // The first tick (after tick 0) whose applied commands were not all fresh: a miss.
+    let first_miss = (1..rt.len()).find(|&k| fresh.iter().any(|&c| rt[k][c] != "1.0")).unwrap_or(rt.len());
+    eprintln!("real time: first deadline miss at tick {first_miss} of {}", rt.len());
+    // States up to and including the first miss tick come from identical commands.
+    for k in 0..first_miss {
+        assert_eq!(ls[k], rt[k], "tick {k} differs before any miss");
+    }
+    assert!(first_miss > 1, "no comparable ticks at all");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

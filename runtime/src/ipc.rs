@@ -77,7 +77,9 @@ impl RunIpc {
             .max_subscribers(self.agents + 4)
             .max_nodes(self.max_nodes())
             .history_size(0)
-            .subscriber_max_buffer_size(16)
+            // Ticks must never be dropped (a plant that stalled catches up on every one);
+            // for the rest only the newest few matter.
+            .subscriber_max_buffer_size(if name == names::TICK { 1024 } else { 16 })
             .open_or_create()
             .map_err(|e| err(name, e))
     }
@@ -152,6 +154,11 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
             n += 1;
         }
         Ok(n)
+    }
+
+    /// The oldest waiting sample, copied out; `None` when there is none. Never blocks.
+    pub fn next(&self) -> Result<Option<T>, String> {
+        Ok(self.subscriber.receive().map_err(|e| err("receive", e))?.map(|s| *s.payload()))
     }
 
     /// Waits for a notification (at most `timeout`), then clears pending ones.

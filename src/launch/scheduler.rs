@@ -11,8 +11,11 @@ use cohort_runtime::stats::Latency;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-/// Misses in the first ticks (cold caches, first page faults) are counted, never faulted.
-const GRACE_TICKS: u64 = 100;
+/// Real time starts after this many ticks run in lock-step: the first ticks of every process
+/// are slow (cold caches, first page faults, first samples), and a control loop would be
+/// started in a safe state anyway. Misses are counted from then on, faults after a grace.
+pub const WARMUP_TICKS: u64 = 100;
+const GRACE_TICKS: u64 = WARMUP_TICKS + 100;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -92,6 +95,7 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
     let mut injections = cfg.injections.clone();
     injections.sort();
     let mut pacer = Pacer::new(cfg.period, Duration::from_millis(50), cfg.wait);
+    let warmup = if cfg.mode == Mode::Realtime { WARMUP_TICKS.min(cfg.ticks) } else { 0 };
     let mut release_prev = 0u64;
     for k in 0..cfg.ticks {
         if stop_requested() {
@@ -112,19 +116,23 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
                 }
             }
         }
-        let release = match cfg.mode {
-            Mode::Realtime => {
-                let late = pacer.wait(k);
+        if cfg.mode == Mode::Realtime && k == warmup {
+            pacer = Pacer::new(cfg.period, Duration::from_millis(5), cfg.wait);
+        }
+        let paced = cfg.mode == Mode::Realtime && k >= warmup;
+        let release = match paced {
+            true => {
+                let late = pacer.wait(k - warmup);
                 res.wake.record(late);
                 if pacer.shift_after_overrun(late) {
                     res.overruns += 1;
                     res.shifted_ns += late;
                 }
-                pacer.release(k)
+                pacer.release(k - warmup)
             }
-            Mode::Lockstep => now_ns(),
+            false => now_ns(),
         };
-        if cfg.mode == Mode::Realtime && k > 0 {
+        if paced && k > warmup {
             // Commands of tick k−1 are in time when published before this release.
             ports.commands.drain(|c| {
                 let i = c.agent as usize;
@@ -150,7 +158,7 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
             t.apply_mask = apply & !mask;
         })?;
         got.iter_mut().for_each(|g| *g = false);
-        if cfg.mode == Mode::Lockstep {
+        if !paced {
             lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, plant)?;
             if res.plant_died.is_some() {
                 break;

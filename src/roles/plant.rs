@@ -64,6 +64,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
     let mut safe = vec![false; n];
     let mut lost = vec![0u64; n];
     let mut seen: Vec<Option<cohort_agents::interface::Publication>> = vec![None; n];
+    let mut is_fresh = vec![false; n];
     let mut sensing: Vec<Sensing> = (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
     let report = cohort_runtime::realtime::apply(&args.realtime);
     for r in report.refusals() {
@@ -74,15 +75,9 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
     let mut ticks_done = 0u64;
     'run: loop {
         ticks.wait(None)?;
-        let mut batch = [None; 4];
-        let mut count = 0;
-        ticks.drain(|t| {
-            if count < batch.len() {
-                batch[count] = Some(*t);
-                count += 1;
-            }
-        })?;
-        for t in batch.iter().take(count).flatten() {
+        // Every tick in order, however many queued up while the plant was busy.
+        while let Some(t) = ticks.next()? {
+            let t = &t;
             if t.stop != 0 {
                 break 'run;
             }
@@ -113,6 +108,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 }
             }
             for i in 0..n {
+                is_fresh[i] = fresh[i].is_some() && t.safe_mask & (1 << i.min(63)) == 0;
                 if let Some(c) = &fresh[i] {
                     held[i] = c.command();
                     lost[i] = c.lost_mask;
@@ -161,6 +157,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 lost: &lost,
                 lost_as_of: k.saturating_sub(1),
                 seen: &seen,
+                fresh: &is_fresh,
             };
             Both(&mut metrics, &mut recorder).on_tick(&view);
             if let Err(e) = plant.step(&held) {

@@ -38,6 +38,9 @@ pub struct TickView<'a> {
     pub lost_as_of: u64,
     /// The publications the agents saw at this tick (those of tick `k−1`, stale for the dead).
     pub seen: &'a [Option<Publication>],
+    /// `true`: agent `i`'s command of tick `k−1` arrived and is the one applied (`false` at
+    /// tick 0, for the dead, and for a real-time deadline miss, when the previous one holds).
+    pub fresh: &'a [bool],
 }
 
 /// Anything that watches a run tick by tick.
@@ -61,6 +64,7 @@ pub struct ClosedLoop {
     lost: Vec<u64>,
     lost_next: Vec<u64>,
     safe: Vec<bool>,
+    fresh: Vec<bool>,
     tick: u64,
 }
 
@@ -93,6 +97,7 @@ impl ClosedLoop {
             lost: vec![0; n],
             lost_next: vec![0; n],
             safe: vec![false; n],
+            fresh: vec![false; n],
             tick: 0,
         })
     }
@@ -152,9 +157,11 @@ impl ClosedLoop {
             lost: &self.lost,
             lost_as_of: k.saturating_sub(1),
             seen: &self.seen,
+            fresh: &self.fresh,
         });
         self.plant.step(&self.held)?;
         for i in 0..self.agents.len() {
+            self.fresh[i] = self.outcomes[i].is_some();
             match &self.outcomes[i] {
                 Some(o) => {
                     self.held[i] = o.command;

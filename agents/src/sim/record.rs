@@ -181,6 +181,7 @@ impl Recorder {
                 self.push(first, || format!("agent{i}.command[{k}]"), val);
             }
             self.push(first, || format!("agent{i}.safe"), if v.safe[i] { 1.0 } else { 0.0 });
+            self.push(first, || format!("agent{i}.fresh"), if v.fresh[i] { 1.0 } else { 0.0 });
         }
     }
 }
