@@ -1,1 +1,7 @@
-//! Device IO for Cohort: ATI Net F/T over UDP, CiA 402 drives over CAN, simulated devices.
+//! Device IO for Cohort (PROTOCOLS.md): the ATI Net F/T force sensor over UDP (RDT), CANopen
+//! CiA 402 drives over CAN (SocketCAN or cannelloni CAN-over-UDP), and simulated devices that
+//! speak the same bytes, so the whole IO path runs on a machine without hardware.
+
+pub mod can;
+pub mod cia402;
+pub mod netft;
