@@ -21,6 +21,9 @@ pub struct Common {
     priority: Option<i32>,
     #[arg(long)]
     cpu: Option<usize>,
+    /// Busy-poll instead of sleeping on events.
+    #[arg(long)]
+    spin: bool,
 }
 
 #[derive(Subcommand)]
@@ -45,6 +48,7 @@ pub fn run(cmd: RoleCommand) -> ExitCode {
             out: c.out,
             period: c.period,
             realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
+            spin: c.spin,
         }),
         RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&crate::roles::agent::AgentArgs {
             scenario: c.scenario,
@@ -52,6 +56,7 @@ pub fn run(cmd: RoleCommand) -> ExitCode {
             index,
             period: c.period,
             realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
+            spin: c.spin,
         }),
     };
     match result {

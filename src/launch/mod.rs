@@ -80,6 +80,9 @@ fn child_args(args: &LaunchArgs, prefix: &str, out: &std::path::Path, role: &[St
     if let Some(c) = cpu {
         a.extend(["--cpu".into(), c.to_string()]);
     }
+    if matches!(args.wait, WaitArg::Spinning) {
+        a.push("--spin".into());
+    }
     a
 }
 
@@ -185,6 +188,10 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     for r in &refusals {
         println!("real-time set-up: {r}; running at normal priority");
     }
+    let cores = core_affinity_count();
+    if matches!(args.wait, WaitArg::Spinning) && cores < n + 2 {
+        println!("warning: --wait spinning with {} busy-polling processes on {cores} CPUs: they will take turns (ms each) or, under SCHED_FIFO, starve each other; spinning is for one isolated core per process", n + 2);
+    }
     let started = std::time::Instant::now();
     let result = scheduler::run(&cfg, &Ports { ticks: &tick_out, commands: &commands }, &mut plant, &mut agents, &progress);
     let wall = started.elapsed();
@@ -192,6 +199,10 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     stop_all(&tick_out, &mut plant, &mut agents);
     let result = result?;
     summary::report(scenario, out, &result, wall, mode)
+}
+
+fn core_affinity_count() -> usize {
+    std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1)
 }
 
 /// Tells the plant (and through it every agent) to finish, then waits, then kills.

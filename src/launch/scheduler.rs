@@ -159,7 +159,7 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
         })?;
         got.iter_mut().for_each(|g| *g = false);
         if !paced {
-            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, plant)?;
+            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, plant, cfg.wait == WaitStrategy::Spinning)?;
             if res.plant_died.is_some() {
                 break;
             }
@@ -203,7 +203,7 @@ fn account(res: &mut LoopResult, in_row: &mut [u32], got: &[bool], stamp: &[u64]
 /// Lock-step: wait until every live agent answered tick `k`; a dead process is faulted, a
 /// silent one (stopped) after two seconds without progress.
 #[allow(clippy::too_many_arguments)]
-fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], plant: &mut ChildProc) -> Result<(), String> {
+fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], plant: &mut ChildProc, spin: bool) -> Result<(), String> {
     let n = got.len();
     let mut quiet_since = now_ns();
     loop {
@@ -221,7 +221,14 @@ fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stam
             res.end_to_end.record(last.saturating_sub(release));
             return Ok(());
         }
-        ports.commands.wait(Some(Duration::from_millis(50)))?;
+        if spin {
+            // Busy-poll; look after the children every few thousand rounds.
+            for _ in 0..4096 {
+                std::hint::spin_loop();
+            }
+        } else {
+            ports.commands.wait(Some(Duration::from_millis(50)))?;
+        }
         if !plant.alive() {
             res.plant_died = Some(format!("plant process exited at tick {k}: {}", plant.last_words()));
             return Ok(());

@@ -15,6 +15,8 @@ pub struct AgentArgs {
     pub index: usize,
     pub period: Option<f64>,
     pub realtime: cohort_runtime::realtime::RealtimeRequest,
+    /// Busy-poll for sensor messages instead of sleeping on the event (isolated cores only).
+    pub spin: bool,
 }
 
 pub fn run(args: &AgentArgs) -> Result<(), String> {
@@ -45,7 +47,11 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
     }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     loop {
-        sensor.wait(None)?;
+        if args.spin {
+            std::hint::spin_loop();
+        } else {
+            sensor.wait(None)?;
+        }
         let mut newest: Option<SensorMsg> = None;
         sensor.drain(|m| newest = Some(*m))?;
         let Some(msg) = newest else { continue };

@@ -18,6 +18,8 @@ pub struct PlantArgs {
     pub out: PathBuf,
     pub period: Option<f64>,
     pub realtime: cohort_runtime::realtime::RealtimeRequest,
+    /// Busy-poll for ticks instead of sleeping on the event (isolated cores only).
+    pub spin: bool,
 }
 
 /// The true state the record keeps per agent.
@@ -74,7 +76,11 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
     let mut fault: Option<String> = None;
     let mut ticks_done = 0u64;
     'run: loop {
-        ticks.wait(None)?;
+        if args.spin {
+            std::hint::spin_loop();
+        } else {
+            ticks.wait(None)?;
+        }
         // Every tick in order, however many queued up while the plant was busy.
         while let Some(t) = ticks.next()? {
             let t = &t;
