@@ -1,5 +1,6 @@
 //! `cohort`: the one program of the Cohort runtime. Every role and tool is a subcommand.
 
+mod alloc_count;
 mod cli;
 mod launch;
 mod roles;
@@ -7,6 +8,9 @@ mod figures;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
+
+#[global_allocator]
+static ALLOCATOR: alloc_count::Counting = alloc_count::Counting;
 
 #[derive(Parser)]
 #[command(name = "cohort", version, about = "Real-time control runtime for collectives of mobile manipulators")]

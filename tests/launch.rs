@@ -322,3 +322,26 @@ fn realtime_states_equal_lockstep_states_until_the_first_miss() {
     assert!(first_miss > 1, "no comparable ticks at all");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Our process loops allocate nothing: each process's steady-state allocations equal the
+/// samples it sent, the one small block iceoryx2 0.10 allocates per loan (its own code).
+#[test]
+fn process_loops_allocate_only_what_iceoryx2_does_per_sample() {
+    let _serial = serial();
+    for file in ["s05_two_wmm_bar.toml", "s11_agent_failure.toml", "s09_force_control.toml"] {
+        let dir = tmp(&format!("alloc-{file}"));
+        let o = cohort(&["launch", &scenario(file), "--mode", "lockstep", "--duration", "2", "--record", dir.to_str().unwrap()]);
+        let mut roles = 0;
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with("alloc_") {
+                let v = json(&e.path());
+                assert!(v["ticks"].as_u64().unwrap() > 1000, "{file} {name}: {v}");
+                assert_eq!(v["allocations"], v["sends"], "{file} {name}: {v}");
+                roles += 1;
+            }
+        }
+        assert!(roles >= 2, "{file}: no allocation reports: {}", text(&o));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

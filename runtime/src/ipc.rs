@@ -106,6 +106,23 @@ impl RunIpc {
         Ok(Inlet { subscriber, listener })
     }
 
+    /// Asks iceoryx2 which nodes of this run are dead and removes their stale resources;
+    /// returns how many were found. Not for the tick loop: it allocates (about 1300 times).
+    pub fn cleanup_dead_nodes(&self) -> usize {
+        let mut dead = Vec::new();
+        let _ = Node::<Svc>::list(&self.config, |state| {
+            if let NodeState::Dead(d) = state {
+                dead.push(d);
+            }
+            CallbackProgression::Continue
+        });
+        let n = dead.len();
+        for d in dead {
+            let _ = d.try_remove_stale_resources();
+        }
+        n
+    }
+
     pub fn notifier(&self, node: &Node<Svc>, name: &str) -> Result<Notifier<Svc>, String> {
         self.event(node, name)?.notifier_builder().create().map_err(|e| err(name, e))
     }

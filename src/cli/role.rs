@@ -51,6 +51,7 @@ pub fn run(cmd: RoleCommand) -> ExitCode {
             spin: c.spin,
         }),
         RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&crate::roles::agent::AgentArgs {
+            out: c.out,
             scenario: c.scenario,
             prefix: c.prefix,
             index,

@@ -198,7 +198,17 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     show.store(false, Ordering::Relaxed);
     stop_all(&tick_out, &mut plant, &mut agents);
     let result = result?;
-    summary::report(scenario, out, &result, wall, mode)
+    // Processes that died (faults, injected kills) leave nodes iceoryx2 knows are dead.
+    let dead = ipc.cleanup_dead_nodes();
+    if dead > 0 {
+        println!("iceoryx2: cleaned up {dead} dead node(s)");
+    }
+    let ok = summary::report(scenario, out, &result, wall, mode)?;
+    match cohort_runtime::record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures"))) {
+        Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
+        Err(e) => println!("figures: none ({e})"),
+    }
+    Ok(ok)
 }
 
 fn core_affinity_count() -> usize {

@@ -10,6 +10,7 @@ use cohort_runtime::messages::{kind_code, unpack_sensing, CommandMsg, Publicatio
 use std::path::PathBuf;
 
 pub struct AgentArgs {
+    pub out: PathBuf,
     pub scenario: PathBuf,
     pub prefix: String,
     pub index: usize,
@@ -46,6 +47,10 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
         eprintln!("agent {me}: {r}; carrying on");
     }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
+    // Counted, never logged from the loop; reported once at the end.
+    let mut malformed = 0u64;
+    let mut window = crate::alloc_count::Window::default();
+    let role = format!("agent{me}");
     loop {
         if args.spin {
             std::hint::spin_loop();
@@ -56,9 +61,20 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
         sensor.drain(|m| newest = Some(*m))?;
         let Some(msg) = newest else { continue };
         if msg.stop != 0 {
+            window.write(&args.out, &role);
+            if malformed > 0 {
+                eprintln!("agent {me}: {malformed} malformed sensor messages rejected");
+            }
             return Ok(());
         }
         let k = msg.tick;
+        if k == super::plant::STEADY_FROM {
+            window.start();
+        }
+        if window.started() {
+            window.ticks += 1;
+            window.sends += 1;
+        }
         // Wait (briefly) for every neighbour publication of tick k−1 the scheduler has seen:
         // a sample reaches its subscribers one after another.
         let want = msg.fresh_mask & !(1u64 << me.min(63));
@@ -84,7 +100,7 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
             };
         }
         let Some(own) = unpack_sensing(msg.kind, &msg.sensed) else {
-            eprintln!("agent {me}: malformed sensor message (kind {}) at tick {k}: ignored", msg.kind);
+            malformed += 1;
             continue;
         };
         let t0 = now_ns();

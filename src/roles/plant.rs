@@ -12,6 +12,9 @@ use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::messages::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use std::path::{Path, PathBuf};
 
+/// The steady state starts after the warm-up (first samples, lazily sized buffers).
+pub const STEADY_FROM: u64 = 20;
+
 pub struct PlantArgs {
     pub scenario: PathBuf,
     pub prefix: String,
@@ -75,6 +78,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut fault: Option<String> = None;
     let mut ticks_done = 0u64;
+    let mut window = crate::alloc_count::Window::default();
     'run: loop {
         if args.spin {
             std::hint::spin_loop();
@@ -88,6 +92,13 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 break 'run;
             }
             let k = t.tick;
+            if k == STEADY_FROM {
+                window.start();
+            }
+            if window.started() {
+                window.ticks += 1;
+                window.sends += n as u64 + 1;
+            }
             // Commands of tick k−1 become the held ones; a missing one holds the previous.
             for f in fresh.iter_mut() {
                 *f = None;
@@ -173,6 +184,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
             ticks_done = k + 1;
         }
     }
+    window.write(&args.out, "plant");
     for o in &sensor_out {
         let _ = o.send_with(|m| m.stop = 1);
     }

@@ -1,0 +1,59 @@
+//! Counts heap allocations of the whole process (one relaxed atomic add each), so each role
+//! can report what its steady-state loop allocated: the launch tests hold it to exactly what
+//! iceoryx2 0.10 itself allocates (one small block per loaned sample), i.e. nothing of ours.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+pub struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards every call to the system allocator unchanged.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// Allocations so far in this process.
+pub fn allocations() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// A steady-state window: allocations and samples sent between `start` and `finish`.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Window {
+    start: Option<u64>,
+    pub ticks: u64,
+    pub sends: u64,
+}
+
+impl Window {
+    pub fn start(&mut self) {
+        self.start = Some(allocations());
+    }
+
+    pub fn started(&self) -> bool {
+        self.start.is_some()
+    }
+
+    /// Writes `alloc_<role>.json` into `dir`: ticks, samples sent, allocations.
+    pub fn write(&self, dir: &std::path::Path, role: &str) {
+        let allocs = self.start.map_or(0, |s| allocations() - s);
+        let v = serde_json::json!({"role": role, "ticks": self.ticks, "sends": self.sends, "allocations": allocs});
+        let _ = std::fs::write(dir.join(format!("alloc_{role}.json")), v.to_string());
+    }
+}
