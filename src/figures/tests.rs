@@ -290,22 +290,3 @@ fn s5_figures_from_a_short_real_run() {
     );
     done(dir);
 }
-
-/// Every scenario run in full, for a person to look at:
-/// `COHORT_FIGURES=DIR cargo test --bin cohort figures::tests::full_runs -- --ignored`
-/// writes their figures under DIR (default `runs/figures`).
-#[test]
-#[ignore]
-fn full_runs() {
-    let root = PathBuf::from(std::env::var("COHORT_FIGURES").unwrap_or_else(|_| "runs/figures".into()));
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-    let mut files: Vec<String> =
-        std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()?.file_name().into_string().ok()).filter(|n| n.ends_with(".toml")).collect();
-    files.sort();
-    for file in files {
-        match real_run(&file, None, &root) {
-            Ok(paths) => paths.iter().for_each(|p| println!("{}", p.display())),
-            Err(e) => println!("{file}: skipped ({e})"),
-        }
-    }
-}
