@@ -1,6 +1,7 @@
 //! `cohort`: the one program of the Cohort runtime. Every role and tool is a subcommand.
 
 mod alloc_count;
+mod bench;
 mod cli;
 mod launch;
 mod roles;
@@ -36,9 +37,18 @@ enum Command {
     Plot(cli::run_tools::PlotArgs),
     /// Re-run a run's recorded observations through its controllers and report divergence.
     Replay(cli::replay::ReplayArgs),
+    /// Benchmarks to run on a target (e.g. `cohort bench jitter`).
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// A process of a run (started by `launch`).
     #[command(subcommand, hide = true)]
     Role(cli::role::RoleCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Scheduler wake-up latency against cyclictest's, side by side.
+    Jitter(bench::jitter::JitterArgs),
 }
 
 fn main() -> ExitCode {
@@ -60,5 +70,6 @@ fn main() -> ExitCode {
         Command::Export(args) => cli::run_tools::export(&args),
         Command::Plot(args) => cli::run_tools::plot(&args),
         Command::Replay(args) => cli::replay::replay(&args),
+        Command::Bench(BenchCommand::Jitter(args)) => bench::jitter::run(&args),
     }
 }

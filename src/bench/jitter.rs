@@ -1,0 +1,145 @@
+//! `cohort bench jitter`: the scheduler's wake-up latency against cyclictest's (rt-tests) at the
+//! same period, priority and CPU, in alternating blocks so both see the same machine. Only the
+//! ratio measured side by side means anything on a shared machine.
+
+use clap::Args;
+use cohort_runtime::clock::{Pacer, WaitStrategy};
+use cohort_runtime::realtime::{apply, RealtimeRequest};
+use cohort_runtime::stats::{table_header, table_row, Latency, Summary};
+use std::process::{Command, ExitCode};
+use std::time::Duration;
+
+#[derive(Args)]
+pub struct JitterArgs {
+    /// Period, µs.
+    #[arg(long, default_value_t = 1000)]
+    pub period_us: u64,
+    /// Total measured seconds per side.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Alternating blocks per side.
+    #[arg(long, default_value_t = 10)]
+    pub blocks: u32,
+    /// SCHED_FIFO priority (0: normal scheduling).
+    #[arg(long, default_value_t = 80)]
+    pub priority: i32,
+    /// Pin both sides to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+/// One block of our pacing loop, on a thread of its own (priority and CPU applied there).
+fn ours(args: &JitterArgs, ticks: u64, into: &mut Latency) {
+    let (period, prio, cpu) = (Duration::from_micros(args.period_us), args.priority, args.cpu);
+    let lat = std::thread::scope(|s| {
+        s.spawn(move || {
+            let _ = apply(&RealtimeRequest { lock_memory: true, priority: (prio > 0).then_some(prio), cpu });
+            let mut l = Latency::new("cohort");
+            let pacer = Pacer::new(period, Duration::from_millis(1), WaitStrategy::Blocking);
+            for k in 0..ticks {
+                l.record(pacer.wait(k));
+            }
+            l
+        })
+        .join()
+        .expect("pacing thread")
+    });
+    into.merge(&lat);
+}
+
+/// One block of cyclictest; its µs histogram goes into `into`. `None` if it is not installed.
+fn theirs(args: &JitterArgs, ticks: u64, into: &mut Latency) -> Result<bool, String> {
+    let hist = std::env::temp_dir().join(format!("cohort-cyclictest-{}.txt", std::process::id()));
+    let mut cmd = Command::new("cyclictest");
+    cmd.args(["-q", "-m", "-i", &args.period_us.to_string(), "-l", &ticks.to_string(), "-h", "100000"]);
+    cmd.arg(format!("--histfile={}", hist.display()));
+    if args.priority > 0 {
+        cmd.args(["-p", &args.priority.to_string()]);
+    }
+    if let Some(c) = args.cpu {
+        cmd.args(["-a", &c.to_string()]);
+    }
+    let out = match cmd.output() {
+        Ok(o) => o,
+        Err(_) => return Ok(false),
+    };
+    if !out.status.success() {
+        return Err(format!("cyclictest failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    let text = std::fs::read_to_string(&hist).map_err(|e| format!("{}: {e}", hist.display()))?;
+    let _ = std::fs::remove_file(&hist);
+    let mut max_us = 0u64;
+    for line in text.lines() {
+        if let Some(rest) = line.strip_prefix("# Max Latencies:") {
+            max_us = rest.trim().parse().unwrap_or(0);
+        }
+        if line.starts_with('#') {
+            continue;
+        }
+        let mut it = line.split_whitespace();
+        if let (Some(v), Some(c)) = (it.next(), it.next()) {
+            let (v, c): (u64, u64) = (v.parse().unwrap_or(0), c.parse().unwrap_or(0));
+            for _ in 0..c {
+                into.record(v * 1000);
+            }
+        }
+    }
+    if max_us > 0 {
+        into.record(max_us * 1000);
+    }
+    Ok(true)
+}
+
+fn ratio(a: u64, b: u64) -> String {
+    if b == 0 {
+        "-".into()
+    } else {
+        format!("{:.2}", a as f64 / b as f64)
+    }
+}
+
+pub fn run(args: &JitterArgs) -> ExitCode {
+    if args.period_us == 0 || args.blocks == 0 || !(args.seconds > 0.0) {
+        eprintln!("cohort bench jitter: period, blocks and seconds must be positive");
+        return ExitCode::from(2);
+    }
+    let per_block = ((args.seconds * 1e6 / args.period_us as f64) / args.blocks as f64).round().max(1.0) as u64;
+    let mut a = Latency::new("cohort scheduler wake-up");
+    let mut b = Latency::new("cyclictest");
+    let mut have_cyclictest = true;
+    println!("{} blocks of {per_block} periods of {} µs each side, priority {}, cpu {:?}", args.blocks, args.period_us, args.priority, args.cpu);
+    for _ in 0..args.blocks {
+        ours(args, per_block, &mut a);
+        if have_cyclictest {
+            match theirs(args, per_block, &mut b) {
+                Ok(true) => {}
+                Ok(false) => {
+                    have_cyclictest = false;
+                    println!("cyclictest is not installed (Debian/Ubuntu: apt-get install rt-tests); measuring our side only");
+                }
+                Err(e) => {
+                    eprintln!("{e}");
+                    return ExitCode::from(1);
+                }
+            }
+        }
+    }
+    println!("\n{}", table_header());
+    let (sa, sb) = (a.summary(), b.summary());
+    println!("{}", table_row(&a.name, &sa, None));
+    if have_cyclictest {
+        println!("{}", table_row(&b.name, &sb, None));
+        let r = |f: fn(&Summary) -> u64| ratio(f(&sa), f(&sb));
+        println!(
+            "{:<28} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10}",
+            "ratio cohort / cyclictest",
+            r(|s| s.p50),
+            r(|s| s.p90),
+            r(|s| s.p99),
+            r(|s| s.p999),
+            r(|s| s.p9999),
+            r(|s| s.max)
+        );
+    }
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,3 @@
+//! `cohort bench …`: evidence a user can regenerate on their own target (issue 6).
+
+pub mod jitter;
