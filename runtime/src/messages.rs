@@ -122,26 +122,15 @@ pub fn kind_from_code(c: u32) -> Option<CommandKind> {
 
 /// Packs a sensing into message values (bit-exact copies).
 pub fn pack_sensing(s: &Sensing) -> (u32, [f64; 16]) {
+    let (values, len) = s.values();
     let mut v = [0.0; 16];
-    match s {
-        Sensing::Wmm(o) => {
-            v[..7].copy_from_slice(o.q.as_slice());
-            v[7..11].copy_from_slice(o.zd.as_slice());
-            v[11..13].copy_from_slice(o.pin_force_world.as_slice());
-            v[13..15].copy_from_slice(o.pin_force_link2.as_slice());
-            (SENSE_WMM, v)
-        }
-        Sensing::Arm(o) => {
-            v[..2].copy_from_slice(o.q.as_slice());
-            v[2..4].copy_from_slice(o.qd.as_slice());
-            v[4..6].copy_from_slice(o.contact_force.as_slice());
-            (SENSE_ARM, v)
-        }
-        Sensing::Unicycle(p) => {
-            v[..3].copy_from_slice(p.as_slice());
-            (SENSE_UNICYCLE, v)
-        }
-    }
+    v[..len].copy_from_slice(&values[..len]);
+    let kind = match s {
+        Sensing::Wmm(_) => SENSE_WMM,
+        Sensing::Arm(_) => SENSE_ARM,
+        Sensing::Unicycle(_) => SENSE_UNICYCLE,
+    };
+    (kind, v)
 }
 
 /// The inverse of [`pack_sensing`]; `None` for an unknown kind (a malformed message).

@@ -163,7 +163,7 @@ impl Recorder {
         }
         // What each agent observed, so `cohort replay` can feed it to the controllers again.
         for (i, sensing) in v.sensing.iter().enumerate() {
-            let (values, len) = sensing_values(sensing);
+            let (values, len) = sensing.values();
             for (k, &val) in values.iter().take(len).enumerate() {
                 self.push(first, || format!("agent{i}.sensed[{k}]"), val);
             }
@@ -201,31 +201,6 @@ impl Observer for Recorder {
         }
         for (col, val) in self.record.columns.iter_mut().zip(&self.row) {
             col.push(*val);
-        }
-    }
-}
-
-/// A sensing as plain values (the order of the message layout) and how many are used.
-pub fn sensing_values(s: &cohort_plant::hosted::Sensing) -> ([f64; 15], usize) {
-    use cohort_plant::hosted::Sensing;
-    let mut v = [0.0; 15];
-    match s {
-        Sensing::Wmm(o) => {
-            v[..7].copy_from_slice(o.q.as_slice());
-            v[7..11].copy_from_slice(o.zd.as_slice());
-            v[11..13].copy_from_slice(o.pin_force_world.as_slice());
-            v[13..15].copy_from_slice(o.pin_force_link2.as_slice());
-            (v, 15)
-        }
-        Sensing::Arm(o) => {
-            v[..2].copy_from_slice(o.q.as_slice());
-            v[2..4].copy_from_slice(o.qd.as_slice());
-            v[4..6].copy_from_slice(o.contact_force.as_slice());
-            (v, 6)
-        }
-        Sensing::Unicycle(p) => {
-            v[..3].copy_from_slice(p.as_slice());
-            (v, 3)
         }
     }
 }

@@ -70,3 +70,30 @@ pub enum Sensing {
     Unicycle(Vector3<f64>),
 }
 
+
+impl Sensing {
+    /// The readings as plain values in message order (`q, ż, F_world, F_link2` for a WMM;
+    /// `q, q̇, F` for the arm; the pose for a unicycle) and how many are used.
+    pub fn values(&self) -> ([f64; 15], usize) {
+        let mut v = [0.0; 15];
+        match self {
+            Sensing::Wmm(o) => {
+                v[..7].copy_from_slice(o.q.as_slice());
+                v[7..11].copy_from_slice(o.zd.as_slice());
+                v[11..13].copy_from_slice(o.pin_force_world.as_slice());
+                v[13..15].copy_from_slice(o.pin_force_link2.as_slice());
+                (v, 15)
+            }
+            Sensing::Arm(o) => {
+                v[..2].copy_from_slice(o.q.as_slice());
+                v[2..4].copy_from_slice(o.qd.as_slice());
+                v[4..6].copy_from_slice(o.contact_force.as_slice());
+                (v, 6)
+            }
+            Sensing::Unicycle(p) => {
+                v[..3].copy_from_slice(p.as_slice());
+                (v, 3)
+            }
+        }
+    }
+}
