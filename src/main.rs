@@ -49,6 +49,8 @@ enum Command {
 enum BenchCommand {
     /// Scheduler wake-up latency against cyclictest's, side by side.
     Jitter(bench::jitter::JitterArgs),
+    /// The full tick for growing agent counts: real-time latency and lock-step throughput.
+    Chain(bench::chain::ChainArgs),
 }
 
 fn main() -> ExitCode {
@@ -71,5 +73,6 @@ fn main() -> ExitCode {
         Command::Plot(args) => cli::run_tools::plot(&args),
         Command::Replay(args) => cli::replay::replay(&args),
         Command::Bench(BenchCommand::Jitter(args)) => bench::jitter::run(&args),
+        Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),
     }
 }

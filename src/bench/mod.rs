@@ -1,3 +1,4 @@
 //! `cohort bench …`: evidence a user can regenerate on their own target (issue 6).
 
+pub mod chain;
 pub mod jitter;

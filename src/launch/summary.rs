@@ -86,6 +86,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     }
     let timing = serde_json::json!({
         "mode": format!("{mode:?}"),
+        "wall_s": wall.as_secs_f64(),
         "ticks": r.ticks_done,
         "period_s": spec.period,
         "wake_up_ns": (mode == Mode::Realtime).then(|| r.wake.summary()),
