@@ -1,0 +1,329 @@
+//! CiA 402 master for cyclic synchronous torque, as a pure state machine:
+//! `step(now, frames received since the last step) -> frames to send`, called once per control
+//! period. No sockets, no clocks: `now` is the caller's.
+//!
+//! Start-up per node (PROTOCOLS.md): NMT pre-operational, then over SDO: check 0x1000 is a
+//! CiA 402 device, mode 10 → 0x6060, the CST PDO mapping (RPDO1, TPDO1, TPDO2, type 1), other
+//! PDOs disabled, 0x1017 heartbeat time, read 0x6076 rated torque; then NMT start. Every
+//! period after that: SYNC, then one RPDO1 per started node (controlword from the power
+//! controller, target torque in ‰ of rated torque, saturated). The RPDO1 sent after SYNC k
+//! takes effect at SYNC k+1 (one period of delay); TPDOs answering SYNC k are decoded at the
+//! next step.
+//!
+//! Safety: any latched stop reason (drive fault: statusword or a device-class EMCY, see
+//! [`emcy_is_fault`]; heartbeat loss; stale TPDO1; a refused non-finite torque; a failed
+//! node) or `set_agent_safe(false)` sends quick stop (0x02, torque 0) — to every drive when
+//! `stop_all_on_fault`. Torque other than 0 is sent
+//! only to a drive seen in operation enabled with mode display 10.
+
+use super::cob::{self, sync_frame};
+use super::heartbeat::{HeartbeatMonitor, HeartbeatStatus};
+use super::master_types::*;
+use super::od;
+use super::pdo::Rpdo1;
+use super::power::{controlword, PowerController, PowerGoal, PowerState};
+use super::sdo_client::SdoClient;
+use crate::can::CanFrame;
+use std::collections::{HashSet, VecDeque};
+use std::time::Duration;
+
+const MAX_EVENTS: usize = 1024;
+
+pub(super) struct Node {
+    pub(super) cfg: DriveConfig,
+    pub(super) sdo: SdoClient,
+    pub(super) power: PowerController,
+    pub(super) hb: HeartbeatMonitor,
+    pub(super) status: NodeStatus,
+    pub(super) begun: bool,
+    pub(super) start_deadline: Duration,
+}
+
+/// The master. See the module documentation.
+pub struct Master {
+    pub(super) cfg: MasterConfig,
+    pub(super) nodes: Vec<Node>,
+    agent_safe: bool,
+    enable: bool,
+    events: VecDeque<MasterEvent>,
+    pub(super) counters: MasterCounters,
+}
+
+impl Master {
+    /// A master for these drives; nothing is sent before the first `step`.
+    pub fn new(cfg: MasterConfig) -> Result<Self, ConfigError> {
+        if cfg.drives.is_empty() {
+            return Err(ConfigError::NoDrives);
+        }
+        if !(0..=i16::MAX).contains(&cfg.torque_limit_permille) {
+            return Err(ConfigError::BadTorqueLimit(cfg.torque_limit_permille));
+        }
+        let mut seen = HashSet::new();
+        for d in &cfg.drives {
+            if !cob::valid_node(d.node_id) {
+                return Err(ConfigError::BadNodeId(d.node_id));
+            }
+            if !seen.insert(d.node_id) {
+                return Err(ConfigError::DuplicateNodeId(d.node_id));
+            }
+            if d.counts_per_rev == 0 {
+                return Err(ConfigError::ZeroCountsPerRev(d.node_id));
+            }
+        }
+        let nodes = cfg.drives.iter().map(|d| Node::new(d.clone(), &cfg)).collect();
+        Ok(Self {
+            enable: cfg.auto_enable,
+            cfg,
+            nodes,
+            agent_safe: true,
+            events: VecDeque::new(),
+            counters: MasterCounters::default(),
+        })
+    }
+
+    /// One period: handle `rx`, return the frames to send (in order).
+    pub fn step(&mut self, now: Duration, rx: &[CanFrame]) -> Vec<CanFrame> {
+        let mut out = Vec::with_capacity(2 + 2 * self.nodes.len());
+        self.step_into(now, rx, &mut out);
+        out
+    }
+
+    /// `step` without allocating: frames to send are appended to `out`.
+    pub fn step_into(&mut self, now: Duration, rx: &[CanFrame], out: &mut Vec<CanFrame>) {
+        self.counters.steps += 1;
+        for i in 0..self.nodes.len() {
+            if !self.nodes[i].begun {
+                self.begin(i, now, out);
+            }
+        }
+        for f in rx {
+            self.receive(now, f, out);
+        }
+        for i in 0..self.nodes.len() {
+            self.supervise(i, now, out);
+        }
+        self.cyclic(out);
+    }
+
+    /// Torque for drive `index` (order of `MasterConfig::drives`), N·m. A non-finite value is
+    /// refused: the drive is quick-stopped until `reset_faults`.
+    pub fn set_torque(&mut self, index: usize, nm: f64) {
+        let Some(n) = self.nodes.get_mut(index) else { return };
+        if nm.is_finite() {
+            n.status.commanded_nm = nm;
+        } else {
+            n.status.commanded_nm = 0.0;
+            if !n.status.stop.nan_torque {
+                n.status.stop.nan_torque = true;
+                let node = n.cfg.node_id;
+                self.event(MasterEvent::TorqueRefused { node });
+            }
+        }
+    }
+
+    /// Torques for all drives, in order.
+    pub fn set_torques(&mut self, nm: &[f64]) {
+        for (i, t) in nm.iter().enumerate() {
+            self.set_torque(i, *t);
+        }
+    }
+
+    /// Whether the agent is safe; `false` quick-stops every drive until set `true` again.
+    pub fn set_agent_safe(&mut self, safe: bool) {
+        self.agent_safe = safe;
+    }
+
+    /// Drive to operation enabled (`true`) or hold ready to switch on (`false`).
+    pub fn enable(&mut self, on: bool) {
+        self.enable = on;
+    }
+
+    /// Clear what can be cleared: refused torque, drive faults (with a fault-reset edge to
+    /// drives in fault), stale PDOs, heartbeat loss once heartbeats are back. Failed nodes
+    /// need `reconfigure`.
+    pub fn reset_faults(&mut self) {
+        for n in &mut self.nodes {
+            let s = &mut n.status.stop;
+            s.nan_torque = false;
+            s.drive_fault = false;
+            s.pdo_stale = false;
+            if n.status.heartbeat != HeartbeatStatus::Lost {
+                s.heartbeat_lost = false;
+            }
+            if n.status.feedback.state.is_some_and(PowerState::is_fault) {
+                n.power.request_fault_reset();
+            }
+        }
+    }
+
+    /// Start node `index` over: NMT pre-operational and the whole SDO configuration.
+    pub fn reconfigure(&mut self, index: usize) {
+        if let Some(n) = self.nodes.get_mut(index) {
+            *n = Node::new(n.cfg.clone(), &self.cfg);
+        }
+    }
+
+    /// Status of drive `index`.
+    pub fn node(&self, index: usize) -> Option<&NodeStatus> {
+        self.nodes.get(index).map(|n| &n.status)
+    }
+
+    /// Status of every drive, in order.
+    pub fn nodes(&self) -> impl Iterator<Item = &NodeStatus> {
+        self.nodes.iter().map(|n| &n.status)
+    }
+
+    /// Index of the drive with this node id.
+    pub fn index_of(&self, node_id: u8) -> Option<usize> {
+        self.nodes.iter().position(|n| n.cfg.node_id == node_id)
+    }
+
+    /// Every drive operational and in operation enabled.
+    pub fn all_enabled(&self) -> bool {
+        self.nodes.iter().all(|n| {
+            n.status.phase == NodePhase::Operational && n.status.feedback.state == Some(PowerState::OperationEnabled)
+        })
+    }
+
+    /// Any drive being quick-stopped (or about to be).
+    pub fn stopping(&self) -> bool {
+        !self.agent_safe || self.nodes.iter().any(|n| n.status.stop.any())
+    }
+
+    /// Counters (SDO requests summed over nodes).
+    pub fn counters(&self) -> MasterCounters {
+        let mut c = self.counters;
+        c.sdo_requests = self.nodes.iter().map(|n| n.sdo.counters().requests_sent).sum();
+        c
+    }
+
+    /// Take the events since the last call.
+    pub fn drain_events(&mut self) -> Vec<MasterEvent> {
+        self.events.drain(..).collect()
+    }
+
+    pub(super) fn event(&mut self, e: MasterEvent) {
+        if self.events.len() >= MAX_EVENTS {
+            self.events.pop_front();
+            self.counters.events_dropped += 1;
+        }
+        self.events.push_back(e);
+    }
+
+    pub(super) fn fail(&mut self, i: usize, failure: NodeFailure) {
+        let n = &mut self.nodes[i];
+        n.sdo.clear();
+        n.status.phase = NodePhase::Failed(failure);
+        n.status.stop.node_failed = true;
+        let node = n.cfg.node_id;
+        self.event(MasterEvent::Failed { node, failure });
+    }
+
+    fn supervise(&mut self, i: usize, now: Duration, out: &mut Vec<CanFrame>) {
+        if let Some(done) = self.nodes[i].sdo.poll(now, out) {
+            self.completed(i, now, done, out);
+        }
+        let n = &mut self.nodes[i];
+        let node = n.cfg.node_id;
+        let (status, newly_lost) = n.hb.check(now);
+        n.status.heartbeat = status;
+        if newly_lost {
+            n.status.stop.heartbeat_lost = true;
+            self.event(MasterEvent::HeartbeatLost { node, at: now });
+        }
+        let n = &mut self.nodes[i];
+        match n.status.phase {
+            NodePhase::Starting if now > n.start_deadline => self.fail(i, NodeFailure::StartTimeout),
+            NodePhase::Operational => {
+                let last = n.status.feedback.tpdo1_at.unwrap_or(now);
+                if now.saturating_sub(last) > self.cfg.pdo_timeout && !n.status.stop.pdo_stale {
+                    n.status.stop.pdo_stale = true;
+                    self.event(MasterEvent::PdoStale { node, at: now });
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn cyclic(&mut self, out: &mut Vec<CanFrame>) {
+        let running = |n: &Node| matches!(n.status.phase, NodePhase::Starting | NodePhase::Operational);
+        if !self.nodes.iter().any(running) {
+            return;
+        }
+        out.push(sync_frame());
+        self.counters.syncs_sent += 1;
+        let any_stop = self.nodes.iter().any(|n| n.status.stop.any());
+        for n in self.nodes.iter_mut().filter(|n| running(n)) {
+            let quick = !self.agent_safe || n.status.stop.any() || (self.cfg.stop_all_on_fault && any_stop);
+            let goal = if quick {
+                PowerGoal::QuickStop
+            } else if self.enable {
+                PowerGoal::Enable
+            } else {
+                PowerGoal::Shutdown
+            };
+            let fb = &n.status.feedback;
+            let cw = n.power.next(fb.state, goal);
+            let torque_ok = goal == PowerGoal::Enable
+                && cw == controlword::ENABLE_OPERATION
+                && fb.state == Some(PowerState::OperationEnabled)
+                && fb.mode_display == od::MODE_CST;
+            let permille = if torque_ok {
+                to_permille(n.status.commanded_nm, n.status.rated_torque_mnm, self.cfg.torque_limit_permille)
+            } else {
+                0
+            };
+            out.push(Rpdo1 { controlword: cw, target_torque: permille }.to_frame(n.cfg.node_id));
+            n.status.last_controlword = cw;
+            n.status.last_target_permille = permille;
+            self.counters.rpdos_sent += 1;
+        }
+    }
+}
+
+/// Whether an EMCY code means the drive faulted: any code but 0x0000 (error reset) and the
+/// CANopen communication class 0x81xx / 0x82xx (CAN overrun, PDO length, …), which report a
+/// protocol problem, not a drive fault; those are events only. The statusword fault bit
+/// catches a fault whose EMCY was lost.
+pub fn emcy_is_fault(code: u16) -> bool {
+    code != 0 && !(0x8100..=0x82FF).contains(&code)
+}
+
+/// N·m → ‰ of rated torque (mN·m), rounded, saturated at ± `limit`; 0 when the rated torque
+/// is unknown or the value not finite.
+pub fn to_permille(nm: f64, rated_mnm: Option<u32>, limit: i16) -> i16 {
+    match rated_mnm {
+        Some(r) if r > 0 && nm.is_finite() => {
+            let pm = (nm * 1e6 / r as f64).round();
+            pm.clamp(-(limit as f64), limit as f64) as i16
+        }
+        _ => 0,
+    }
+}
+
+impl Node {
+    fn new(cfg: DriveConfig, m: &MasterConfig) -> Self {
+        let status = NodeStatus {
+            node_id: cfg.node_id,
+            phase: NodePhase::Configuring,
+            feedback: Feedback::default(),
+            rated_torque_mnm: None,
+            heartbeat: HeartbeatStatus::Idle,
+            nmt_state: None,
+            stop: StopFlags::default(),
+            last_emcy: None,
+            last_controlword: 0,
+            last_target_permille: 0,
+            commanded_nm: 0.0,
+        };
+        Self {
+            sdo: SdoClient::new(cfg.node_id, m.sdo_timeout, m.sdo_retries),
+            power: PowerController::new(),
+            hb: HeartbeatMonitor::new(m.heartbeat_timeout),
+            status,
+            begun: false,
+            start_deadline: Duration::ZERO,
+            cfg,
+        }
+    }
+}

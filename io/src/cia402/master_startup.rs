@@ -1,0 +1,80 @@
+//! The master's start-up configuration of one node (PROTOCOLS.md start-up sequence): the SDO
+//! job list run in pre-operational, and what each answer means. A required transfer that
+//! fails fails the node; disabling unused PDOs may be refused harmlessly. When the last job
+//! (the rated torque read) succeeds, NMT start goes out.
+
+use super::cob::{nmt_frame, NmtCommand};
+use super::master::Master;
+use super::master_types::{MasterEvent, NodeFailure, NodePhase};
+use super::od;
+use super::pdo::{cst_mapping_jobs, disable_unused_jobs};
+use super::sdo_client::{SdoCompletion, SdoJob};
+use crate::can::CanFrame;
+use std::time::Duration;
+
+const TAG_REQUIRED: u16 = 0;
+const TAG_DEVICE_TYPE: u16 = 1;
+const TAG_OPTIONAL: u16 = 2;
+const TAG_HEARTBEAT: u16 = 3;
+const TAG_RATED_TORQUE: u16 = 4;
+
+impl Master {
+    pub(super) fn begin(&mut self, i: usize, now: Duration, out: &mut Vec<CanFrame>) {
+        let n = &mut self.nodes[i];
+        n.begun = true;
+        let id = n.cfg.node_id;
+        out.push(nmt_frame(NmtCommand::PreOperational, id));
+        if self.cfg.check_device_type {
+            n.sdo.push(SdoJob::read(od::DEVICE_TYPE, 0).tagged(TAG_DEVICE_TYPE));
+        }
+        n.sdo.push(SdoJob::write_i8(od::MODES_OF_OPERATION, 0, od::MODE_CST).tagged(TAG_REQUIRED));
+        for j in cst_mapping_jobs(id) {
+            n.sdo.push(j.tagged(TAG_REQUIRED));
+        }
+        for j in disable_unused_jobs(id) {
+            n.sdo.push(j.tagged(TAG_OPTIONAL));
+        }
+        n.sdo.push(SdoJob::write_u16(od::HEARTBEAT_TIME, 0, self.cfg.heartbeat_producer_ms).tagged(TAG_HEARTBEAT));
+        n.sdo.push(SdoJob::read(od::RATED_TORQUE, 0).tagged(TAG_RATED_TORQUE));
+        if let Some(done) = n.sdo.poll(now, out) {
+            self.completed(i, now, done, out);
+        }
+    }
+
+    pub(super) fn completed(&mut self, i: usize, now: Duration, done: SdoCompletion, out: &mut Vec<CanFrame>) {
+        let n = &mut self.nodes[i];
+        if n.status.phase != NodePhase::Configuring {
+            return;
+        }
+        let (index, sub, outcome) = (done.job.index, done.job.sub, done.outcome);
+        let failure = match (done.job.tag, outcome.value_u32()) {
+            (TAG_OPTIONAL, _) => None,
+            (TAG_DEVICE_TYPE, Some(v)) if v & 0xFFFF != od::PROFILE_402 => Some(NodeFailure::NotCia402(v)),
+            (TAG_RATED_TORQUE, Some(v)) => {
+                if v == 0 {
+                    Some(NodeFailure::BadRatedTorque(v))
+                } else {
+                    n.status.rated_torque_mnm = Some(v);
+                    None
+                }
+            }
+            _ if !outcome.is_ok() => Some(NodeFailure::Sdo { index, sub, outcome }),
+            (TAG_HEARTBEAT, _) => {
+                n.hb.arm(now);
+                None
+            }
+            _ => None,
+        };
+        if let Some(f) = failure {
+            self.fail(i, f);
+            return;
+        }
+        if n.sdo.is_idle() && n.status.rated_torque_mnm.is_some() {
+            let node = n.cfg.node_id;
+            out.push(nmt_frame(NmtCommand::Start, node));
+            n.status.phase = NodePhase::Starting;
+            n.start_deadline = now + self.cfg.start_timeout;
+            self.event(MasterEvent::Configured { node });
+        }
+    }
+}
