@@ -77,3 +77,13 @@ impl RealtimeReport {
         v
     }
 }
+
+/// Asks the kernel to keep CPUs out of deep idle states while the returned file stays open
+/// (PM QoS: `/dev/cpu_dma_latency` = 0 µs), as cyclictest does: waking an idle core from a
+/// deep C-state costs tens of microseconds. `Err` says why it was not possible.
+pub fn hold_low_wake_latency() -> Result<std::fs::File, String> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency").map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    f.write_all(&0i32.to_ne_bytes()).map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    Ok(f)
+}

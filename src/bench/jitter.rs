@@ -35,9 +35,13 @@ fn ours(args: &JitterArgs, ticks: u64, into: &mut Latency) {
         s.spawn(move || {
             let _ = apply(&RealtimeRequest { lock_memory: true, priority: (prio > 0).then_some(prio), cpu });
             let mut l = Latency::new("cohort");
-            let pacer = Pacer::new(period, Duration::from_millis(1), WaitStrategy::Blocking);
+            let mut pacer = Pacer::new(period, Duration::from_millis(1), WaitStrategy::Blocking);
             for k in 0..ticks {
-                l.record(pacer.wait(k));
+                let late = pacer.wait(k);
+                l.record(late);
+                // As the runtime does (and cyclictest, which skips missed intervals): after a
+                // stall, wait for the next release rather than counting a burst of catch-ups.
+                pacer.shift_after_overrun(late);
             }
             l
         })
@@ -103,6 +107,8 @@ pub fn run(args: &JitterArgs) -> ExitCode {
         eprintln!("cohort bench jitter: period, blocks and seconds must be positive");
         return ExitCode::from(2);
     }
+    // Same machine set-up as cyclictest (which holds this itself while it runs).
+    let _qos = cohort_runtime::realtime::hold_low_wake_latency().map_err(|e| println!("{e}; wake-ups from idle may be slower")).ok();
     let per_block = ((args.seconds * 1e6 / args.period_us as f64) / args.blocks as f64).round().max(1.0) as u64;
     let mut a = Latency::new("cohort scheduler wake-up");
     let mut b = Latency::new("cyclictest");

@@ -161,7 +161,15 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
         }
     }
     let rt = cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
-    let refusals = rt.refusals();
+    let mut refusals = rt.refusals();
+    // Held for the whole run: keeps the CPUs out of deep idle states (PM QoS).
+    let _qos = match cohort_runtime::realtime::hold_low_wake_latency() {
+        Ok(f) => Some(f),
+        Err(e) => {
+            refusals.push(e);
+            None
+        }
+    };
     let mode = match args.mode {
         ModeArg::Realtime => Mode::Realtime,
         ModeArg::Lockstep => Mode::Lockstep,
