@@ -113,17 +113,6 @@ fn start(args: &[&str]) -> Child {
     Command::new(bin()).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
-fn wait_for_file(p: &Path, timeout: Duration) -> bool {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if p.exists() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
-}
-
 /// Waits until the run is underway (its children's shared memory exists).
 fn wait_running(pid: u32) {
     let t0 = Instant::now();

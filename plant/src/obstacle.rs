@@ -93,7 +93,7 @@ pub fn resolve_all(specs: &[ObstacleSpec]) -> Result<Vec<Obstacle>, ParamError> 
         .iter()
         .enumerate()
         .map(|(k, s)| {
-            s.resolve().map_err(|e| ParamError { field: format!("obstacles[{k}].{}", e.field), message: e.message })
+            s.resolve().map_err(|e| e.under(&format!("obstacles[{k}]")))
         })
         .collect()
 }

@@ -23,6 +23,14 @@ impl fmt::Display for ParamError {
 
 impl std::error::Error for ParamError {}
 
+impl ParamError {
+    /// The same error, its field named from an enclosing table: `under("agents[1]")` turns
+    /// `r` into `agents[1].r`.
+    pub fn under(self, prefix: &str) -> ParamError {
+        ParamError { field: format!("{prefix}.{}", self.field), message: self.message }
+    }
+}
+
 /// What a parameter may be; each check names the field on failure.
 #[derive(Clone, Copy)]
 enum Bound {

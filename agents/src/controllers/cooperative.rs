@@ -93,7 +93,7 @@ impl CooperativeController {
         if spec.lost_after == 0 {
             return Err(ParamError { field: f("lost_after"), message: "must be >= 1".into() });
         }
-        let model = spec.model.resolve().map_err(|e| ParamError { field: f(&format!("model.{}", e.field)), ..e })?;
+        let model = spec.model.resolve().map_err(|e| e.under(&f("model")))?;
         let grasp = payload.grasp.clone();
         let matrix = GraspMatrix::new(&grasp).map_err(|e| ParamError { field: "plant.payload".into(), message: e.to_string() })?;
         let internal = vec![spec.internal_force; matrix.links().len()];

@@ -28,8 +28,8 @@ impl HybridImpedanceController {
                 message: format!("differs from the scenario's period {} s", ctx.period),
             });
         }
-        let law = HybridImpedance::new(&config).map_err(|e| ParamError { field: format!("{}.{}", ctx.at, e.field), ..e })?;
-        let links = config.model.resolve().map_err(|e| ParamError { field: format!("{}.model.{}", ctx.at, e.field), ..e })?.links;
+        let law = HybridImpedance::new(&config).map_err(|e| e.under(ctx.at))?;
+        let links = config.model.resolve().map_err(|e| e.under(&format!("{}.model", ctx.at)))?.links;
         Ok(HybridImpedanceController { law, config, links, publication: Publication::default() })
     }
 }

@@ -18,10 +18,6 @@ fn zones(obstacles: &[ObstacleZone]) -> Vec<StaticObstacleSpec> {
         .collect()
 }
 
-fn prefixed(at: &str, e: ParamError) -> ParamError {
-    ParamError { field: format!("{at}.{}", e.field), ..e }
-}
-
 /// Every other agent's published position, in agent order; NaN where not heard yet (the law
 /// skips non-finite neighbours). Fixed capacity: no allocation.
 fn neighbour_positions(obs: &Observation<'_>, me: usize, out: &mut [Vector2<f64>; MAX_NEIGHBOURS]) -> usize {
@@ -74,7 +70,7 @@ impl UnicycleTracking {
         if config.obstacles.is_empty() {
             config.obstacles = zones(ctx.obstacles);
         }
-        let law = TrackingController::new(&config).map_err(|e| prefixed(ctx.at, e))?;
+        let law = TrackingController::new(&config).map_err(|e| e.under(ctx.at))?;
         Ok(UnicycleTracking { index: ctx.index, period: ctx.period, law, neighbours: [Vector2::zeros(); MAX_NEIGHBOURS], publication: Publication::default(), last: [0.0; 2], limits: ctx.limits })
     }
 }
@@ -136,7 +132,7 @@ impl UnicycleFormation {
             }
             (false, None) => {}
         }
-        let law = FormationController::new(&config).map_err(|e| prefixed(ctx.at, e))?;
+        let law = FormationController::new(&config).map_err(|e| e.under(ctx.at))?;
         Ok(UnicycleFormation { index: ctx.index, period: ctx.period, leader: config.leader, law, neighbours: [Vector2::zeros(); MAX_NEIGHBOURS], publication: Publication::default(), limits: ctx.limits })
     }
 }

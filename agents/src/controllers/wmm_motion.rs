@@ -58,8 +58,8 @@ pub struct WmmMotionController {
 
 impl WmmMotionController {
     pub fn build(spec: &WmmMotionSpec, ctx: &BuildContext<'_>) -> Result<Self, ParamError> {
-        let at = |e: ParamError| ParamError { field: format!("{}.{}", ctx.at, e.field), ..e };
-        let model = spec.model.resolve().map_err(|e| at(ParamError { field: format!("model.{}", e.field), ..e }))?;
+        let at = |e: ParamError| e.under(ctx.at);
+        let model = spec.model.resolve().map_err(|e| at(e.under("model")))?;
         let obstacles = if spec.obstacles.is_empty() { zones(ctx.obstacles) } else { spec.obstacles.clone() };
         let base = TrackingLaw::from_specs(&spec.law, &obstacles, spec.neighbours.as_ref()).map_err(at)?;
         let law = MotionLaw::new(model, base, spec.gains).map_err(at)?;

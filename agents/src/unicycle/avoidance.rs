@@ -172,7 +172,7 @@ pub fn resolve_obstacles(specs: &[StaticObstacleSpec]) -> Result<Vec<StaticObsta
         .iter()
         .enumerate()
         .map(|(k, s)| {
-            s.resolve().map_err(|e| ParamError { field: format!("obstacles[{k}].{}", e.field), message: e.message })
+            s.resolve().map_err(|e| e.under(&format!("obstacles[{k}]")))
         })
         .collect()
 }

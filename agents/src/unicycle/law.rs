@@ -172,9 +172,9 @@ impl TrackingLaw {
         obstacles: &[StaticObstacleSpec],
         neighbours: Option<&AvoidanceSpec>,
     ) -> Result<Self, ParamError> {
-        spec.validate().map_err(|e| prefix("law", e))?;
+        spec.validate().map_err(|e| e.under("law"))?;
         let obstacles = resolve_obstacles(obstacles)?;
-        let region = neighbours.map(|n| n.resolve().map_err(|e| prefix("neighbours", e))).transpose()?;
+        let region = neighbours.map(|n| n.resolve().map_err(|e| e.under("neighbours"))).transpose()?;
         TrackingLaw::new(*spec, obstacles, region)
     }
 
@@ -331,10 +331,6 @@ impl TrackingLaw {
 
 fn finite(v: &Vector2<f64>) -> bool {
     v.x.is_finite() && v.y.is_finite()
-}
-
-fn prefix(head: &str, e: ParamError) -> ParamError {
-    ParamError { field: format!("{head}.{}", e.field), message: e.message }
 }
 
 /// Assumption 1: the shift of `θ_d` that moves `e_θ` by `ε` away from `±π/2` on the side it

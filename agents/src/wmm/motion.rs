@@ -223,7 +223,7 @@ pub struct MotionLaw {
 
 impl MotionLaw {
     pub fn new(model: WmmParams, base: TrackingLaw, gains: MotionGains) -> Result<Self, ParamError> {
-        model.validate().map_err(|e| ParamError { field: format!("model.{}", e.field), ..e })?;
+        model.validate().map_err(|e| e.under("model"))?;
         gains.validate()?;
         Ok(MotionLaw { model, base, gains, previous: None })
     }

@@ -88,7 +88,7 @@ impl CollectiveConfig {
             return Err(ParamError { field: "agents".into(), message: "needs at least one robot".into() });
         }
         for (i, p) in self.agents.iter().enumerate() {
-            p.validate().map_err(|e| ParamError { field: format!("agents[{i}].{}", e.field), message: e.message })?;
+            p.validate().map_err(|e| e.under(&format!("agents[{i}]")))?;
         }
         if let Some(payload) = &self.payload {
             payload.validate(self.agents.len())?;

@@ -183,7 +183,7 @@ impl PlantSpec {
     /// table in errors (e.g. `agents[1].robot`).
     pub fn build(&self, robots: &[RobotSpec], period: f64, at: &dyn Fn(usize) -> String) -> Result<PlantModel, ParamError> {
         check_positive("period", period)?;
-        self.noise.validate().map_err(|e| ParamError { field: format!("plant.{}", e.field), ..e })?;
+        self.noise.validate().map_err(|e| e.under("plant"))?;
         if robots.is_empty() {
             return Err(ParamError { field: "agents".into(), message: "needs at least one agent".into() });
         }
@@ -205,9 +205,9 @@ impl PlantSpec {
                     r.reject_keys(&a, &[("base", r.base.is_some()), ("arm", r.arm.is_some()), ("shoulder", r.shoulder.is_some()), ("q", r.q.is_some()), ("params", r.params.is_some())])?;
                     let p = required(r.pose, format!("{a}.pose"))?;
                     let pose = UnicyclePose::new(p[0], p[1], p[2]);
-                    pose.validate().map_err(|e| ParamError { field: format!("{a}.pose.{}", e.field), ..e })?;
-                    let limits = UnicycleLimits::new(r.v_max, r.omega_max).map_err(|e| ParamError { field: format!("{a}.{}", e.field), ..e })?;
-                    v.push(Unicycle::new(pose, limits).map_err(|e| ParamError { field: format!("{a}.{}", e.field), ..e })?);
+                    pose.validate().map_err(|e| e.under(&format!("{a}.pose")))?;
+                    let limits = UnicycleLimits::new(r.v_max, r.omega_max).map_err(|e| e.under(&a))?;
+                    v.push(Unicycle::new(pose, limits).map_err(|e| e.under(&a))?);
                 }
                 Ok(PlantModel::unicycles(v, period))
             }
@@ -218,17 +218,17 @@ impl PlantSpec {
                 let r = &robots[0];
                 let a = at(0);
                 r.reject_keys(&a, &[("base", r.base.is_some()), ("pose", r.pose.is_some()), ("params", r.params.is_some())])?;
-                let params = r.arm_params.clone().unwrap_or_default().resolve().map_err(|e| ParamError { field: format!("{a}.arm_params.{}", e.field), ..e })?;
+                let params = r.arm_params.clone().unwrap_or_default().resolve().map_err(|e| e.under(&format!("{a}.arm_params")))?;
                 let shoulder = required(r.shoulder, format!("{a}.shoulder"))?;
                 let q = required(r.q, format!("{a}.q"))?;
                 let qd = r.qd.unwrap_or([0.0; 2]);
                 finite_all(&format!("{a}.shoulder"), &shoulder)?;
                 let wall = match &self.wall {
-                    Some(w) => Some(w.resolve().map_err(|e| ParamError { field: format!("plant.wall.{}", e.field), ..e })?),
+                    Some(w) => Some(w.resolve().map_err(|e| e.under("plant.wall"))?),
                     None => None,
                 };
                 let mut arm = crate::arm2r::Arm2r::new(params, Vector2::from(shoulder), Vector2::from(q), Vector2::from(qd))
-                    .map_err(|e| ParamError { field: format!("{a}.{}", e.field), ..e })?
+                    .map_err(|e| e.under(&a))?
                     .with_wall(wall);
                 if let Some(s) = self.substeps {
                     arm = arm.with_substeps(s).map_err(|e| ParamError { field: "plant.substeps".into(), ..e })?;
@@ -247,7 +247,7 @@ impl PlantSpec {
         for (i, r) in robots.iter().enumerate() {
             let a = at(i);
             r.reject_keys(&a, &[("pose", r.pose.is_some()), ("v_max", r.v_max.is_some()), ("shoulder", r.shoulder.is_some()), ("q", r.q.is_some())])?;
-            let params = r.params.clone().unwrap_or_default().resolve().map_err(|e| ParamError { field: format!("{a}.params.{}", e.field), ..e })?;
+            let params = r.params.clone().unwrap_or_default().resolve().map_err(|e| e.under(&format!("{a}.params")))?;
             let base = required(r.base, format!("{a}.base"))?;
             finite_all(&format!("{a}.base"), &base)?;
             let mut q = Coords::from([base[0], base[1], base[2], 0.0, 0.0, 0.0, 0.0]);
