@@ -40,6 +40,10 @@ enum Command {
     /// Benchmarks to run on a target (e.g. `cohort bench jitter`).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Simulated devices speaking the real protocols (a Net F/T over UDP, CiA 402 drives over
+    /// cannelloni CAN-over-UDP), to test an IO set-up without hardware.
+    #[command(subcommand)]
+    Device(cli::device::DeviceCommand),
     /// A process of a run (started by `launch`).
     #[command(subcommand, hide = true)]
     Role(cli::role::RoleCommand),
@@ -69,6 +73,7 @@ fn main() -> ExitCode {
         Command::Check(args) => cli::simulate::check(&args),
         Command::Launch(args) => launch::launch(&args),
         Command::Role(cmd) => cli::role::run(cmd),
+        Command::Device(cmd) => cli::device::run(cmd),
         Command::Export(args) => cli::run_tools::export(&args),
         Command::Plot(args) => cli::run_tools::plot(&args),
         Command::Replay(args) => cli::replay::replay(&args),

@@ -4,4 +4,6 @@
 
 pub mod can;
 pub mod cia402;
+pub mod hil;
 pub mod netft;
+pub mod station;

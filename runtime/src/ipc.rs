@@ -12,6 +12,8 @@ use iceoryx2::prelude::*;
 use std::time::Duration;
 
 pub type Svc = ipc::Service;
+/// An event listener of a run (e.g. the supervisor's `ready`).
+pub type EventListener = Listener<Svc>;
 
 /// Event id a child sends on `ready` once its ports exist.
 pub const READY: usize = 1;

@@ -44,7 +44,9 @@ pub struct SensorMsg {
     pub fresh_mask: u64,
     /// 1: the run is over.
     pub stop: u32,
-    pub _pad: u32,
+    /// Device faults behind this reading (the IO process's `station::FAULT_*` flags; 0 from
+    /// the plant). Non-zero: the reading is not to be trusted and the drives are stopping.
+    pub faults: u32,
 }
 
 pub const SENSE_WMM: u32 = 0;

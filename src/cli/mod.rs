@@ -1,5 +1,6 @@
 //! Subcommands of the `cohort` program, one module each.
 
+pub mod device;
 pub mod model;
 pub mod replay;
 pub mod role;

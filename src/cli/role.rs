@@ -1,6 +1,7 @@
 //! `cohort role …`: the child processes `cohort launch` starts (not for people to run).
 
 use clap::{Args, Subcommand};
+use cohort_agents::scenario::IoMode;
 use cohort_runtime::realtime::RealtimeRequest;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -24,12 +25,28 @@ pub struct Common {
     /// Busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
+    /// The run's IO mode (off, hil, hardware).
+    #[arg(long, default_value = "off")]
+    io: String,
+    /// The run is lock-step (waits between processes are bounded generously, not by a period).
+    #[arg(long)]
+    lockstep: bool,
+}
+
+fn io_mode(s: &str) -> IoMode {
+    match s {
+        "hil" => IoMode::Hil,
+        "hardware" => IoMode::Hardware,
+        _ => IoMode::Off,
+    }
 }
 
 #[derive(Subcommand)]
 pub enum RoleCommand {
     /// The plant: physics, sensing, the record.
     Plant(Common),
+    /// The IO process: devices of the robots it serves.
+    Io(Common),
     /// One agent's controller.
     Agent {
         #[arg(long)]
@@ -49,6 +66,17 @@ pub fn run(cmd: RoleCommand) -> ExitCode {
             period: c.period,
             realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
             spin: c.spin,
+            io: io_mode(&c.io),
+            lockstep: c.lockstep,
+        }),
+        RoleCommand::Io(c) => crate::roles::io::run(&crate::roles::io::IoArgs {
+            scenario: c.scenario,
+            prefix: c.prefix,
+            out: c.out,
+            period: c.period,
+            realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
+            mode: io_mode(&c.io),
+            lockstep: c.lockstep,
         }),
         RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&crate::roles::agent::AgentArgs {
             out: c.out,

@@ -11,7 +11,8 @@ mod summary;
 use crate::roles;
 use children::ChildProc;
 use clap::{Args, ValueEnum};
-use cohort_agents::scenario::FaultKind;
+use cohort_agents::scenario::{FaultKind, IoMode};
+use roles::devices::DevicePlan;
 use cohort_runtime::clock::WaitStrategy;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::messages::{CommandMsg, TickMsg};
@@ -61,9 +62,40 @@ pub struct LaunchArgs {
     /// SCHED_FIFO priorities scheduler/plant/agents; 0 leaves normal scheduling.
     #[arg(long, default_value_t = 80)]
     pub priority: i32,
-    /// Pin the scheduler, the plant and the agents to these CPUs (e.g. 1,1,0).
+    /// Pin the scheduler, the plant and the agents to these CPUs (e.g. 1,1,0); the IO
+    /// process shares the plant's.
     #[arg(long, value_delimiter = ',')]
     pub cpus: Option<Vec<usize>>,
+    /// Serve the robots' devices through the IO process: `hil` (simulated devices over real
+    /// sockets) or `hardware` (the devices in the scenario's `[agents.io]`); default: the
+    /// scenario's `[io] mode`.
+    #[arg(long, value_enum)]
+    pub io: Option<IoArg>,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum IoArg {
+    Off,
+    Hil,
+    Hardware,
+}
+
+/// The run's IO mode: the flag, else the scenario's.
+fn io_mode(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario) -> IoMode {
+    match args.io {
+        Some(IoArg::Off) => IoMode::Off,
+        Some(IoArg::Hil) => IoMode::Hil,
+        Some(IoArg::Hardware) => IoMode::Hardware,
+        None => scenario.spec.io.mode,
+    }
+}
+
+fn io_name(m: IoMode) -> &'static str {
+    match m {
+        IoMode::Off => "off",
+        IoMode::Hil => "hil",
+        IoMode::Hardware => "hardware",
+    }
 }
 
 /// Arguments a child needs to join this run.
@@ -82,6 +114,9 @@ fn child_args(args: &LaunchArgs, prefix: &str, out: &std::path::Path, role: &[St
     }
     if matches!(args.wait, WaitArg::Spinning) {
         a.push("--spin".into());
+    }
+    if matches!(args.mode, ModeArg::Lockstep) {
+        a.push("--lockstep".into());
     }
     a
 }
@@ -136,30 +171,39 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     let ready = ipc.listener(&node, names::READY)?;
     let prio = |offset: i32| (args.priority > 0).then_some((args.priority - offset).max(1));
     let cpu = |k: usize| args.cpus.as_ref().and_then(|c| c.get(k).copied());
-    let mut plant = ChildProc::spawn("plant", &child_args(args, prefix, out, &["plant".into()], prio(10), cpu(1)))?;
-    let mut agents = Vec::with_capacity(n);
-    for i in 0..n {
-        agents.push(ChildProc::spawn(&format!("agent {i}"), &child_args(args, prefix, out, &["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)))?);
+    let io = io_mode(args, scenario);
+    let plan = DevicePlan::make(scenario, io)?;
+    if io != IoMode::Off && plan.is_none() {
+        return Err(format!("--io {}: no agent has devices (only arm robots can be served)", io_name(io)));
     }
-    // Every child says when its ports exist; one that dies first is reported with its words.
+    if let Some(p) = &plan {
+        p.write(out)?;
+    }
+    let role_args = |role: &[String], prio: Option<i32>, cpu: Option<usize>| {
+        let mut a = child_args(args, prefix, out, role, prio, cpu);
+        a.extend(["--io".into(), io_name(io).into()]);
+        a
+    };
+    // The plant and the IO process: the run cannot go on without them.
+    let mut core: Vec<ChildProc> = Vec::new();
+    let mut agents: Vec<ChildProc> = Vec::with_capacity(n);
     let mut ready_count = 0;
-    let t0 = std::time::Instant::now();
-    while ready_count < n + 1 {
-        ready.timed_wait(|a| ready_count += a.count.max(1) as usize, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
-        let failed = std::iter::once(&mut plant).chain(agents.iter_mut()).find_map(|c| {
-            (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words()))
-        });
-        if let Some(why) = failed {
-            // Give the stderr forwarder a moment to catch the child's last words.
-            std::thread::sleep(Duration::from_millis(50));
-            stop_all(&tick_out, &mut plant, &mut agents);
-            return Err(why);
-        }
-        if t0.elapsed() > Duration::from_secs(20) || signals::stop_requested() {
-            stop_all(&tick_out, &mut plant, &mut agents);
-            return Err("children did not come up within 20 s".into());
-        }
+    if io != IoMode::Hardware {
+        core.push(ChildProc::spawn("plant", &role_args(&["plant".into()], prio(10), cpu(1)))?);
     }
+    if plan.is_some() {
+        if io == IoMode::Hil {
+            // The plant hosts the simulated devices: they must be up before the IO process
+            // configures them.
+            await_ready(&ready, &mut ready_count, 1, &tick_out, &mut core, &mut agents)?;
+        }
+        core.push(ChildProc::spawn("io", &role_args(&["io".into()], prio(10), cpu(1)))?);
+    }
+    for i in 0..n {
+        agents.push(ChildProc::spawn(&format!("agent {i}"), &role_args(&["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)))?);
+    }
+    let want = core.len() + n;
+    await_ready(&ready, &mut ready_count, want, &tick_out, &mut core, &mut agents)?;
     let rt = cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
     let mut refusals = rt.refusals();
     // Held for the whole run: keeps the CPUs out of deep idle states (PM QoS).
@@ -192,7 +236,8 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     };
     let progress = Arc::new(Progress::default());
     let show = summary::progress_thread(progress.clone(), ticks, spec.period);
-    println!("{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes", spec.id, spec.title, n, ticks, spec.period * 1e3, mode, n + 2);
+    let io_note = if plan.is_some() { format!(", devices through the IO process ({})", io_name(io)) } else { String::new() };
+    println!("{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes{io_note}", spec.id, spec.title, n, ticks, spec.period * 1e3, mode, core.len() + n + 1);
     for r in &refusals {
         println!("real-time set-up: {r}; running at normal priority");
     }
@@ -201,20 +246,22 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
         println!("warning: --wait spinning with {} busy-polling processes on {cores} CPUs: they will take turns (ms each) or, under SCHED_FIFO, starve each other; spinning is for one isolated core per process", n + 2);
     }
     let started = std::time::Instant::now();
-    let result = scheduler::run(&cfg, &Ports { ticks: &tick_out, commands: &commands }, &mut plant, &mut agents, &progress);
+    let result = scheduler::run(&cfg, &Ports { ticks: &tick_out, commands: &commands }, &mut core, &mut agents, &progress);
     let wall = started.elapsed();
     show.store(false, Ordering::Relaxed);
-    stop_all(&tick_out, &mut plant, &mut agents);
+    stop_all(&tick_out, &mut core, &mut agents);
     let result = result?;
     // Processes that died (faults, injected kills) leave nodes iceoryx2 knows are dead.
     let dead = ipc.cleanup_dead_nodes();
     if dead > 0 {
         println!("iceoryx2: cleaned up {dead} dead node(s)");
     }
-    let ok = summary::report(scenario, out, &result, wall, mode)?;
-    match cohort_runtime::record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures"))) {
-        Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
-        Err(e) => println!("figures: none ({e})"),
+    let ok = summary::report(scenario, out, &result, wall, mode, io != IoMode::Hardware)?;
+    if io != IoMode::Hardware {
+        match cohort_runtime::record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures"))) {
+            Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
+            Err(e) => println!("figures: none ({e})"),
+        }
     }
     Ok(ok)
 }
@@ -224,11 +271,34 @@ fn core_affinity_count() -> usize {
 }
 
 /// Tells the plant (and through it every agent) to finish, then waits, then kills.
-fn stop_all(tick_out: &Outlet<TickMsg>, plant: &mut ChildProc, agents: &mut [ChildProc]) {
+fn stop_all(tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [ChildProc]) {
     let _ = tick_out.send_with(|t| t.stop = 1);
-    plant.finish(Duration::from_secs(10));
+    for c in core.iter_mut() {
+        c.finish(Duration::from_secs(10));
+    }
     for a in agents.iter_mut() {
         a.signal(libc::SIGCONT);
         a.finish(Duration::from_secs(2));
     }
+}
+
+/// Waits until `want` children in all have said their ports exist; one that dies first is
+/// reported with its last words, and everything started is stopped.
+fn await_ready(ready: &cohort_runtime::ipc::EventListener, count: &mut usize, want: usize, tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [ChildProc]) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    while *count < want {
+        ready.timed_wait(|a| *count += a.count.max(1) as usize, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
+        let failed = core.iter_mut().chain(agents.iter_mut()).find_map(|c| (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words())));
+        if let Some(why) = failed {
+            // Give the stderr forwarder a moment to catch the child's last words.
+            std::thread::sleep(Duration::from_millis(50));
+            stop_all(tick_out, core, agents);
+            return Err(why);
+        }
+        if t0.elapsed() > Duration::from_secs(20) || signals::stop_requested() {
+            stop_all(tick_out, core, agents);
+            return Err("children did not come up within 20 s".into());
+        }
+    }
+    Ok(())
 }

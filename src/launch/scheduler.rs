@@ -74,7 +74,7 @@ fn record(res: &mut LoopResult, c: &CommandMsg) {
     }
 }
 
-pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &mut [ChildProc], progress: &Progress) -> Result<LoopResult, String> {
+pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, core: &mut [ChildProc], agents: &mut [ChildProc], progress: &Progress) -> Result<LoopResult, String> {
     let n = agents.len();
     let mut res = LoopResult {
         ticks_done: 0,
@@ -145,8 +145,8 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
             })?;
             account(&mut res, &mut in_row, &got, &stamp, release_prev, if k > GRACE_TICKS { cfg.fault_after } else { u32::MAX }, k - 1, agents, progress);
         }
-        if !plant.alive() {
-            res.plant_died = Some(format!("plant process exited at tick {k}: {}", plant.last_words()));
+        if let Some(why) = core_died(core, k) {
+            res.plant_died = Some(why);
             break;
         }
         let mask = res.faults.iter().enumerate().filter(|(_, f)| f.is_some()).fold(0u64, |m, (i, _)| m | (1 << i.min(63)));
@@ -159,7 +159,7 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, plant: &mut ChildProc, agents: &
         })?;
         got.iter_mut().for_each(|g| *g = false);
         if !paced {
-            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, plant, cfg.wait == WaitStrategy::Spinning)?;
+            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, core, cfg.wait == WaitStrategy::Spinning)?;
             if res.plant_died.is_some() {
                 break;
             }
@@ -200,10 +200,16 @@ fn account(res: &mut LoopResult, in_row: &mut [u32], got: &[bool], stamp: &[u64]
     }
 }
 
+/// The run cannot go on without the plant or the IO process: the first of them that exited.
+fn core_died(core: &mut [ChildProc], k: u64) -> Option<String> {
+    let c = core.iter_mut().find_map(|c| (!c.alive()).then_some(c))?;
+    Some(format!("{} process exited at tick {k}: {}", c.role, c.last_words()))
+}
+
 /// Lock-step: wait until every live agent answered tick `k`; a dead process is faulted, a
 /// silent one (stopped) after two seconds without progress.
 #[allow(clippy::too_many_arguments)]
-fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], plant: &mut ChildProc, spin: bool) -> Result<(), String> {
+fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], core: &mut [ChildProc], spin: bool) -> Result<(), String> {
     let n = got.len();
     let mut quiet_since = now_ns();
     loop {
@@ -229,8 +235,8 @@ fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stam
         } else {
             ports.commands.wait(Some(Duration::from_millis(50)))?;
         }
-        if !plant.alive() {
-            res.plant_died = Some(format!("plant process exited at tick {k}: {}", plant.last_words()));
+        if let Some(why) = core_died(core, k) {
+            res.plant_died = Some(why);
             return Ok(());
         }
         for i in 0..n {

@@ -40,7 +40,7 @@ fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
     std::fs::write(dir.join(file), l.percentile_distribution()).map_err(|e| format!("{file}: {e}"))
 }
 
-pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, mode: Mode) -> Result<bool, String> {
+pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, mode: Mode, with_model: bool) -> Result<bool, String> {
     let spec = &scenario.spec;
     let simulated = r.ticks_done as f64 * spec.period;
     println!("\nran {} ticks ({simulated:.3} s simulated) in {:.3} s wall ({:.1}× real time){}", r.ticks_done, wall.as_secs_f64(), simulated / wall.as_secs_f64().max(1e-9), if r.interrupted { ", interrupted" } else { "" });
@@ -98,6 +98,13 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     });
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default()).map_err(|e| format!("timing.json: {e}"))?;
 
+    io_summary(out);
+    if !with_model {
+        println!("\ncriteria: not judged (hardware mode: no model holds the true state); the devices' readings: {}/io_agent*.csv", out.display());
+        let ok = !r.interrupted && r.plant_died.is_none() && r.ticks_done > 0 && unexpected.is_empty();
+        println!("{}", if ok { "COMPLETED" } else { "FAIL" });
+        return Ok(ok);
+    }
     // The plant judged the criteria on the true state.
     let verdict: serde_json::Value = std::fs::read_to_string(out.join("criteria.json"))
         .ok()
@@ -123,4 +130,24 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     let ok = completed && unexpected.is_empty() && all;
     println!("{}", if ok { "PASS" } else { "FAIL" });
     Ok(ok)
+}
+
+/// One line per robot the IO process served (from its `io.json`), if it ran.
+fn io_summary(out: &Path) {
+    let Some(io) = std::fs::read_to_string(out.join("io.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) else { return };
+    println!();
+    for a in io["agents"].as_array().cloned().unwrap_or_default() {
+        let faults: Vec<String> = a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();
+        println!(
+            "io agent {}: {} periods, {} with late drive answers, {} without a new force record; CAN malformed {}, Net F/T lost {} malformed {}; device faults: {}",
+            a["agent"],
+            a["periods"],
+            a["late_answers"],
+            a["force_missing"],
+            a["can"]["malformed"],
+            a["netft"]["lost"],
+            a["netft"]["malformed"],
+            if faults.is_empty() { "none".to_string() } else { format!("{} (first at tick {})", faults.join(", "), a["first_fault_tick"]) }
+        );
+    }
 }

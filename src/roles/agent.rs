@@ -49,6 +49,7 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     // Counted, never logged from the loop; reported once at the end.
     let mut malformed = 0u64;
+    let mut device_faults = 0u64;
     let mut window = crate::alloc_count::Window::default();
     let role = format!("agent{me}");
     loop {
@@ -64,6 +65,9 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
             window.write(&args.out, &role);
             if malformed > 0 {
                 eprintln!("agent {me}: {malformed} malformed sensor messages rejected");
+            }
+            if device_faults > 0 {
+                eprintln!("agent {me}: {device_faults} readings with device faults answered with no command");
             }
             return Ok(());
         }
@@ -103,6 +107,20 @@ pub fn run(args: &AgentArgs) -> Result<(), String> {
             malformed += 1;
             continue;
         };
+        if msg.faults != 0 {
+            // The devices behind this reading failed (the IO process is stopping the drives):
+            // no command from a reading that cannot be trusted.
+            device_faults += 1;
+            out.send_with(|m| {
+                m.tick = k;
+                m.sensor_stamp_ns = msg.stamp_ns;
+                m.agent = me as u32;
+                m.refused = 1;
+                m.publication = PublicationMsg { tick: k, ..PublicationMsg::default() };
+                m.stamp_ns = now_ns();
+            })?;
+            continue;
+        }
         let t0 = now_ns();
         let outcome = agent.tick(&Observation { tick: k, time: k as f64 * period, own: &own, neighbours: &seen });
         let compute = now_ns() - t0;

@@ -2,7 +2,10 @@
 //! the record) and one agent per robot. `cohort launch` starts them as `cohort role …`.
 
 pub mod agent;
+pub mod devices;
+pub mod io;
 pub mod plant;
+mod plant_hil;
 
 use cohort_agents::scenario::{Scenario, ScenarioError};
 use std::path::Path;

@@ -2,7 +2,10 @@
 //! agent's sensing, advances the physics one period and records the run. The same observers
 //! as the in-process loop judge and record it, from the same view, so both agree bit for bit.
 
+use super::devices::DevicePlan;
 use super::load;
+use super::plant_hil::Hil;
+use cohort_agents::scenario::IoMode;
 use cohort_agents::sim::metrics::Metrics;
 use cohort_agents::sim::record::{Both, Recorder};
 use cohort_agents::sim::{Observer, TickView};
@@ -23,6 +26,9 @@ pub struct PlantArgs {
     pub realtime: cohort_runtime::realtime::RealtimeRequest,
     /// Busy-poll for ticks instead of sleeping on the event (isolated cores only).
     pub spin: bool,
+    /// Hardware in the loop: host the simulated devices of the robots the IO process serves.
+    pub io: cohort_agents::scenario::IoMode,
+    pub lockstep: bool,
 }
 
 /// The true state the record keeps per agent.
@@ -58,7 +64,17 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
     let node = ipc.node("plant")?;
     let ticks: Inlet<TickMsg> = ipc.inlet(&node, names::TICK)?;
     let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
-    let sensor_out: Vec<Outlet<SensorMsg>> = (0..n).map(|i| ipc.outlet(&node, &names::sensor(i))).collect::<Result<_, _>>()?;
+    let mut hil = match args.io {
+        IoMode::Hil => {
+            let plan = DevicePlan::read(&args.out)?;
+            let readings = |i: usize| ipc.inlet::<SensorMsg>(&node, &names::sensor(i));
+            Some(Hil::start(&scenario, &plan, &scenario.io_plan(IoMode::Hil), readings, &plant, args.lockstep)?)
+        }
+        _ => None,
+    };
+    let served = |i: usize| hil.as_ref().is_some_and(|h| h.serves(i));
+    // The IO process publishes the readings of the robots it serves.
+    let sensor_out: Vec<Option<Outlet<SensorMsg>>> = (0..n).map(|i| (!served(i)).then(|| ipc.outlet(&node, &names::sensor(i))).transpose()).collect::<Result<_, _>>()?;
     let plant_out: Outlet<PlantMsg> = ipc.outlet(&node, names::PLANT)?;
     let ready = ipc.notifier(&node, names::READY)?;
 
@@ -97,7 +113,7 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
             }
             if window.started() {
                 window.ticks += 1;
-                window.sends += n as u64 + 1;
+                window.sends += sensor_out.iter().flatten().count() as u64 + 1;
             }
             // Commands of tick k−1 become the held ones; a missing one holds the previous.
             for f in fresh.iter_mut() {
@@ -137,10 +153,11 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 }
             }
             for i in 0..n {
+                let Some(out) = &sensor_out[i] else { continue };
                 sensing[i] = plant.sense(i, &mut sensors[i]);
                 let (kind, sensed) = pack_sensing(&sensing[i]);
                 let truth = truth(&plant, i);
-                sensor_out[i].send_with(|m| {
+                out.send_with(|m| {
                     m.tick = k;
                     m.stamp_ns = now_ns();
                     m.agent = i as u32;
@@ -149,6 +166,9 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                     m.truth = truth;
                     m.fresh_mask = want;
                 })?;
+            }
+            if let Some(h) = &hil {
+                h.measure(k, &plant);
             }
             plant_out.send_with(|m| {
                 m.tick = k;
@@ -164,6 +184,9 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                     m.contact.copy_from_slice(arm.contact_force().as_slice());
                 }
             })?;
+            if let Some(h) = &mut hil {
+                h.collect(k, &mut sensing, &mut held)?;
+            }
             let view = TickView {
                 tick: k,
                 time: k as f64 * scenario.spec.period,
@@ -181,12 +204,21 @@ pub fn run(args: &PlantArgs) -> Result<(), String> {
                 fault = Some(format!("plant fault at tick {k}: {e}"));
                 break 'run;
             }
+            if let Some(h) = &hil {
+                h.feed(&plant);
+            }
             ticks_done = k + 1;
         }
     }
     window.write(&args.out, "plant");
-    for o in &sensor_out {
+    for o in sensor_out.iter().flatten() {
         let _ = o.send_with(|m| m.stop = 1);
+    }
+    if let Some(h) = hil {
+        let late = h.late;
+        let devices = h.finish();
+        let report = serde_json::json!({"late_readings": late, "robots": devices});
+        let _ = std::fs::write(args.out.join("devices_sim.json"), serde_json::to_string_pretty(&report).unwrap_or_default());
     }
     write_outputs(&args.out, &scenario.spec.id, &metrics, &recorder, ticks_done, fault.as_deref())?;
     match fault {

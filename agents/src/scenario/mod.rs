@@ -1,9 +1,11 @@
 //! Scenario files: parse, validate, build the plant and the agents. Every error names the
 //! file, the line and the field, whether serde or a physical check found it.
 
+mod io_spec;
 mod locate;
 mod spec;
 
+pub use io_spec::*;
 pub use locate::locate;
 pub use spec::*;
 
@@ -130,8 +132,31 @@ impl Scenario {
             }
             check_positive(&format!("faults[{k}].at"), f.at)?;
         }
+        for (i, a) in s.agents.iter().enumerate() {
+            if let Some(io) = &a.io {
+                if s.plant.kind != PlantKind::Arm {
+                    return Err(ParamError { field: format!("agents[{i}].io"), message: "devices can be mapped for the fixed-base arm only (plant kind \"arm\")".into() });
+                }
+                io.validate(2, s.io.mode == IoMode::Hardware).map_err(|e| e.under(&format!("agents[{i}].io")))?;
+            }
+        }
         let sensors = (0..s.agents.len()).map(|i| Sensors::new(s.plant.noise, i)).collect();
         Ok(Setup { plant, agents, sensors })
+    }
+
+    /// Each agent's devices under IO mode `mode`: its `[agents.io]` table, or, for an arm
+    /// without one, the defaults (so `--io hil` runs any arm scenario through the devices).
+    /// All `None` when `mode` is off.
+    pub fn io_plan(&self, mode: IoMode) -> Vec<Option<AgentIoSpec>> {
+        self.spec
+            .agents
+            .iter()
+            .map(|a| match mode {
+                IoMode::Off => None,
+                _ if self.spec.plant.kind == PlantKind::Arm => Some(a.io.clone().unwrap_or_else(AgentIoSpec::arm_defaults)),
+                _ => a.io.clone(),
+            })
+            .collect()
     }
 
     /// Number of control periods in the run.

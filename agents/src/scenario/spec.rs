@@ -1,6 +1,7 @@
 //! The scenario file (TOML): the plant's world, one entry per agent (its robot and its
 //! controller), injected faults and the pass criteria of SCENARIOS.md. Data only.
 
+use super::io_spec::{AgentIoSpec, IoSpec};
 use crate::controllers::ControllerSpec;
 use cohort_plant::hosted::{PlantSpec, RobotSpec};
 use serde::Deserialize;
@@ -28,6 +29,9 @@ pub struct ScenarioSpec {
     pub faults: Vec<FaultSpec>,
     #[serde(default)]
     pub criteria: CriteriaSpec,
+    /// `[io]`: whether an IO process serves the agents with an `[agents.io]` table.
+    #[serde(default)]
+    pub io: IoSpec,
 }
 
 fn default_period() -> f64 {
@@ -57,6 +61,9 @@ pub struct AgentSpec {
     /// command is refused and the actuator goes to its safe state.
     #[serde(default)]
     pub limits: Option<Vec<f64>>,
+    /// `[agents.io]`: this robot's devices, used when the run's IO mode is not `off`.
+    #[serde(default)]
+    pub io: Option<AgentIoSpec>,
 }
 
 /// What goes wrong, and when.

@@ -224,6 +224,14 @@ impl CanTransport for CannelloniUdp {
         }
     }
 
+    fn poll_fd(&self) -> Option<std::os::fd::RawFd> {
+        Some(self.socket.as_raw_fd())
+    }
+
+    fn has_buffered(&self) -> bool {
+        !self.rx_frames.is_empty()
+    }
+
     fn counters(&self) -> TransportCounters {
         self.counters
     }

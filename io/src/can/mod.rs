@@ -27,6 +27,16 @@ pub trait CanTransport {
     fn flush(&mut self) -> Result<(), TransportError>;
     /// Counters since the transport was opened.
     fn counters(&self) -> TransportCounters;
+    /// The descriptor that becomes readable when frames arrive, for a caller that sleeps in
+    /// `poll` until then (`None`: poll `try_recv` instead).
+    fn poll_fd(&self) -> Option<std::os::fd::RawFd> {
+        None
+    }
+    /// Frames already decoded and waiting (a cannelloni datagram carries several): the
+    /// descriptor will not signal them.
+    fn has_buffered(&self) -> bool {
+        false
+    }
 }
 
 /// Counters every transport keeps (fields a transport has no use for stay 0).

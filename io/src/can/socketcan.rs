@@ -178,6 +178,14 @@ impl CanTransport for SocketCanTransport {
         Ok(())
     }
 
+    fn poll_fd(&self) -> Option<std::os::fd::RawFd> {
+        use std::os::fd::AsRawFd;
+        Some(match &self.sock {
+            Sock::Classic(s) => s.as_raw_fd(),
+            Sock::Fd(s) => s.as_raw_fd(),
+        })
+    }
+
     fn counters(&self) -> TransportCounters {
         self.counters
     }

@@ -105,6 +105,15 @@ impl Master {
         self.cyclic(out);
     }
 
+    /// Handle frames that arrived after this period's `step`: the drives' answers to its SYNC,
+    /// so that the feedback is this period's, not the last one's. Nothing cyclic is sent; an
+    /// SDO follow-up, if any, is appended to `out`.
+    pub fn absorb(&mut self, now: Duration, rx: &[CanFrame], out: &mut Vec<CanFrame>) {
+        for f in rx {
+            self.receive(now, f, out);
+        }
+    }
+
     /// Torque for drive `index` (order of `MasterConfig::drives`), N·m. A non-finite value is
     /// refused: the drive is quick-stopped until `reset_faults`.
     pub fn set_torque(&mut self, index: usize, nm: f64) {
@@ -195,6 +204,11 @@ impl Master {
         let mut c = self.counters;
         c.sdo_requests = self.nodes.iter().map(|n| n.sdo.counters().requests_sent).sum();
         c
+    }
+
+    /// The oldest event not yet taken (no allocation: for the control loop).
+    pub fn pop_event(&mut self) -> Option<MasterEvent> {
+        self.events.pop_front()
     }
 
     /// Take the events since the last call.

@@ -149,6 +149,12 @@ impl NetFtClient {
         &self.config
     }
 
+    /// The socket's descriptor, readable when a datagram is waiting (for `poll`).
+    pub fn poll_fd(&self) -> std::os::fd::RawFd {
+        use std::os::fd::AsRawFd;
+        self.socket.as_raw_fd()
+    }
+
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
     }

@@ -32,7 +32,7 @@ pub use client::{Counters, NetFtClient, NetFtConfig, Reading, StreamMode};
 pub use health::{FaultReason, Health, HealthMonitor};
 pub use rdt::{Command, Record, RecordError, Request, RequestError, Status};
 pub use sequence::{SeqEvent, SequenceTracker};
-pub use sim::{Faults, Silence, SimConfig, SimNetFt, SimStats};
+pub use sim::{Faults, Silence, SimClock, SimConfig, SimNetFt, SimStats};
 pub use sim_tcp::{calinfo_reply, netftapi2_xml};
 pub use units::{CountsPerUnit, ForceUnit, TorqueUnit};
 

@@ -95,6 +95,19 @@ pub struct SimConfig {
     /// What the sensor reports, and how it turns forces into counts.
     pub calibration: CountsPerUnit,
     pub faults: Faults,
+    /// Who paces the stream: the simulator's own clock at `rate_hz`, or its host.
+    pub clock: SimClock,
+}
+
+/// What paces a stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SimClock {
+    /// The simulator's thread, at `rate_hz` on absolute deadlines (a real sensor).
+    #[default]
+    Free,
+    /// One record per [`SimNetFt::trigger`] (and one in answer to each start): a host that
+    /// steps a model in lock-step gets exactly the record of its step, reproducibly.
+    External,
 }
 
 impl SimConfig {
@@ -109,6 +122,7 @@ impl SimConfig {
             buffered_records: 4,
             calibration,
             faults: Faults::default(),
+            clock: SimClock::Free,
         }
     }
 }
@@ -168,6 +182,7 @@ impl Shared {
 /// The running simulator. Dropping it stops and joins its threads.
 pub struct SimNetFt {
     shared: Arc<Shared>,
+    streamer: Arc<Mutex<Streamer>>,
     threads: Vec<JoinHandle<()>>,
     rdt_addr: SocketAddr,
     http_addr: Option<SocketAddr>,
@@ -208,14 +223,15 @@ impl SimNetFt {
             }),
         });
         let mut threads = Vec::new();
-        let streamer = Streamer::new(socket, &config, shared.clone());
-        threads.push(thread::Builder::new().name("sim-netft-rdt".into()).spawn(move || streamer.run())?);
+        let streamer = Arc::new(Mutex::new(Streamer::new(socket, &config, shared.clone())));
+        let s = streamer.clone();
+        threads.push(thread::Builder::new().name("sim-netft-rdt".into()).spawn(move || super::sim_stream::run(&s))?);
         if http.is_some() || calinfo.is_some() {
             let (s, cal, rate, buf) = (shared.clone(), config.calibration, config.rate_hz, config.buffered_records);
             let f = move || sim_tcp::serve(http, calinfo, s, cal, rate, buf);
             threads.push(thread::Builder::new().name("sim-netft-tcp".into()).spawn(f)?);
         }
-        Ok(SimNetFt { shared, threads, rdt_addr, http_addr, calinfo_addr })
+        Ok(SimNetFt { shared, streamer, threads, rdt_addr, http_addr, calinfo_addr })
     }
 
     /// Where to send RDT requests (and where records come from).
@@ -232,6 +248,15 @@ impl SimNetFt {
     /// The wrench the sensor measures from now on: Fx, Fy, Fz in N, Tx, Ty, Tz in N·m.
     pub fn set_force(&self, wrench: [f64; 6]) {
         self.shared.lock().force = wrench;
+    }
+
+    /// With [`SimClock::External`]: measure `wrench` now and send its record to the stream's
+    /// owner before returning (nothing when no stream runs). Fault injection applies as usual.
+    pub fn trigger(&self, wrench: [f64; 6]) {
+        let mut streamer = self.streamer.lock().unwrap_or_else(|e| e.into_inner());
+        let mut st = self.shared.lock();
+        st.force = wrench;
+        streamer.emit_now(&mut st, Instant::now());
     }
 
     /// Replace the fault injection (applies from the next datagram).

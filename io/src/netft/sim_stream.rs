@@ -2,11 +2,11 @@
 //! deadlines, and applies the fault injection of [`Faults`](super::sim::Faults) per datagram.
 
 use super::rdt::{Command, Record, Request, RECORD_LEN, STATUS_LATCHED_MONITOR};
-use super::sim::{Shared, SimConfig, SplitMix64, State, INTERNAL_RATE_HZ, MAX_DROPPED_LOG};
+use super::sim::{Shared, SimClock, SimConfig, SplitMix64, State, INTERNAL_RATE_HZ, MAX_DROPPED_LOG};
 use super::units::CountsPerUnit;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -35,6 +35,7 @@ pub(super) struct Streamer {
     rng: SplitMix64,
     stream: Option<Stream>,
     malformed_turn: usize,
+    clock: SimClock,
 }
 
 impl Streamer {
@@ -50,27 +51,15 @@ impl Streamer {
             rng: SplitMix64(config.faults.seed),
             stream: None,
             malformed_turn: 0,
+            clock: config.clock,
         }
     }
 
-    pub(super) fn run(mut self) {
-        let mut buf = [0u8; 1500];
-        while !self.shared.stop.load(Ordering::Relaxed) {
-            let shared = self.shared.clone();
-            let mut st = shared.lock();
-            let now = Instant::now();
-            self.requests(&mut st, &mut buf, now);
-            self.stream_due(&mut st, now);
-            st.stats.streaming = self.stream.is_some();
-            drop(st);
-            let now = Instant::now();
-            let mut wake = now + Duration::from_millis(1);
-            if let Some(s) = &self.stream {
-                wake = wake.min(s.next);
-            }
-            if wake > now {
-                thread::sleep(wake - now);
-            }
+    /// Host-paced emission ([`SimClock::External`]): one record now, unless no stream runs or
+    /// the sensor is silent.
+    pub(super) fn emit_now(&mut self, st: &mut State, now: Instant) {
+        if self.stream.is_some() && !self.silent(now) {
+            self.emit(st, now);
         }
     }
 
@@ -123,6 +112,11 @@ impl Streamer {
                         silent_until: None,
                         silence_done: false,
                     });
+                    if self.clock == SimClock::External {
+                        // The stream is host-paced: answer the start at once, so a client
+                        // that waits for data sees the stream began.
+                        self.emit(st, now);
+                    }
                 }
             }
         }
@@ -176,16 +170,25 @@ impl Streamer {
         };
         if !s.buffered || s.pending.len() >= self.buffered_records * RECORD_LEN || last {
             let datagram = std::mem::take(&mut s.pending);
-            self.deliver(st, datagram);
+            // The buffer comes back unless it was held for reordering: no allocation per
+            // record in the steady state.
+            if let Some(mut buf) = self.deliver(st, datagram) {
+                buf.clear();
+                if let Some(s) = self.stream.as_mut() {
+                    if s.pending.capacity() == 0 {
+                        s.pending = buf;
+                    }
+                }
+            }
         }
         if last {
             self.end_stream(st);
         }
     }
 
-    fn deliver(&mut self, st: &mut State, datagram: Vec<u8>) {
+    fn deliver(&mut self, st: &mut State, datagram: Vec<u8>) -> Option<Vec<u8>> {
         let f = st.faults.clone();
-        let Some(s) = self.stream.as_mut() else { return };
+        let Some(s) = self.stream.as_mut() else { return Some(datagram) };
         s.k += 1;
         let k = s.k;
         let hit = |n: u64| n > 0 && k % n == 0;
@@ -197,8 +200,10 @@ impl Streamer {
             self.malformed_turn += 1;
             (0..len).map(|i| datagram.get(i).copied().unwrap_or(0xab)).collect::<Vec<u8>>()
         });
+        let mut kept = None;
         if hit(f.drop_every) || (f.loss_rate > 0.0 && self.rng.next_f64() < f.loss_rate) {
             note_drop(st, first_seq);
+            kept = Some(datagram);
         } else if hit(f.reorder_every) && s.held.is_none() {
             s.held = Some((datagram, hit(f.duplicate_every), first_seq));
         } else {
@@ -208,6 +213,7 @@ impl Streamer {
                 self.transmit(st, owner, &h, dup);
                 st.stats.reordered += 1;
             }
+            kept = Some(datagram);
         }
         if let Some(bad) = bad {
             if self.socket.send_to(&bad, owner).is_ok() {
@@ -216,7 +222,7 @@ impl Streamer {
                 st.stats.send_errors += 1;
             }
         }
-        let Some(s) = self.stream.as_mut() else { return };
+        let Some(s) = self.stream.as_mut() else { return kept };
         if let Some(silence) = f.silence {
             if !s.silence_done && k == silence.after_datagrams {
                 let now = Instant::now();
@@ -225,6 +231,7 @@ impl Streamer {
                 st.stats.silence_started_at = Some(now);
             }
         }
+        kept
     }
 
     fn transmit(&mut self, st: &mut State, to: SocketAddr, datagram: &[u8], duplicate: bool) {
@@ -246,6 +253,36 @@ impl Streamer {
             } else {
                 st.stats.send_errors += 1;
             }
+        }
+    }
+}
+
+/// The simulator's RDT thread: hears requests and, on its own clock, streams. The streamer
+/// is shared with [`SimNetFt::trigger`](super::sim::SimNetFt::trigger) for host-paced streams.
+pub(super) fn run(streamer: &Mutex<Streamer>) {
+    let mut buf = [0u8; 1500];
+    loop {
+        let mut me = streamer.lock().unwrap_or_else(|e| e.into_inner());
+        if me.shared.stop.load(Ordering::Relaxed) {
+            return;
+        }
+        let shared = me.shared.clone();
+        let mut st = shared.lock();
+        let now = Instant::now();
+        me.requests(&mut st, &mut buf, now);
+        if me.clock == SimClock::Free {
+            me.stream_due(&mut st, now);
+        }
+        st.stats.streaming = me.stream.is_some();
+        drop(st);
+        let now = Instant::now();
+        let mut wake = now + Duration::from_millis(1);
+        if let Some(s) = me.stream.as_ref().filter(|_| me.clock == SimClock::Free) {
+            wake = wake.min(s.next);
+        }
+        drop(me);
+        if wake > now {
+            thread::sleep(wake - now);
         }
     }
 }

@@ -1,0 +1,309 @@
+//! `[io]` and `[agents.io]`: which robots the IO process serves, and how it reaches their
+//! devices (docs/hardware.md). Data and checks only; the io crate's types are built from
+//! these by the IO process, so this crate stays free of sockets.
+
+use cohort_plant::params::{check_positive, ParamError};
+use serde::Deserialize;
+use std::net::SocketAddr;
+
+/// `[io]`: the run's IO mode (`cohort launch --io` overrides it).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IoSpec {
+    #[serde(default)]
+    pub mode: IoMode,
+}
+
+/// Who stands behind the devices of the robots with an `[agents.io]` table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum IoMode {
+    /// No IO process: the plant serves every agent directly.
+    #[default]
+    Off,
+    /// Hardware in the loop: the plant hosts simulated devices on loopback and the IO
+    /// process talks to them over the real protocols.
+    Hil,
+    /// Real devices at the configured addresses; the IO process takes the plant's place.
+    Hardware,
+}
+
+/// `[agents.io]`: one robot's devices.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentIoSpec {
+    #[serde(default)]
+    pub drives: DrivesSpec,
+    /// The wrist force sensor; absent: no force reading (zero).
+    #[serde(default)]
+    pub netft: Option<NetFtSpec>,
+    /// Longest wait after SYNC for the drives' answers, s (default 0.5 ms).
+    #[serde(default = "default_answer_timeout")]
+    pub answer_timeout: f64,
+    /// Longest device start-up (SDO configuration, enabling, first force record), s.
+    #[serde(default = "default_startup_timeout")]
+    pub startup_timeout: f64,
+}
+
+impl Default for AgentIoSpec {
+    fn default() -> Self {
+        AgentIoSpec { drives: DrivesSpec::default(), netft: None, answer_timeout: default_answer_timeout(), startup_timeout: default_startup_timeout() }
+    }
+}
+
+fn default_answer_timeout() -> f64 {
+    5e-4
+}
+fn default_startup_timeout() -> f64 {
+    5.0
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CanTransportKind {
+    /// cannelloni CAN-over-UDP (`local`, `remote`).
+    #[default]
+    Cannelloni,
+    /// A Linux CAN interface (`interface`).
+    Socketcan,
+}
+
+/// `[agents.io.drives]`: CiA 402 drives, one per joint, in joint order. Every key has a
+/// default (see [`DrivesSpec::default`]).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DrivesSpec {
+    #[serde(default)]
+    pub transport: CanTransportKind,
+    /// SocketCAN interface, e.g. `can0`.
+    #[serde(default)]
+    pub interface: Option<String>,
+    /// cannelloni: our UDP socket and the gateway's (`host:port`).
+    #[serde(default)]
+    pub local: Option<String>,
+    #[serde(default)]
+    pub remote: Option<String>,
+    pub nodes: Vec<u8>,
+    /// Encoder counts per motor revolution.
+    pub counts_per_rev: u32,
+    /// Per joint: `q = sign · θ_motor / gear + offset`, `τ_motor = sign · τ / gear`.
+    #[serde(default)]
+    pub sign: Option<Vec<f64>>,
+    #[serde(default)]
+    pub gear: Option<Vec<f64>>,
+    #[serde(default)]
+    pub offset: Option<Vec<f64>>,
+    /// Producer heartbeat written to each drive (0x1017), ms.
+    pub heartbeat_ms: u16,
+    /// Heartbeat consumer and TPDO supervision timeouts, s.
+    pub heartbeat_timeout: f64,
+    pub pdo_timeout: f64,
+    /// Torque command saturation, ‰ of rated torque.
+    pub torque_limit: i16,
+    /// Simulated drives only (a real drive reports 0x6076): rated torque, N·m.
+    pub rated_torque: f64,
+    /// Simulated drives only: at this time (s), drive `fault_drive` faults (EMCY 0x2310).
+    #[serde(default)]
+    pub fault_at: Option<f64>,
+    #[serde(default)]
+    pub fault_drive: usize,
+}
+
+impl Default for DrivesSpec {
+    fn default() -> Self {
+        DrivesSpec {
+            transport: CanTransportKind::Cannelloni,
+            interface: None,
+            local: None,
+            remote: None,
+            nodes: vec![1, 2],
+            counts_per_rev: 1 << 20,
+            sign: None,
+            gear: None,
+            offset: None,
+            heartbeat_ms: 10,
+            heartbeat_timeout: 0.03,
+            pdo_timeout: 0.03,
+            torque_limit: 3000,
+            rated_torque: 20.0,
+            fault_at: None,
+            fault_drive: 0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CalibrationKind {
+    /// READCALINFO on TCP port 49151 of the sensor.
+    Tcp,
+    /// `GET /netftapi2.xml` on the sensor's web server (port 80).
+    Http,
+    /// `counts_per_force` and `counts_per_torque` as given.
+    #[default]
+    Given,
+}
+
+/// `[agents.io.netft]`: the ATI Net F/T at the wrist.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetFtSpec {
+    /// The sensor's RDT address, e.g. `192.168.1.1:49152` (hardware mode).
+    #[serde(default)]
+    pub address: Option<String>,
+    #[serde(default)]
+    pub calibration: CalibrationKind,
+    #[serde(default = "default_counts")]
+    pub counts_per_force: f64,
+    #[serde(default = "default_counts")]
+    pub counts_per_torque: f64,
+    /// No new record for this long, or a fault status: the agent's drives are stopped, s.
+    #[serde(default = "default_netft_timeout")]
+    pub timeout: f64,
+    /// Sensor x–y axes relative to link 2's, rad.
+    #[serde(default)]
+    pub mount_angle: f64,
+    /// Software tare over this many records at start-up (0: none).
+    #[serde(default)]
+    pub tare: u32,
+    /// Simulated sensor only: the status word ORed into every record from `status_at` (s).
+    #[serde(default)]
+    pub status: u32,
+    #[serde(default)]
+    pub status_at: f64,
+}
+
+impl Default for NetFtSpec {
+    fn default() -> Self {
+        NetFtSpec {
+            address: None,
+            calibration: CalibrationKind::Given,
+            counts_per_force: default_counts(),
+            counts_per_torque: default_counts(),
+            timeout: default_netft_timeout(),
+            mount_angle: 0.0,
+            tare: 0,
+            status: 0,
+            status_at: 0.0,
+        }
+    }
+}
+
+impl AgentIoSpec {
+    /// An arm's devices when the scenario names none: two drives (nodes 1, 2) over
+    /// cannelloni and a wrist Net F/T, every key at its default.
+    pub fn arm_defaults() -> Self {
+        AgentIoSpec { netft: Some(NetFtSpec::default()), ..AgentIoSpec::default() }
+    }
+}
+
+fn default_counts() -> f64 {
+    1e6
+}
+fn default_netft_timeout() -> f64 {
+    0.005
+}
+
+fn per_joint(field: &str, v: &Option<Vec<f64>>, n: usize, default: f64) -> Result<Vec<f64>, ParamError> {
+    match v {
+        None => Ok(vec![default; n]),
+        Some(v) if v.len() == n && v.iter().all(|x| x.is_finite()) => Ok(v.clone()),
+        Some(v) => Err(ParamError { field: field.into(), message: format!("needs {n} finite values, got {v:?}") }),
+    }
+}
+
+fn address(field: &str, a: &Option<String>, required: bool) -> Result<Option<SocketAddr>, ParamError> {
+    match a {
+        None if required => Err(ParamError { field: field.into(), message: "an address `host:port` is needed in hardware mode".into() }),
+        None => Ok(None),
+        Some(s) => s.parse().map(Some).map_err(|_| ParamError { field: field.into(), message: format!("{s:?} is not an address `ip:port`") }),
+    }
+}
+
+impl DrivesSpec {
+    pub fn signs(&self) -> Vec<f64> {
+        self.sign.clone().unwrap_or_else(|| vec![1.0; self.nodes.len()])
+    }
+    pub fn gears(&self) -> Vec<f64> {
+        self.gear.clone().unwrap_or_else(|| vec![1.0; self.nodes.len()])
+    }
+    pub fn offsets(&self) -> Vec<f64> {
+        self.offset.clone().unwrap_or_else(|| vec![0.0; self.nodes.len()])
+    }
+    /// The cannelloni sockets (hardware mode needs both).
+    pub fn cannelloni(&self, hardware: bool) -> Result<(Option<SocketAddr>, Option<SocketAddr>), ParamError> {
+        Ok((address("drives.local", &self.local, hardware)?, address("drives.remote", &self.remote, hardware)?))
+    }
+}
+
+impl NetFtSpec {
+    pub fn sensor(&self, hardware: bool) -> Result<Option<SocketAddr>, ParamError> {
+        address("netft.address", &self.address, hardware)
+    }
+}
+
+impl AgentIoSpec {
+    /// Checks every field for a robot with `joints` actuated joints; `hardware` asks for the
+    /// device addresses too. Field names are relative to `[agents.io]`.
+    pub fn validate(&self, joints: usize, hardware: bool) -> Result<(), ParamError> {
+        let d = &self.drives;
+        if d.nodes.len() != joints {
+            return Err(ParamError { field: "drives.nodes".into(), message: format!("needs one node id per joint ({joints}), got {}", d.nodes.len()) });
+        }
+        for (k, &n) in d.nodes.iter().enumerate() {
+            if !(1..=127).contains(&n) || d.nodes[..k].contains(&n) {
+                return Err(ParamError { field: format!("drives.nodes[{k}]"), message: format!("node ids are distinct, 1..=127; got {n}") });
+            }
+        }
+        if d.counts_per_rev == 0 {
+            return Err(ParamError { field: "drives.counts_per_rev".into(), message: "must be positive".into() });
+        }
+        let signs = per_joint("drives.sign", &d.sign, joints, 1.0)?;
+        if let Some(k) = signs.iter().position(|s| s.abs() != 1.0) {
+            return Err(ParamError { field: format!("drives.sign[{k}]"), message: format!("must be 1 or -1, got {}", signs[k]) });
+        }
+        let gears = per_joint("drives.gear", &d.gear, joints, 1.0)?;
+        if let Some(k) = gears.iter().position(|g| !(*g > 0.0)) {
+            return Err(ParamError { field: format!("drives.gear[{k}]"), message: format!("must be positive, got {}", gears[k]) });
+        }
+        per_joint("drives.offset", &d.offset, joints, 0.0)?;
+        check_positive("drives.heartbeat_timeout", d.heartbeat_timeout)?;
+        check_positive("drives.pdo_timeout", d.pdo_timeout)?;
+        check_positive("drives.rated_torque", d.rated_torque)?;
+        if d.heartbeat_ms == 0 || f64::from(d.heartbeat_ms) * 1e-3 >= d.heartbeat_timeout {
+            return Err(ParamError { field: "drives.heartbeat_ms".into(), message: format!("must be positive and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout) });
+        }
+        if !(1..=i16::MAX).contains(&d.torque_limit) {
+            return Err(ParamError { field: "drives.torque_limit".into(), message: format!("must be 1..=32767 ‰, got {}", d.torque_limit) });
+        }
+        if d.fault_drive >= joints {
+            return Err(ParamError { field: "drives.fault_drive".into(), message: format!("no drive {} (there are {joints})", d.fault_drive) });
+        }
+        if let Some(t) = d.fault_at {
+            check_positive("drives.fault_at", t)?;
+        }
+        match d.transport {
+            CanTransportKind::Socketcan if d.interface.as_deref().is_none_or(str::is_empty) => {
+                return Err(ParamError { field: "drives.interface".into(), message: "SocketCAN needs an interface, e.g. \"can0\"".into() })
+            }
+            CanTransportKind::Cannelloni => {
+                d.cannelloni(hardware)?;
+            }
+            _ => {}
+        }
+        if !hardware && d.transport == CanTransportKind::Socketcan {
+            return Err(ParamError { field: "drives.transport".into(), message: "simulated drives speak cannelloni; SocketCAN is for hardware mode".into() });
+        }
+        check_positive("answer_timeout", self.answer_timeout)?;
+        check_positive("startup_timeout", self.startup_timeout)?;
+        if let Some(f) = &self.netft {
+            f.sensor(hardware)?;
+            check_positive("netft.counts_per_force", f.counts_per_force)?;
+            check_positive("netft.counts_per_torque", f.counts_per_torque)?;
+            check_positive("netft.timeout", f.timeout)?;
+            cohort_plant::params::check_finite("netft.mount_angle", f.mount_angle)?;
+            cohort_plant::params::check_non_negative("netft.status_at", f.status_at)?;
+        }
+        Ok(())
+    }
+}

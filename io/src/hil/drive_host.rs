@@ -1,0 +1,134 @@
+//! Simulated CiA 402 drives on a thread of their own, answering a cannelloni UDP socket: each
+//! datagram from the master is handled when it arrives (SDO answers, SYNC → TPDOs and the
+//! buffered torque applied), and the heartbeat runs on the thread's clock, as on a real bus.
+
+use crate::can::{CanTransport, CannelloniUdp, TransportCounters};
+use crate::cia402::link::{exchange, LinkBuffers};
+use crate::cia402::{DriveIo, Malformed, SimDrive, SimDriveConfig};
+use crate::cia402::sim_drive::SimDriveCounters;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, Sender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Fault injection and control, applied by the drives' thread at its next step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DriveCommand {
+    /// Drive `index` faults with this EMCY code.
+    Fault { index: usize, code: u16 },
+    /// Drive `index` stops (false) or resumes its heartbeat.
+    Heartbeat { index: usize, on: bool },
+    /// Drive `index` sends nothing at all (a pulled cable) or talks again.
+    Silent { index: usize, silent: bool },
+    /// Drive `index` sends one malformed frame.
+    Malformed { index: usize, kind: Malformed },
+}
+
+/// What the thread hands back when it stops.
+pub type HostReport = (Vec<SimDriveCounters>, TransportCounters);
+
+/// Drives serving one cannelloni socket from their own thread. Dropping it stops the thread.
+pub struct DriveHost {
+    ios: Vec<DriveIo>,
+    local: SocketAddr,
+    commands: Sender<DriveCommand>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<HostReport>>,
+}
+
+impl DriveHost {
+    /// Binds `local` (port 0: ephemeral), talks to `peer` (the master), starts the drives.
+    pub fn start(drives: &[SimDriveConfig], local: SocketAddr, peer: SocketAddr) -> std::io::Result<DriveHost> {
+        let mut link = CannelloniUdp::bind(local, peer)?;
+        let local = link.local_addr()?;
+        let mut sims: Vec<SimDrive> = drives.iter().map(|c| SimDrive::new(*c)).collect();
+        let ios = sims.iter().map(SimDrive::io).collect();
+        let (commands, rx) = channel::<DriveCommand>();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new().name("sim-drives".into()).spawn(move || {
+            let epoch = Instant::now();
+            let mut bufs = LinkBuffers::default();
+            while !flag.load(Ordering::Relaxed) {
+                while let Ok(c) = rx.try_recv() {
+                    apply(&mut sims, c);
+                }
+                // Heartbeats need a step at least every millisecond even on a quiet bus.
+                let _ = link.wait_readable(Duration::from_millis(1));
+                let now = epoch.elapsed();
+                let _ = exchange(&mut link, now, &mut bufs, |now, rx, tx| {
+                    for d in sims.iter_mut() {
+                        d.step_into(now, rx, tx);
+                    }
+                });
+            }
+            (sims.iter().map(SimDrive::counters).collect(), link.counters())
+        })?;
+        Ok(DriveHost { ios, local, commands, stop, thread: Some(thread) })
+    }
+
+    /// The drives' socket (where the master sends).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// Drive `index`'s joint-state / torque handle.
+    pub fn io(&self, index: usize) -> Option<&DriveIo> {
+        self.ios.get(index)
+    }
+
+    pub fn len(&self) -> usize {
+        self.ios.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ios.is_empty()
+    }
+
+    /// Queue a fault injection for the drives' thread.
+    pub fn command(&self, c: DriveCommand) {
+        let _ = self.commands.send(c);
+    }
+
+    /// Stops the thread; the drives' and the socket's counters.
+    pub fn stop(mut self) -> Option<HostReport> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.take().and_then(|t| t.join().ok())
+    }
+}
+
+fn apply(sims: &mut [SimDrive], c: DriveCommand) {
+    match c {
+        DriveCommand::Fault { index, code } => {
+            if let Some(d) = sims.get_mut(index) {
+                d.inject_fault(code);
+            }
+        }
+        DriveCommand::Heartbeat { index, on } => {
+            if let Some(d) = sims.get_mut(index) {
+                d.set_heartbeat_enabled(on);
+            }
+        }
+        DriveCommand::Silent { index, silent } => {
+            if let Some(d) = sims.get_mut(index) {
+                d.set_silent(silent);
+            }
+        }
+        DriveCommand::Malformed { index, kind } => {
+            if let Some(d) = sims.get_mut(index) {
+                d.inject_malformed(kind);
+            }
+        }
+    }
+}
+
+impl Drop for DriveHost {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

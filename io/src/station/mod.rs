@@ -1,0 +1,47 @@
+//! What the IO process does for one robot: its drives (CiA 402 over a CAN transport) and its
+//! wrist force sensor (Net F/T over UDP), turned into the same joint state and contact force
+//! the plant would publish, and its torque commands turned into drive frames.
+//!
+//! One period of [`ArmStation`]: [`ArmStation::send`] (SYNC and the RPDOs of the command),
+//! then [`ArmStation::collect`] (waits, until a deadline, for the TPDOs answering that SYNC,
+//! reads the newest force record) → [`ArmSample`]. Device faults are flags in the sample; the
+//! drives are quick-stopped by the master on any of them.
+
+mod arm;
+mod config;
+mod mapping;
+mod wait;
+
+pub use arm::{ArmSample, ArmStation, StationCounters};
+pub use config::{ArmStationConfig, DrivesConfig, ForceSensorConfig, TransportConfig};
+pub use mapping::{JointMap, SensorMount};
+pub use wait::wait_readable;
+
+/// Sample flag: a drive reported a fault (EMCY or statusword), or a node failed.
+pub const FAULT_DRIVE: u32 = 1;
+/// Sample flag: a drive's heartbeat was lost.
+pub const FAULT_HEARTBEAT: u32 = 2;
+/// Sample flag: a drive's TPDOs stopped arriving.
+pub const FAULT_PDO: u32 = 4;
+/// Sample flag: the force sensor is silent or reports a fault.
+pub const FAULT_FORCE: u32 = 8;
+/// Sample flag: the drives are not (all) in operation enabled.
+pub const FAULT_NOT_ENABLED: u32 = 16;
+/// Sample flag: a torque command was refused as non-finite.
+pub const FAULT_TORQUE: u32 = 32;
+
+/// Names of the flags set in `flags`, for reports.
+pub fn fault_names(flags: u32) -> Vec<&'static str> {
+    [
+        (FAULT_DRIVE, "drive fault"),
+        (FAULT_HEARTBEAT, "heartbeat lost"),
+        (FAULT_PDO, "PDOs stale"),
+        (FAULT_FORCE, "force sensor fault"),
+        (FAULT_NOT_ENABLED, "drives not enabled"),
+        (FAULT_TORQUE, "non-finite torque refused"),
+    ]
+    .into_iter()
+    .filter(|(f, _)| flags & f != 0)
+    .map(|(_, n)| n)
+    .collect()
+}

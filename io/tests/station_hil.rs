@@ -1,0 +1,122 @@
+//! The IO process's view of one arm (master + Net F/T client) against the simulated devices
+//! the plant hosts in hardware-in-the-loop runs, over real loopback sockets: start-up, the
+//! round trip of joint state, force and torque through the protocols, and a drive fault
+//! reaching the sample and quick-stopping the drives.
+
+use cohort_io::cia402::{MasterConfig, SimDriveConfig};
+use cohort_io::hil::{DriveCommand, SimArmConfig, SimArmDevices};
+use cohort_io::netft::{CountsPerUnit, NetFtConfig, SimClock, SimConfig};
+use cohort_io::station::{
+    ArmStation, ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig, FAULT_DRIVE,
+};
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+const CPR: u32 = 1 << 20;
+const RATED_MNM: u32 = 20_000;
+
+fn free_port() -> SocketAddr {
+    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap()
+}
+
+fn joints() -> Vec<JointMap> {
+    vec![JointMap { sign: 1.0, gear: 1.0, offset: 0.0 }, JointMap { sign: -1.0, gear: 3.0, offset: 0.2 }]
+}
+
+fn setup() -> (SimArmDevices, ArmStation) {
+    let cal = CountsPerUnit::si(1_000_000.0, 1_000_000.0).unwrap();
+    let (master_addr, drives_addr) = (free_port(), free_port());
+    let mut sensor = SimConfig::loopback(cal);
+    sensor.http_bind = None;
+    sensor.calinfo_bind = None;
+    sensor.clock = SimClock::External;
+    let mount = SensorMount { angle: 0.3 };
+    let drives = [1u8, 2].map(|n| SimDriveConfig { rated_torque_mnm: RATED_MNM, counts_per_rev: CPR, ..SimDriveConfig::new(n) }).to_vec();
+    let devices = SimArmDevices::start(&SimArmConfig { drives, joints: joints(), can_local: drives_addr, can_peer: master_addr, force: Some((sensor, mount)) }).unwrap();
+    let mut master = MasterConfig::new(&[1, 2]);
+    for d in &mut master.drives {
+        d.counts_per_rev = CPR;
+    }
+    master.heartbeat_timeout = Duration::from_millis(500);
+    master.pdo_timeout = Duration::from_millis(500);
+    let mut client = NetFtConfig::new(devices.netft_addr().unwrap(), cal);
+    client.silence_timeout = Duration::from_millis(500);
+    let cfg = ArmStationConfig {
+        drives: DrivesConfig { transport: TransportConfig::Cannelloni { local: master_addr, remote: drives_addr }, master, joints: joints() },
+        force: Some(ForceSensorConfig { client, mount }),
+        answer_timeout: Duration::from_millis(200),
+    };
+    let station = ArmStation::open(&cfg).unwrap();
+    (devices, station)
+}
+
+#[test]
+fn joint_state_force_and_torque_cross_the_protocols() {
+    let (devices, mut station) = setup();
+    devices.feed_joints([0.4, -0.7], [0.0, 0.0]);
+    station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
+    assert!(devices.enabled());
+    let mut torques_seen = Vec::new();
+    for k in 0..200u32 {
+        let t = k as f64 * 1e-3;
+        let q = [0.4 + 0.5 * t, -0.7 + (3.0 * t).sin()];
+        let qd = [0.5, 3.0 * (3.0 * t).cos()];
+        let contact = [-10.0 - t, 0.25];
+        devices.feed_joints(q, qd);
+        devices.measure_force(q, contact);
+        let tau = [2.0 + t, -3.0 * t];
+        station.send(Instant::now(), Some(tau), true);
+        let s = station.collect(Instant::now() + Duration::from_millis(200));
+        assert!(s.drives_fresh && s.force_fresh, "period {k}: {s:?}");
+        assert_eq!(s.faults, 0, "period {k}");
+        // Encoder resolution: one count of 2^20 per motor revolution (joint 2 geared 3:1).
+        for i in 0..2 {
+            assert!((s.q[i] - q[i]).abs() <= std::f64::consts::TAU / CPR as f64, "q{i} {} vs {}", s.q[i], q[i]);
+            assert!((s.qd[i] - qd[i]).abs() <= std::f64::consts::TAU / CPR as f64, "qd{i}");
+        }
+        // Force: 1e-6 N per count, rotated into the sensor frame with the true angle and back
+        // with the encoders' (each within a count of 2π/2^20 rad).
+        let tol = 1e-5 + contact[0].hypot(contact[1]) * 2.0 * std::f64::consts::TAU / CPR as f64;
+        assert!((s.force[0] - contact[0]).abs() < tol && (s.force[1] - contact[1]).abs() < tol, "{:?}", s.force);
+        torques_seen.push((tau, devices.joint_torques()));
+    }
+    // The drives apply, at SYNC k, the RPDO sent after SYNC k−1: torque k−1, to 1 ‰ of rated.
+    for k in 1..torques_seen.len() {
+        let (sent, _) = torques_seen[k - 1];
+        let (_, applied) = torques_seen[k];
+        let step = [RATED_MNM as f64 * 1e-6, 3.0 * RATED_MNM as f64 * 1e-6];
+        for i in 0..2 {
+            assert!((applied[i] - sent[i]).abs() <= 0.5 * step[i] + 1e-12, "period {k} joint {i}: sent {} applied {}", sent[i], applied[i]);
+        }
+    }
+    let c = station.counters();
+    assert_eq!(c.late_answers, 0);
+    assert_eq!(c.netft.lost + c.netft.malformed + c.can.malformed, 0, "{c:?}");
+    drop(station);
+    let (drives, can) = devices.stop().unwrap();
+    assert!(drives.iter().all(|d| d.syncs >= 200 && d.malformed == 0));
+    assert_eq!(can.malformed, 0);
+}
+
+#[test]
+fn a_drive_fault_quick_stops_both_drives() {
+    let (devices, mut station) = setup();
+    station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
+    let mut faulted_at = None;
+    for k in 0..100 {
+        if k == 20 {
+            devices.inject(DriveCommand::Fault { index: 1, code: 0x2310 });
+        }
+        station.send(Instant::now(), Some([5.0, 5.0]), true);
+        let s = station.collect(Instant::now() + Duration::from_millis(200));
+        if s.faults & FAULT_DRIVE != 0 && faulted_at.is_none() {
+            faulted_at = Some(k);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let at = faulted_at.expect("fault seen");
+    assert!((20..=23).contains(&at), "fault seen at period {at}");
+    // Both drives stopped: no torque anywhere, although 5 N·m is still asked for.
+    assert_eq!(devices.joint_torques(), [0.0, 0.0]);
+    assert!(!devices.enabled());
+}

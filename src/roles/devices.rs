@@ -1,0 +1,175 @@
+//! The devices of a run with an IO process: where each served robot's sockets are (chosen by
+//! the supervisor on loopback for hardware-in-the-loop, taken from the scenario for
+//! hardware), written to `devices.json` in the run directory for the plant and the IO
+//! process; and the io crate's configurations built from the scenario's `[agents.io]`.
+
+use cohort_agents::scenario::{AgentIoSpec, CalibrationKind, IoMode, Scenario};
+use cohort_io::cia402::{MasterConfig, SimDriveConfig};
+use cohort_io::netft::{CalibrationSource, CountsPerUnit, NetFtConfig, SimClock, SimConfig};
+use cohort_io::station::{ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig};
+use serde::{Deserialize, Serialize};
+use std::net::{SocketAddr, TcpListener, UdpSocket};
+use std::path::Path;
+use std::time::Duration;
+
+/// Where one served robot's devices are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Endpoints {
+    pub agent: usize,
+    /// The IO process's cannelloni socket (SocketCAN: unused).
+    pub master: Option<SocketAddr>,
+    /// The drives' cannelloni socket (the gateway's, or the simulated drives').
+    pub drives: Option<SocketAddr>,
+    /// The Net F/T's RDT socket, and its TCP calibration endpoints.
+    pub netft: Option<SocketAddr>,
+    pub netft_http: Option<SocketAddr>,
+    pub netft_calinfo: Option<SocketAddr>,
+}
+
+/// Every served robot's endpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DevicePlan {
+    pub hardware: bool,
+    pub agents: Vec<Endpoints>,
+}
+
+pub const PLAN_FILE: &str = "devices.json";
+
+fn free_udp() -> Result<SocketAddr, String> {
+    UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map_err(|e| format!("loopback port: {e}"))
+}
+
+fn free_tcp() -> Result<SocketAddr, String> {
+    TcpListener::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map_err(|e| format!("loopback port: {e}"))
+}
+
+impl DevicePlan {
+    /// The plan for `mode` (`None` when no agent is served).
+    pub fn make(scenario: &Scenario, mode: IoMode) -> Result<Option<DevicePlan>, String> {
+        let served = scenario.io_plan(mode);
+        if served.iter().all(Option::is_none) {
+            return Ok(None);
+        }
+        let hardware = mode == IoMode::Hardware;
+        let mut agents = Vec::new();
+        for (agent, spec) in served.iter().enumerate() {
+            let Some(spec) = spec else { continue };
+            let e = if hardware {
+                let (master, drives) = spec.drives.cannelloni(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?;
+                let netft = match &spec.netft {
+                    Some(n) => n.sensor(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
+                    None => None,
+                };
+                // A real sensor serves calibration on its own address: web port 80, TCP 49151.
+                let with_port = |p: u16| netft.map(|a| SocketAddr::new(a.ip(), p));
+                Endpoints { agent, master, drives, netft, netft_http: with_port(80), netft_calinfo: with_port(cohort_io::netft::calibration::CALINFO_PORT) }
+            } else {
+                let netft = spec.netft.as_ref().map(|_| free_udp()).transpose()?;
+                let tcp = |k: CalibrationKind| spec.netft.as_ref().filter(|n| n.calibration == k).map(|_| free_tcp()).transpose();
+                Endpoints { agent, master: Some(free_udp()?), drives: Some(free_udp()?), netft, netft_http: tcp(CalibrationKind::Http)?, netft_calinfo: tcp(CalibrationKind::Tcp)? }
+            };
+            agents.push(e);
+        }
+        Ok(Some(DevicePlan { hardware, agents }))
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<(), String> {
+        let path = dir.join(PLAN_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(self).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn read(dir: &Path) -> Result<DevicePlan, String> {
+        let path = dir.join(PLAN_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+fn joints(spec: &AgentIoSpec) -> Vec<JointMap> {
+    let d = &spec.drives;
+    d.signs().iter().zip(d.gears()).zip(d.offsets()).map(|((&sign, gear), offset)| JointMap { sign, gear, offset }).collect()
+}
+
+fn counts(spec: &AgentIoSpec) -> Result<CountsPerUnit, String> {
+    let n = spec.netft.as_ref().ok_or("no Net F/T configured")?;
+    CountsPerUnit::si(n.counts_per_force, n.counts_per_torque).map_err(|e| format!("netft counts: {e}"))
+}
+
+/// Device supervision in a lock-step run: ticks are not physical time, so a heartbeat, a
+/// TPDO or a force record is late only after as long as the scheduler waits for an agent.
+pub const LOCKSTEP_SUPERVISION: Duration = Duration::from_secs(2);
+
+/// The IO process's view of one robot. The sensor's calibration is read from it here when
+/// the scenario says so (bounded by a 2 s timeout). In a lock-step run (`lockstep`) the
+/// supervision timeouts are at least [`LOCKSTEP_SUPERVISION`].
+pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Result<ArmStationConfig, String> {
+    let floor = |t: f64| {
+        let t = Duration::from_secs_f64(t);
+        if lockstep { t.max(LOCKSTEP_SUPERVISION) } else { t }
+    };
+    let d = &spec.drives;
+    let transport = match d.transport {
+        cohort_agents::scenario::CanTransportKind::Socketcan => TransportConfig::SocketCan { interface: d.interface.clone().unwrap_or_default() },
+        cohort_agents::scenario::CanTransportKind::Cannelloni => TransportConfig::Cannelloni {
+            local: e.master.ok_or("no local cannelloni address")?,
+            remote: e.drives.ok_or("no remote cannelloni address")?,
+        },
+    };
+    let mut master = MasterConfig::new(&d.nodes);
+    for m in &mut master.drives {
+        m.counts_per_rev = d.counts_per_rev;
+    }
+    master.heartbeat_producer_ms = d.heartbeat_ms;
+    master.heartbeat_timeout = floor(d.heartbeat_timeout);
+    master.pdo_timeout = floor(d.pdo_timeout);
+    master.torque_limit_permille = d.torque_limit;
+    let force = match &spec.netft {
+        None => None,
+        Some(n) => {
+            let sensor = e.netft.ok_or("no Net F/T address")?;
+            let source = match n.calibration {
+                CalibrationKind::Given => CalibrationSource::Configured(counts(spec)?),
+                CalibrationKind::Http => CalibrationSource::Http(e.netft_http.ok_or("no Net F/T web address")?),
+                CalibrationKind::Tcp => CalibrationSource::Tcp(e.netft_calinfo.ok_or("no Net F/T calibration address")?),
+            };
+            let calibration = source.resolve(Duration::from_secs(2)).map_err(|e| format!("Net F/T {sensor}: {e}"))?;
+            let mut client = NetFtConfig::new(sensor, calibration);
+            client.silence_timeout = floor(n.timeout);
+            Some(ForceSensorConfig { client, mount: SensorMount { angle: n.mount_angle } })
+        }
+    };
+    Ok(ArmStationConfig {
+        drives: DrivesConfig { transport, master, joints: joints(spec) },
+        force,
+        answer_timeout: Duration::from_secs_f64(spec.answer_timeout),
+    })
+}
+
+/// The simulated devices the plant hosts for one robot (hardware-in-the-loop).
+pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::SimArmConfig, String> {
+    let d = &spec.drives;
+    let drives = d
+        .nodes
+        .iter()
+        .map(|&n| SimDriveConfig { rated_torque_mnm: (d.rated_torque * 1e3).round() as u32, counts_per_rev: d.counts_per_rev, ..SimDriveConfig::new(n) })
+        .collect();
+    let force = match &spec.netft {
+        None => None,
+        Some(n) => {
+            let mut c = SimConfig::loopback(counts(spec)?);
+            c.rdt_bind = e.netft.ok_or("no Net F/T address")?;
+            c.http_bind = e.netft_http;
+            c.calinfo_bind = e.netft_calinfo;
+            // One record per plant step: the reading of that step, reproducibly.
+            c.clock = SimClock::External;
+            Some((c, SensorMount { angle: n.mount_angle }))
+        }
+    };
+    Ok(cohort_io::hil::SimArmConfig {
+        drives,
+        joints: joints(spec),
+        can_local: e.drives.ok_or("no drives address")?,
+        can_peer: e.master.ok_or("no master address")?,
+        force,
+    })
+}

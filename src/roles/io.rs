@@ -1,0 +1,233 @@
+//! The IO process: for the robots it serves it takes the plant's place towards the agents.
+//! Each tick it sends the held torque commands to the drives (SYNC + RPDOs), waits for their
+//! answers and the newest force record, and publishes the same sensor message the plant
+//! would. In hardware-in-the-loop runs it first waits for the plant to have put the tick's
+//! state into the simulated devices. Device faults quick-stop the robot's drives at once
+//! and travel to its agent as flags.
+
+use super::devices::{station_config, DevicePlan};
+use super::load;
+use cohort_agents::scenario::IoMode;
+use cohort_io::station::{fault_names, ArmSample, ArmStation};
+use cohort_plant::hosted::CommandKind;
+use cohort_runtime::clock::now_ns;
+use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
+use cohort_runtime::messages::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Lock-step waits for devices and the plant are bounded by this, not by the period.
+const LOCKSTEP_WAIT: Duration = Duration::from_secs(2);
+
+pub struct IoArgs {
+    pub scenario: PathBuf,
+    pub prefix: String,
+    pub out: PathBuf,
+    pub period: Option<f64>,
+    pub realtime: cohort_runtime::realtime::RealtimeRequest,
+    pub mode: IoMode,
+    /// Lock-step run: wait as long as it takes (bounded) for the plant, never a period.
+    pub lockstep: bool,
+}
+
+/// One served robot.
+struct Served {
+    agent: usize,
+    station: ArmStation,
+    out: Outlet<SensorMsg>,
+    held: Option<[f64; 2]>,
+    safe: bool,
+    fresh: Option<CommandMsg>,
+    first_fault: Option<(u64, u32)>,
+    faults_seen: u32,
+    /// Per tick: q, qd, force, torque sent, fault flags (preallocated; written at the end).
+    record: Vec<(u64, ArmSample, [f64; 2])>,
+}
+
+pub fn run(args: &IoArgs) -> Result<(), String> {
+    let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
+    let period = Duration::from_secs_f64(scenario.spec.period);
+    let n = scenario.spec.agents.len();
+    let plan = DevicePlan::read(&args.out)?;
+    let specs = scenario.io_plan(args.mode);
+    let hil = args.mode == IoMode::Hil;
+    let ipc = RunIpc::new(&args.prefix, n)?;
+    let node = ipc.node("io")?;
+    let ticks: Inlet<TickMsg> = ipc.inlet(&node, names::TICK)?;
+    let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
+    let plant: Option<Inlet<PlantMsg>> = if hil { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
+    let ready = ipc.notifier(&node, names::READY)?;
+    let capacity = scenario.ticks() as usize + 2;
+    let mut served = Vec::new();
+    for e in &plan.agents {
+        let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
+        let cfg = station_config(&spec, e, args.lockstep)?;
+        let mut station = ArmStation::open(&cfg)?;
+        station.bring_up(period, Duration::from_secs_f64(spec.startup_timeout)).map_err(|why| format!("agent {}: {why}", e.agent))?;
+        if args.lockstep {
+            station.set_answer_timeout(LOCKSTEP_WAIT);
+        }
+        if let Some(t) = spec.netft.as_ref().map(|n| n.tare).filter(|&t| t > 0) {
+            eprintln!("io: agent {}: software tare over {t} records is not applied in this version", e.agent);
+        }
+        served.push(Served {
+            agent: e.agent,
+            station,
+            out: ipc.outlet(&node, &names::sensor(e.agent))?,
+            held: None,
+            safe: true,
+            fresh: None,
+            first_fault: None,
+            faults_seen: 0,
+            record: Vec::with_capacity(capacity),
+        });
+    }
+    let report = cohort_runtime::realtime::apply(&args.realtime);
+    for r in report.refusals() {
+        eprintln!("io: {r}; carrying on");
+    }
+    ready.notify().map_err(|e| format!("ready: {e:?}"))?;
+    let mut window = crate::alloc_count::Window::default();
+    let mut plant_tick: Option<u64> = None;
+    let mut plant_late = 0u64;
+    'run: loop {
+        ticks.wait(None)?;
+        while let Some(t) = ticks.next()? {
+            if t.stop != 0 {
+                break 'run;
+            }
+            let k = t.tick;
+            if k == super::plant::STEADY_FROM {
+                window.start();
+            }
+            if window.started() {
+                window.ticks += 1;
+                window.sends += served.len() as u64;
+            }
+            // Hardware in the loop: the simulated devices must hold the state of tick k.
+            if let Some(p) = &plant {
+                let limit = if args.lockstep { LOCKSTEP_WAIT } else { period };
+                if !await_plant(p, k, &mut plant_tick, Instant::now() + limit)? {
+                    plant_late += 1;
+                }
+            }
+            take_commands(&commands, &t, &mut served)?;
+            let now = Instant::now();
+            for s in served.iter_mut() {
+                s.station.send(now, s.held, s.safe);
+            }
+            let answers_by = now + if args.lockstep { LOCKSTEP_WAIT } else { period };
+            for s in served.iter_mut() {
+                let sample = s.station.collect(answers_by);
+                if sample.faults != 0 && s.first_fault.is_none() {
+                    s.first_fault = Some((k, sample.faults));
+                }
+                s.faults_seen |= sample.faults;
+                s.out.send_with(|m| {
+                    m.tick = k;
+                    m.stamp_ns = now_ns();
+                    m.agent = s.agent as u32;
+                    m.kind = SENSE_ARM;
+                    let v = [sample.q[0], sample.q[1], sample.qd[0], sample.qd[1], sample.force[0], sample.force[1]];
+                    m.sensed[..6].copy_from_slice(&v);
+                    m.truth[..6].copy_from_slice(&v);
+                    m.fresh_mask = t.apply_mask;
+                    m.faults = sample.faults;
+                })?;
+                if s.record.len() < s.record.capacity() {
+                    s.record.push((k, sample, s.held.unwrap_or([0.0; 2])));
+                }
+            }
+        }
+    }
+    window.write(&args.out, "io");
+    for s in served.iter_mut() {
+        let _ = s.out.send_with(|m| m.stop = 1);
+        s.station.shut_down(period);
+    }
+    write_report(args, &served, plant_late)
+}
+
+/// Waits until the plant has published tick `k` (or `deadline`); false when it did not.
+fn await_plant(p: &Inlet<PlantMsg>, k: u64, seen: &mut Option<u64>, deadline: Instant) -> Result<bool, String> {
+    loop {
+        p.drain(|m| *seen = Some(seen.map_or(m.tick, |s| s.max(m.tick))))?;
+        if seen.is_some_and(|s| s >= k) {
+            return Ok(true);
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(false);
+        }
+        p.wait(Some((deadline - now).min(Duration::from_millis(10))))?;
+    }
+}
+
+/// The commands of tick k−1 the scheduler has seen (a sample reaches its subscribers one after
+/// another: wait briefly for each), held per robot; a robot the scheduler faulted is stopped.
+fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served]) -> Result<(), String> {
+    let k = t.tick;
+    let bit = |i: usize| 1u64 << i.min(63);
+    for s in served.iter_mut() {
+        s.fresh = None;
+    }
+    let deadline = now_ns() + 5_000_000;
+    loop {
+        commands.drain(|c| {
+            if c.tick + 1 == k {
+                if let Some(s) = served.iter_mut().find(|s| s.agent == c.agent as usize) {
+                    s.fresh = Some(*c);
+                }
+            }
+        })?;
+        let all = served.iter().all(|s| t.apply_mask & bit(s.agent) == 0 || s.fresh.is_some());
+        if all || now_ns() > deadline {
+            break;
+        }
+        std::hint::spin_loop();
+    }
+    for s in served.iter_mut() {
+        if t.apply_mask & bit(s.agent) != 0 {
+            if let Some(c) = &s.fresh {
+                // A refused or malformed command holds zero torque (the drives stay enabled).
+                s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]);
+            }
+        }
+        if t.safe_mask & bit(s.agent) != 0 {
+            s.safe = false;
+            s.held = None;
+        }
+    }
+    Ok(())
+}
+
+fn write_report(args: &IoArgs, served: &[Served], plant_late: u64) -> Result<(), String> {
+    let mut agents = Vec::new();
+    for s in served {
+        let c = s.station.counters();
+        let path = args.out.join(format!("io_agent{}.csv", s.agent));
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
+        let _ = writeln!(f, "tick,q1,q2,qd1,qd2,fx,fy,tau1,tau2,drives_fresh,force_fresh,faults");
+        for (k, x, tau) in &s.record {
+            let _ = writeln!(f, "{k},{},{},{},{},{},{},{},{},{},{},{}", x.q[0], x.q[1], x.qd[0], x.qd[1], x.force[0], x.force[1], tau[0], tau[1], u8::from(x.drives_fresh), u8::from(x.force_fresh), x.faults);
+        }
+        if s.faults_seen != 0 {
+            eprintln!("io: agent {}: device faults {:?} (first at tick {:?}); its drives were quick-stopped", s.agent, fault_names(s.faults_seen), s.first_fault.map(|f| f.0));
+        }
+        agents.push(serde_json::json!({
+            "agent": s.agent,
+            "periods": c.periods,
+            "late_answers": c.late_answers,
+            "force_missing": c.force_missing,
+            "faults": fault_names(s.faults_seen),
+            "first_fault_tick": s.first_fault.map(|f| f.0),
+            "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "send_errors": c.can.send_errors},
+            "master": {"syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "malformed": c.master.malformed, "unexpected": c.master.unexpected},
+            "netft": {"received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "faults": c.netft.faults},
+        }));
+    }
+    let report = serde_json::json!({"mode": format!("{:?}", args.mode).to_lowercase(), "plant_late": plant_late, "agents": agents});
+    let path = args.out.join("io.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
+}
