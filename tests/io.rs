@@ -246,3 +246,40 @@ fn bad_device_keys_are_named_by_file_line_and_field() {
         assert!(line.is_some(), "{to}: no line in {out}");
     }
 }
+
+/// Files of the runs whose supervisor had this pid, in /dev/shm and iceoryx2's directory.
+fn leftovers(pid: u32) -> usize {
+    let prefix = format!("cohort_{pid}_");
+    ["/dev/shm", "/tmp/iceoryx2"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flat_map(|rd| rd.flatten())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .count()
+}
+
+#[test]
+fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
+    let _serial = serial();
+    let dir = tmp("realtime");
+    let run = dir.join("run");
+    let child = Command::new(bin())
+        .args(["launch", &scenario("s12_force_control_hil.toml"), "--mode", "realtime", "--duration", "1", "--record", run.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let out = text(&o);
+    // This shared VM may stall and fault the agent (then the criteria fail): both are
+    // outcomes of a run; a crash or a lost period is not.
+    assert!(matches!(o.status.code(), Some(0) | Some(1)), "{out}");
+    assert!(!out.contains("process exited") && !out.contains("panicked"), "{out}");
+    let timing = json(&run.join("timing.json"));
+    let io = json(&run.join("io.json"));
+    assert!(timing["ticks"].as_u64().is_some_and(|t| t > 0), "{timing}");
+    assert_eq!(io["agents"][0]["periods"], timing["ticks"], "every tick the scheduler released went through the devices: {io}");
+    assert!(io["agents"][0]["late_answers"].as_u64().is_some() && io["plant_late"].as_u64().is_some());
+    assert_eq!(leftovers(pid), 0, "shared memory left behind");
+}

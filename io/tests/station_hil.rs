@@ -24,6 +24,10 @@ fn joints() -> Vec<JointMap> {
 }
 
 fn setup() -> (SimArmDevices, ArmStation) {
+    setup_with_tare(0)
+}
+
+fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
     let cal = CountsPerUnit::si(1_000_000.0, 1_000_000.0).unwrap();
     let (master_addr, drives_addr) = (free_port(), free_port());
     let mut sensor = SimConfig::loopback(cal);
@@ -43,7 +47,7 @@ fn setup() -> (SimArmDevices, ArmStation) {
     client.silence_timeout = Duration::from_millis(500);
     let cfg = ArmStationConfig {
         drives: DrivesConfig { transport: TransportConfig::Cannelloni { local: master_addr, remote: drives_addr }, master, joints: joints() },
-        force: Some(ForceSensorConfig { client, mount }),
+        force: Some(ForceSensorConfig { client, mount, tare }),
         answer_timeout: Duration::from_millis(200),
     };
     let station = ArmStation::open(&cfg).unwrap();
@@ -119,4 +123,22 @@ fn a_drive_fault_quick_stops_both_drives() {
     // Both drives stopped: no torque anywhere, although 5 N·m is still asked for.
     assert_eq!(devices.joint_torques(), [0.0, 0.0]);
     assert!(!devices.enabled());
+}
+
+#[test]
+fn software_tare_removes_the_start_up_reading() {
+    let (devices, mut station) = setup_with_tare(50);
+    // A tool weight the sensor reads before any contact: 0.7 N along its own x, 0.2 along y.
+    let q = [0.4, -0.7];
+    devices.feed_joints(q, [0.0; 2]);
+    let tool = SensorMount { angle: 0.3 }.to_world(q[0] + q[1], nalgebra::Vector2::new(0.7, 0.2));
+    devices.sensor().unwrap().set_force([0.7, 0.2, 0.0, 0.0, 0.0, 0.0]);
+    station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up, tare done");
+    // The same tool plus a contact of (−10, 0) N in the world: only the contact remains.
+    let contact = [-10.0, 0.0];
+    devices.measure_force(q, [contact[0] + tool.x, contact[1] + tool.y]);
+    station.send(Instant::now(), None, true);
+    let s = station.collect(Instant::now() + Duration::from_millis(200));
+    assert!(s.force_fresh);
+    assert!((s.force[0] - contact[0]).abs() < 1e-4 && (s.force[1] - contact[1]).abs() < 1e-4, "{:?}", s.force);
 }

@@ -135,7 +135,7 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
             let calibration = source.resolve(Duration::from_secs(2)).map_err(|e| format!("Net F/T {sensor}: {e}"))?;
             let mut client = NetFtConfig::new(sensor, calibration);
             client.silence_timeout = floor(n.timeout);
-            Some(ForceSensorConfig { client, mount: SensorMount { angle: n.mount_angle } })
+            Some(ForceSensorConfig { client, mount: SensorMount { angle: n.mount_angle }, tare: n.tare })
         }
     };
     Ok(ArmStationConfig {

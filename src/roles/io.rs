@@ -68,9 +68,6 @@ pub fn run(args: &IoArgs) -> Result<(), String> {
         if args.lockstep {
             station.set_answer_timeout(LOCKSTEP_WAIT);
         }
-        if let Some(t) = spec.netft.as_ref().map(|n| n.tare).filter(|&t| t > 0) {
-            eprintln!("io: agent {}: software tare over {t} records is not applied in this version", e.agent);
-        }
         served.push(Served {
             agent: e.agent,
             station,

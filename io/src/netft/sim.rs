@@ -106,7 +106,8 @@ pub enum SimClock {
     #[default]
     Free,
     /// One record per [`SimNetFt::trigger`] (and one in answer to each start): a host that
-    /// steps a model in lock-step gets exactly the record of its step, reproducibly.
+    /// steps a model in lock-step gets exactly the record of its step, reproducibly. Before
+    /// the first trigger the simulator streams at `rate_hz` on its own (start-up).
     External,
 }
 

@@ -36,6 +36,8 @@ pub(super) struct Streamer {
     stream: Option<Stream>,
     malformed_turn: usize,
     clock: SimClock,
+    /// The host has triggered a record: from then on only the host paces the stream.
+    hosted: bool,
 }
 
 impl Streamer {
@@ -52,12 +54,14 @@ impl Streamer {
             stream: None,
             malformed_turn: 0,
             clock: config.clock,
+            hosted: false,
         }
     }
 
     /// Host-paced emission ([`SimClock::External`]): one record now, unless no stream runs or
     /// the sensor is silent.
     pub(super) fn emit_now(&mut self, st: &mut State, now: Instant) {
+        self.hosted = true;
         if self.stream.is_some() && !self.silent(now) {
             self.emit(st, now);
         }
@@ -270,14 +274,17 @@ pub(super) fn run(streamer: &Mutex<Streamer>) {
         let mut st = shared.lock();
         let now = Instant::now();
         me.requests(&mut st, &mut buf, now);
-        if me.clock == SimClock::Free {
+        // Until its host first triggers it, an externally clocked sensor streams on its own
+        // clock (start-up: the client sees data, a tare can average).
+        let own_clock = me.clock == SimClock::Free || !me.hosted;
+        if own_clock {
             me.stream_due(&mut st, now);
         }
         st.stats.streaming = me.stream.is_some();
         drop(st);
         let now = Instant::now();
         let mut wake = now + Duration::from_millis(1);
-        if let Some(s) = me.stream.as_ref().filter(|_| me.clock == SimClock::Free) {
+        if let Some(s) = me.stream.as_ref().filter(|_| own_clock) {
             wake = wake.min(s.next);
         }
         drop(me);

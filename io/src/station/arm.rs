@@ -44,6 +44,7 @@ pub struct ArmStation {
     master: Master,
     transport: Box<dyn CanTransport + Send>,
     force: Option<(NetFtClient, SensorMount)>,
+    tare: u32,
     joints: Vec<JointMap>,
     answer_timeout: Duration,
     epoch: Instant,
@@ -73,6 +74,7 @@ impl ArmStation {
             master,
             transport,
             force,
+            tare: cfg.force.as_ref().map_or(0, |f| f.tare),
             joints: cfg.drives.joints.clone(),
             answer_timeout: cfg.answer_timeout,
             epoch: Instant::now(),
@@ -90,12 +92,15 @@ impl ArmStation {
         let begin = Instant::now();
         if let Some((c, _)) = &mut self.force {
             let _ = c.start(begin);
+            if self.tare > 0 {
+                c.tare(self.tare);
+            }
         }
         loop {
             let now = Instant::now();
             self.send(now, None, true);
             let sample = self.collect(now + period.min(self.answer_timeout));
-            let force_up = self.force.as_ref().is_none_or(|(c, _)| c.latest().is_some());
+            let force_up = self.force.as_ref().is_none_or(|(c, _)| c.latest().is_some() && !c.tare_pending());
             if self.master.all_enabled() && sample.drives_fresh && force_up {
                 // Periods count from here: start-up is not late.
                 self.counters = StationCounters::default();

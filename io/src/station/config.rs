@@ -30,6 +30,9 @@ pub struct ForceSensorConfig {
     /// Address, calibration (already resolved), silence timeout.
     pub client: NetFtConfig,
     pub mount: SensorMount,
+    /// Software tare at start-up over this many healthy records (0: none): the sensor must
+    /// be free of contact then.
+    pub tare: u32,
 }
 
 /// Everything the station needs.
