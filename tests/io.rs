@@ -4,42 +4,24 @@
 //! stopping the robot, hardware mode against `cohort device` processes, and bad `[agents.io]`
 //! keys named by file, line and field.
 
+mod common;
+
 use std::net::{SocketAddr, UdpSocket};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+use common::{bin, cohort, json, leftovers, scenario, text, Serial};
+
+static SERIAL: Serial = Serial::new();
 
 fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+    SERIAL.lock()
 }
 
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_cohort")
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("io", name)
 }
 
-fn scenario(name: &str) -> String {
-    format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cohort-io-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn cohort(args: &[&str]) -> Output {
-    Command::new(bin()).args(args).output().expect("run cohort")
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
-}
 
 /// Column `name` of a record CSV, as numbers.
 fn column(csv: &str, name: &str) -> Vec<f64> {
@@ -247,17 +229,6 @@ fn bad_device_keys_are_named_by_file_line_and_field() {
     }
 }
 
-/// Files of the runs whose supervisor had this pid, in /dev/shm and iceoryx2's directory.
-fn leftovers(pid: u32) -> usize {
-    let prefix = format!("cohort_{pid}_");
-    ["/dev/shm", "/tmp/iceoryx2"]
-        .iter()
-        .filter_map(|d| std::fs::read_dir(d).ok())
-        .flat_map(|rd| rd.flatten())
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .count()
-}
-
 #[test]
 fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     let _serial = serial();
@@ -281,5 +252,5 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     assert!(timing["ticks"].as_u64().is_some_and(|t| t > 0), "{timing}");
     assert_eq!(io["agents"][0]["periods"], timing["ticks"], "every tick the scheduler released went through the devices: {io}");
     assert!(io["agents"][0]["late_answers"].as_u64().is_some() && io["plant_late"].as_u64().is_some());
-    assert_eq!(leftovers(pid), 0, "shared memory left behind");
+    assert!(leftovers(pid).is_empty(), "shared memory left behind: {:?}", leftovers(pid));
 }

@@ -2,64 +2,24 @@
 //! are compared bit for bit with the in-process loop; real-time runs assert only what holds
 //! on a noisy shared machine (every command accounted for, misses counted, clean exit).
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Runs the tests of this file one at a time: each starts several processes, and real-time
-/// ones should not compete with each other for this machine's two cores.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+use common::{bin, cohort, json, leftovers, scenario, text, Serial};
+
+static SERIAL: Serial = Serial::new();
 
 fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+    SERIAL.lock()
 }
 
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_cohort")
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("launch", name)
 }
 
-fn scenario(name: &str) -> String {
-    format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cohort-launch-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn cohort(args: &[&str]) -> Output {
-    Command::new(bin()).args(args).output().expect("run cohort")
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
-
-/// Files of the run whose supervisor had this pid, in /dev/shm and iceoryx2's directory.
-fn leftovers(pid: u32) -> Vec<String> {
-    let prefix = format!("cohort_{pid}_");
-    let mut v = Vec::new();
-    fn walk(dir: &Path, prefix: &str, v: &mut Vec<String>) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, prefix, v);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                v.push(p.display().to_string());
-            }
-        }
-    }
-    walk(Path::new("/dev/shm"), &prefix, &mut v);
-    walk(Path::new("/tmp/iceoryx2"), &prefix, &mut v);
-    v
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
-}
 
 #[test]
 fn lockstep_run_is_bit_identical_to_the_in_process_loop() {

@@ -56,37 +56,27 @@ pub enum RoleCommand {
     },
 }
 
+impl Common {
+    fn role_args(self) -> crate::roles::RoleArgs {
+        crate::roles::RoleArgs {
+            scenario: self.scenario,
+            prefix: self.prefix,
+            out: self.out,
+            period: self.period,
+            realtime: RealtimeRequest { lock_memory: true, priority: self.priority, cpu: self.cpu },
+            spin: self.spin,
+            io: io_mode(&self.io),
+            lockstep: self.lockstep,
+        }
+    }
+}
+
 pub fn run(cmd: RoleCommand) -> ExitCode {
     crate::roles::child_setup();
     let result = match cmd {
-        RoleCommand::Plant(c) => crate::roles::plant::run(&crate::roles::plant::PlantArgs {
-            scenario: c.scenario,
-            prefix: c.prefix,
-            out: c.out,
-            period: c.period,
-            realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
-            spin: c.spin,
-            io: io_mode(&c.io),
-            lockstep: c.lockstep,
-        }),
-        RoleCommand::Io(c) => crate::roles::io::run(&crate::roles::io::IoArgs {
-            scenario: c.scenario,
-            prefix: c.prefix,
-            out: c.out,
-            period: c.period,
-            realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
-            mode: io_mode(&c.io),
-            lockstep: c.lockstep,
-        }),
-        RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&crate::roles::agent::AgentArgs {
-            out: c.out,
-            scenario: c.scenario,
-            prefix: c.prefix,
-            index,
-            period: c.period,
-            realtime: RealtimeRequest { lock_memory: true, priority: c.priority, cpu: c.cpu },
-            spin: c.spin,
-        }),
+        RoleCommand::Plant(c) => crate::roles::plant::run(&c.role_args()),
+        RoleCommand::Io(c) => crate::roles::io::run(&c.role_args()),
+        RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&c.role_args(), index),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,29 +7,17 @@ use cohort_agents::interface::{Observation, Publication};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::messages::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
-use std::path::PathBuf;
 
-pub struct AgentArgs {
-    pub out: PathBuf,
-    pub scenario: PathBuf,
-    pub prefix: String,
-    pub index: usize,
-    pub period: Option<f64>,
-    pub realtime: cohort_runtime::realtime::RealtimeRequest,
-    /// Busy-poll for sensor messages instead of sleeping on the event (isolated cores only).
-    pub spin: bool,
-}
-
-pub fn run(args: &AgentArgs) -> Result<(), String> {
+pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
     let mut setup = scenario.setup().map_err(|e| e.to_string())?;
     let n = setup.agents.len();
-    if args.index >= n {
-        return Err(format!("no agent {} in a scenario of {n}", args.index));
+    if index >= n {
+        return Err(format!("no agent {} in a scenario of {n}", index));
     }
-    let mut agent = setup.agents.swap_remove(args.index);
+    let mut agent = setup.agents.swap_remove(index);
     drop(setup);
-    let me = args.index;
+    let me = index;
     let period = scenario.spec.period;
     let ipc = RunIpc::new(&args.prefix, n)?;
     let node = ipc.node(&format!("agent-{me}"))?;

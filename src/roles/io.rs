@@ -14,22 +14,10 @@ use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::messages::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
 use std::io::Write;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Lock-step waits for devices and the plant are bounded by this, not by the period.
 const LOCKSTEP_WAIT: Duration = Duration::from_secs(2);
-
-pub struct IoArgs {
-    pub scenario: PathBuf,
-    pub prefix: String,
-    pub out: PathBuf,
-    pub period: Option<f64>,
-    pub realtime: cohort_runtime::realtime::RealtimeRequest,
-    pub mode: IoMode,
-    /// Lock-step run: wait as long as it takes (bounded) for the plant, never a period.
-    pub lockstep: bool,
-}
 
 /// One served robot.
 struct Served {
@@ -45,13 +33,13 @@ struct Served {
     record: Vec<(u64, ArmSample, [f64; 2])>,
 }
 
-pub fn run(args: &IoArgs) -> Result<(), String> {
+pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
     let period = Duration::from_secs_f64(scenario.spec.period);
     let n = scenario.spec.agents.len();
     let plan = DevicePlan::read(&args.out)?;
-    let specs = scenario.io_plan(args.mode);
-    let hil = args.mode == IoMode::Hil;
+    let specs = scenario.io_plan(args.io);
+    let hil = args.io == IoMode::Hil;
     let ipc = RunIpc::new(&args.prefix, n)?;
     let node = ipc.node("io")?;
     let ticks: Inlet<TickMsg> = ipc.inlet(&node, names::TICK)?;
@@ -199,7 +187,7 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
     Ok(())
 }
 
-fn write_report(args: &IoArgs, served: &[Served], plant_late: u64) -> Result<(), String> {
+fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> Result<(), String> {
     let mut agents = Vec::new();
     for s in served {
         let c = s.station.counters();
@@ -224,7 +212,7 @@ fn write_report(args: &IoArgs, served: &[Served], plant_late: u64) -> Result<(),
             "netft": {"received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "faults": c.netft.faults},
         }));
     }
-    let report = serde_json::json!({"mode": format!("{:?}", args.mode).to_lowercase(), "plant_late": plant_late, "agents": agents});
+    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "agents": agents});
     let path = args.out.join("io.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }

@@ -7,8 +7,25 @@ pub mod io;
 pub mod plant;
 mod plant_hil;
 
-use cohort_agents::scenario::{Scenario, ScenarioError};
-use std::path::Path;
+use cohort_agents::scenario::{IoMode, Scenario, ScenarioError};
+use cohort_runtime::realtime::RealtimeRequest;
+use std::path::{Path, PathBuf};
+
+/// What every process of a run is told by the supervisor.
+pub struct RoleArgs {
+    pub scenario: PathBuf,
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// The run's directory (record, histograms, `devices.json`).
+    pub out: PathBuf,
+    pub period: Option<f64>,
+    pub realtime: RealtimeRequest,
+    /// Busy-poll instead of sleeping on events (isolated cores only).
+    pub spin: bool,
+    pub io: IoMode,
+    /// A lock-step run: waits between processes are bounded generously, not by a period.
+    pub lockstep: bool,
+}
 
 /// Common start of every child: Ctrl-C in the terminal reaches the whole process group, but
 /// only the supervisor acts on it (it stops the run in order); a child whose supervisor dies

@@ -13,23 +13,10 @@ use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::messages::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The steady state starts after the warm-up (first samples, lazily sized buffers).
 pub const STEADY_FROM: u64 = 20;
-
-pub struct PlantArgs {
-    pub scenario: PathBuf,
-    pub prefix: String,
-    pub out: PathBuf,
-    pub period: Option<f64>,
-    pub realtime: cohort_runtime::realtime::RealtimeRequest,
-    /// Busy-poll for ticks instead of sleeping on the event (isolated cores only).
-    pub spin: bool,
-    /// Hardware in the loop: host the simulated devices of the robots the IO process serves.
-    pub io: cohort_agents::scenario::IoMode,
-    pub lockstep: bool,
-}
 
 /// The true state the record keeps per agent.
 fn truth(plant: &PlantModel, i: usize) -> [f64; 16] {
@@ -54,7 +41,7 @@ fn truth(plant: &PlantModel, i: usize) -> [f64; 16] {
     v
 }
 
-pub fn run(args: &PlantArgs) -> Result<(), String> {
+pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
     let setup = scenario.setup().map_err(|e| e.to_string())?;
     let mut plant = setup.plant;

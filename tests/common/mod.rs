@@ -1,0 +1,68 @@
+//! Helpers the end-to-end tests share: the binary under test, scenario paths, scratch
+//! directories, running `cohort` and reading what it wrote.
+#![allow(dead_code)] // each test crate uses its own subset
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_cohort")
+}
+
+pub fn scenario(name: &str) -> String {
+    format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh directory `cohort-<suite>-<pid>-<name>` under the system's temporary directory.
+pub fn tmp(suite: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cohort-{suite}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn cohort(args: &[&str]) -> Output {
+    Command::new(bin()).args(args).output().expect("run cohort")
+}
+
+/// stdout and stderr together.
+pub fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+pub fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
+
+/// Files of the runs whose supervisor had this pid, in /dev/shm and iceoryx2's directory.
+pub fn leftovers(pid: u32) -> Vec<String> {
+    let prefix = format!("cohort_{pid}_");
+    let mut v = Vec::new();
+    fn walk(dir: &Path, prefix: &str, v: &mut Vec<String>) {
+        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix, v);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                v.push(p.display().to_string());
+            }
+        }
+    }
+    walk(Path::new("/dev/shm"), &prefix, &mut v);
+    walk(Path::new("/tmp/iceoryx2"), &prefix, &mut v);
+    v
+}
+
+/// For suites whose tests each start several processes: one test at a time, so real-time
+/// runs do not compete for this machine's cores.
+pub struct Serial(std::sync::Mutex<()>);
+
+impl Serial {
+    pub const fn new() -> Self {
+        Serial(std::sync::Mutex::new(()))
+    }
+    pub fn lock(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
