@@ -130,6 +130,24 @@ fn a_drive_fault_quick_stops_the_robot_and_the_run_ends_cleanly() {
     let csv = std::fs::read_to_string(run.join("record.csv")).unwrap();
     let from = zero_torque_from(&csv).expect("torque went to zero");
     assert!((3000..=3005).contains(&from), "zero torque from tick {from}");
+    // The injection acts at the same SYNC in every run: lock-step stays reproducible.
+    let again = dir.join("again");
+    let o = launch(&file, &again, &["--duration", "4"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert_eq!(csv, std::fs::read_to_string(again.join("record.csv")).unwrap(), "two runs with the same drive fault differ");
+}
+
+/// Ticks at which the IO process's record shows all of `flags`.
+fn ticks_with(run: &Path, flags: u32) -> Vec<u64> {
+    let csv = std::fs::read_to_string(run.join("io_agent0.csv")).unwrap();
+    csv.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let faults: u32 = f[11].parse().unwrap();
+            (faults & flags == flags).then(|| f[0].parse().unwrap())
+        })
+        .collect()
 }
 
 #[test]
@@ -147,6 +165,11 @@ fn a_force_sensor_fault_stops_the_drives() {
     assert!((2000..=2002).contains(&at), "fault seen at tick {at}");
     let from = zero_torque_from(&std::fs::read_to_string(run.join("record.csv")).unwrap()).expect("torque went to zero");
     assert!((2000..=2005).contains(&from), "zero torque from tick {from}");
+    // Not only the agent's silence: the drives themselves were quick-stopped (flag 16, not
+    // in operation enabled, seen within a few periods), and stay so to the end.
+    let stopped = ticks_with(&run, 8 | 16);
+    assert!(stopped.first().is_some_and(|&k| (2000..=2005).contains(&k)), "drives stopped at {:?}", stopped.first());
+    assert_eq!(stopped.len() as u64, 3000 - stopped[0], "the stop was not latched");
 }
 
 fn free_port() -> SocketAddr {
@@ -215,6 +238,9 @@ fn bad_device_keys_are_named_by_file_line_and_field() {
         ("mode = \"hil\"", "mode = \"hardware\"", "agents[0].io.drives.local"),
         ("timeout = 0.005", "timeout = -1.0", "agents[0].io.netft.timeout"),
         ("transport = \"cannelloni\"", "transport = \"carrier-pigeon\"", "transport"),
+        ("gear = [1.0, 1.0]", "gear = [1.0, 5000.0]", "agents[0].io.drives.gear[1]"),
+        ("pdo_timeout = 0.03", "pdo_timeout = 1e300", "agents[0].io.drives.pdo_timeout"),
+        ("startup_timeout = 5.0", "startup_timeout = 1e30", "agents[0].io.startup_timeout"),
     ] {
         let good = std::fs::read_to_string(scenario("s12_force_control_hil.toml")).unwrap();
         assert!(good.contains(from));

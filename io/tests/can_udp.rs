@@ -119,3 +119,32 @@ fn recv_timeout_returns_none_in_time() {
     assert!(waited >= Duration::from_millis(25) && waited < Duration::from_millis(500), "{waited:?}");
     assert_eq!(b.try_recv().unwrap(), None);
 }
+
+#[test]
+fn a_flood_of_foreign_datagrams_cannot_hold_a_receive() {
+    let (mut a, mut b) = pair();
+    let stranger = UdpSocket::bind(any_local()).unwrap();
+    let to = a.local_addr().unwrap();
+    // Far more than one call reads, then one real frame behind them.
+    // (Three calls' worth: more could overflow the socket's receive buffer and drop datagrams.)
+    let flood = 3 * cohort_io::can::cannelloni_udp::MAX_DATAGRAMS_PER_RECV;
+    for _ in 0..flood {
+        stranger.send_to(&[0xde, 0xad, 0xbe, 0xef], to).unwrap();
+    }
+    let frame = CanFrame::new(0x181, &[1, 2, 3]).unwrap();
+    b.send(&frame).unwrap();
+    b.flush().unwrap();
+    // Each call returns after a bounded number of datagrams, with nothing for the caller.
+    assert_eq!(a.try_recv().unwrap(), None);
+    assert_eq!(a.counters().foreign as usize, cohort_io::can::cannelloni_udp::MAX_DATAGRAMS_PER_RECV);
+    // Later calls work through the rest, and the real frame arrives, unharmed.
+    let mut got = None;
+    for _ in 0..10 {
+        if let Some(f) = a.try_recv().unwrap() {
+            got = Some(f);
+            break;
+        }
+    }
+    assert_eq!(got, Some(frame));
+    assert_eq!(a.counters().foreign as usize, flood);
+}

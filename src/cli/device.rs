@@ -185,8 +185,16 @@ fn netft(a: &NetFtArgs) -> Result<(), String> {
 }
 
 fn drives(a: &DrivesArgs) -> Result<(), String> {
-    if !(a.inertia > 0.0) || !(a.damping >= 0.0) || !(a.rated_torque > 0.0) {
-        return Err("--inertia and --rated-torque must be positive, --damping not negative".into());
+    if !(a.inertia > 0.0) || !(a.damping >= 0.0) || !(a.rated_torque > 0.0 && a.rated_torque <= 1e6) || a.counts_per_rev == 0 {
+        return Err("--inertia, --rated-torque (≤ 1e6) and --counts-per-rev must be positive, --damping not negative".into());
+    }
+    for (k, &n) in a.nodes.iter().enumerate() {
+        if !(1..=127).contains(&n) || a.nodes[..k].contains(&n) {
+            return Err(format!("--nodes: node ids are distinct, 1..=127; got {:?}", a.nodes));
+        }
+    }
+    if a.nodes.is_empty() || a.fault_drive >= a.nodes.len() {
+        return Err(format!("--fault-drive {} names no drive of {:?}", a.fault_drive, a.nodes));
     }
     let cfgs: Vec<SimDriveConfig> = a
         .nodes

@@ -31,6 +31,9 @@ pub struct Common {
     /// The run is lock-step (waits between processes are bounded generously, not by a period).
     #[arg(long)]
     lockstep: bool,
+    /// Ticks the run will release.
+    #[arg(long)]
+    ticks: Option<u64>,
 }
 
 fn io_mode(s: &str) -> IoMode {
@@ -67,6 +70,7 @@ impl Common {
             spin: self.spin,
             io: io_mode(&self.io),
             lockstep: self.lockstep,
+            ticks: self.ticks,
         }
     }
 }

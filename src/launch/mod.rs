@@ -181,7 +181,7 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     }
     let role_args = |role: &[String], prio: Option<i32>, cpu: Option<usize>| {
         let mut a = child_args(args, prefix, out, role, prio, cpu);
-        a.extend(["--io".into(), io_name(io).into()]);
+        a.extend(["--io".into(), io_name(io).into(), "--ticks".into(), ticks.to_string()]);
         a
     };
     // The plant and the IO process: the run cannot go on without them.
@@ -195,7 +195,7 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
         if io == IoMode::Hil {
             // The plant hosts the simulated devices: they must be up before the IO process
             // configures them.
-            await_ready(&ready, &mut ready_count, 1, &tick_out, &mut core, &mut agents)?;
+            await_ready(&ready, &mut ready_count, 1, Duration::from_secs(20), &tick_out, &mut core, &mut agents)?;
         }
         core.push(ChildProc::spawn("io", &role_args(&["io".into()], prio(10), cpu(1)))?);
     }
@@ -203,7 +203,9 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
         agents.push(ChildProc::spawn(&format!("agent {i}"), &role_args(&["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)))?);
     }
     let want = core.len() + n;
-    await_ready(&ready, &mut ready_count, want, &tick_out, &mut core, &mut agents)?;
+    // Devices come up one robot after another, each within its start-up timeout.
+    let devices: f64 = scenario.io_plan(io).iter().flatten().map(|d| d.startup_timeout).sum();
+    await_ready(&ready, &mut ready_count, want, Duration::from_secs_f64(20.0 + devices), &tick_out, &mut core, &mut agents)?;
     let rt = cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
     let mut refusals = rt.refusals();
     // Held for the whole run: keeps the CPUs out of deep idle states (PM QoS).
@@ -284,7 +286,7 @@ fn stop_all(tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [Ch
 
 /// Waits until `want` children in all have said their ports exist; one that dies first is
 /// reported with its last words, and everything started is stopped.
-fn await_ready(ready: &cohort_runtime::ipc::EventListener, count: &mut usize, want: usize, tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [ChildProc]) -> Result<(), String> {
+fn await_ready(ready: &cohort_runtime::ipc::EventListener, count: &mut usize, want: usize, limit: Duration, tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [ChildProc]) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     while *count < want {
         ready.timed_wait(|a| *count += a.count.max(1) as usize, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
@@ -295,9 +297,9 @@ fn await_ready(ready: &cohort_runtime::ipc::EventListener, count: &mut usize, wa
             stop_all(tick_out, core, agents);
             return Err(why);
         }
-        if t0.elapsed() > Duration::from_secs(20) || signals::stop_requested() {
+        if t0.elapsed() > limit || signals::stop_requested() {
             stop_all(tick_out, core, agents);
-            return Err("children did not come up within 20 s".into());
+            return Err(format!("children did not come up within {:.0} s", limit.as_secs_f64()));
         }
     }
     Ok(())

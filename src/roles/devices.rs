@@ -3,7 +3,7 @@
 //! hardware), written to `devices.json` in the run directory for the plant and the IO
 //! process; and the io crate's configurations built from the scenario's `[agents.io]`.
 
-use cohort_agents::scenario::{AgentIoSpec, CalibrationKind, IoMode, Scenario};
+use cohort_agents::scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
 use cohort_io::cia402::{MasterConfig, SimDriveConfig};
 use cohort_io::netft::{CalibrationSource, CountsPerUnit, NetFtConfig, SimClock, SimConfig};
 use cohort_io::station::{ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig};
@@ -55,7 +55,10 @@ impl DevicePlan {
         for (agent, spec) in served.iter().enumerate() {
             let Some(spec) = spec else { continue };
             let e = if hardware {
-                let (master, drives) = spec.drives.cannelloni(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?;
+                let (master, drives) = match spec.drives.transport {
+                    CanTransportKind::Cannelloni => spec.drives.cannelloni(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
+                    CanTransportKind::Socketcan => (None, None),
+                };
                 let netft = match &spec.netft {
                     Some(n) => n.sensor(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
                     None => None,
@@ -109,8 +112,8 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
     };
     let d = &spec.drives;
     let transport = match d.transport {
-        cohort_agents::scenario::CanTransportKind::Socketcan => TransportConfig::SocketCan { interface: d.interface.clone().unwrap_or_default() },
-        cohort_agents::scenario::CanTransportKind::Cannelloni => TransportConfig::Cannelloni {
+        CanTransportKind::Socketcan => TransportConfig::SocketCan { interface: d.interface.clone().unwrap_or_default() },
+        CanTransportKind::Cannelloni => TransportConfig::Cannelloni {
             local: e.master.ok_or("no local cannelloni address")?,
             remote: e.drives.ok_or("no remote cannelloni address")?,
         },

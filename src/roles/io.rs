@@ -8,6 +8,7 @@
 use super::devices::{station_config, DevicePlan};
 use super::load;
 use cohort_agents::scenario::IoMode;
+use cohort_io::cia402::MasterEvent;
 use cohort_io::station::{fault_names, ArmSample, ArmStation};
 use cohort_plant::hosted::CommandKind;
 use cohort_runtime::clock::now_ns;
@@ -31,7 +32,15 @@ struct Served {
     faults_seen: u32,
     /// Per tick: q, qd, force, torque sent, fault flags (preallocated; written at the end).
     record: Vec<(u64, ArmSample, [f64; 2])>,
+    /// The master's events (EMCY, faults, state changes) with their tick, the first few.
+    events: Vec<(u64, MasterEvent)>,
+    events_dropped: u64,
 }
+
+/// Ticks of `io_agent<i>.csv` kept at most (10 minutes at 1 kHz, about 50 MB).
+const MAX_RECORD_TICKS: usize = 600_000;
+/// Master events kept per robot.
+const MAX_EVENTS_KEPT: usize = 256;
 
 pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
@@ -46,7 +55,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
     let plant: Option<Inlet<PlantMsg>> = if hil { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
     let ready = ipc.notifier(&node, names::READY)?;
-    let capacity = scenario.ticks() as usize + 2;
+    let capacity = (args.ticks.unwrap_or_else(|| scenario.ticks()) as usize + 2).min(MAX_RECORD_TICKS);
     let mut served = Vec::new();
     for e in &plan.agents {
         let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
@@ -55,6 +64,9 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         station.bring_up(period, Duration::from_secs_f64(spec.startup_timeout)).map_err(|why| format!("agent {}: {why}", e.agent))?;
         if args.lockstep {
             station.set_answer_timeout(LOCKSTEP_WAIT);
+            // Lock-step hardware in the loop: each tick brings exactly one answer per drive and
+            // one force record; a missing one is a fault at once (no wall-clock timeout).
+            station.set_strict(hil);
         }
         served.push(Served {
             agent: e.agent,
@@ -66,6 +78,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             first_fault: None,
             faults_seen: 0,
             record: Vec::with_capacity(capacity),
+            events: Vec::with_capacity(MAX_EVENTS_KEPT),
+            events_dropped: 0,
         });
     }
     let report = cohort_runtime::realtime::apply(&args.realtime);
@@ -76,9 +90,17 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut window = crate::alloc_count::Window::default();
     let mut plant_tick: Option<u64> = None;
     let mut plant_late = 0u64;
+    let mut ticking = false;
     'run: loop {
-        ticks.wait(None)?;
+        if ticking {
+            ticks.wait(None)?;
+        } else {
+            ticks.wait(Some(period))?;
+        }
+        let mut got = false;
         while let Some(t) = ticks.next()? {
+            got = true;
+            ticking = true;
             if t.stop != 0 {
                 break 'run;
             }
@@ -123,6 +145,21 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 if s.record.len() < s.record.capacity() {
                     s.record.push((k, sample, s.held.unwrap_or([0.0; 2])));
                 }
+                while let Some(e) = s.station.master().pop_event() {
+                    if s.events.len() < s.events.capacity() {
+                        s.events.push((k, e));
+                    } else {
+                        s.events_dropped += 1;
+                    }
+                }
+            }
+        }
+        if !got && !ticking {
+            // Before the first tick: keep SYNC going, or the drives' PDO and heartbeat
+            // supervision would run out while the agents start.
+            let now = Instant::now();
+            for s in served.iter_mut() {
+                s.station.keep_alive(now);
             }
         }
     }
@@ -197,6 +234,15 @@ fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> R
         for (k, x, tau) in &s.record {
             let _ = writeln!(f, "{k},{},{},{},{},{},{},{},{},{},{},{}", x.q[0], x.q[1], x.qd[0], x.qd[1], x.force[0], x.force[1], tau[0], tau[1], u8::from(x.drives_fresh), u8::from(x.force_fresh), x.faults);
         }
+        for (k, e) in &s.events {
+            eprintln!("io: agent {}: tick {k}: {e:?}", s.agent);
+        }
+        if s.events_dropped > 0 {
+            eprintln!("io: agent {}: {} more device events not kept", s.agent, s.events_dropped);
+        }
+        if s.record.len() == s.record.capacity() && s.record.capacity() == MAX_RECORD_TICKS {
+            eprintln!("io: agent {}: io_agent{}.csv keeps the first {MAX_RECORD_TICKS} ticks only", s.agent, s.agent);
+        }
         if s.faults_seen != 0 {
             eprintln!("io: agent {}: device faults {:?} (first at tick {:?}); its drives were quick-stopped", s.agent, fault_names(s.faults_seen), s.first_fault.map(|f| f.0));
         }
@@ -207,9 +253,11 @@ fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> R
             "force_missing": c.force_missing,
             "faults": fault_names(s.faults_seen),
             "first_fault_tick": s.first_fault.map(|f| f.0),
-            "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "send_errors": c.can.send_errors},
-            "master": {"syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "malformed": c.master.malformed, "unexpected": c.master.unexpected},
-            "netft": {"received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "faults": c.netft.faults},
+            "events": s.events.iter().map(|(k, e)| format!("tick {k}: {e:?}")).collect::<Vec<_>>(),
+            "events_dropped": s.events_dropped,
+            "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "packets_sent": c.can.packets_sent, "packets_received": c.can.packets_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "seq_gaps": c.can.seq_gaps, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors, "dropped": c.can.dropped},
+            "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped},
+            "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
     let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "agents": agents});

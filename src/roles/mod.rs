@@ -25,6 +25,8 @@ pub struct RoleArgs {
     pub io: IoMode,
     /// A lock-step run: waits between processes are bounded generously, not by a period.
     pub lockstep: bool,
+    /// Ticks the run will release (the launch's `--duration`), if told.
+    pub ticks: Option<u64>,
 }
 
 /// Common start of every child: Ctrl-C in the terminal reaches the whole process group, but

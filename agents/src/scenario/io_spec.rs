@@ -124,7 +124,7 @@ impl Default for DrivesSpec {
             heartbeat_ms: 10,
             heartbeat_timeout: 0.03,
             pdo_timeout: 0.03,
-            torque_limit: 3000,
+            torque_limit: 1000,
             rated_torque: 20.0,
             fault_at: None,
             fault_drive: 0,
@@ -204,6 +204,17 @@ fn default_netft_timeout() -> f64 {
     0.005
 }
 
+/// Longest timeout accepted, s (beyond it a value is a typo, and no clock needs it).
+const MAX_TIMEOUT: f64 = 3600.0;
+
+fn check_timeout(field: &str, v: f64) -> Result<(), ParamError> {
+    check_positive(field, v)?;
+    if v > MAX_TIMEOUT {
+        return Err(ParamError { field: field.into(), message: format!("at most {MAX_TIMEOUT} s, got {v}") });
+    }
+    Ok(())
+}
+
 fn per_joint(field: &str, v: &Option<Vec<f64>>, n: usize, default: f64) -> Result<Vec<f64>, ParamError> {
     match v {
         None => Ok(vec![default; n]),
@@ -263,12 +274,23 @@ impl AgentIoSpec {
             return Err(ParamError { field: format!("drives.sign[{k}]"), message: format!("must be 1 or -1, got {}", signs[k]) });
         }
         let gears = per_joint("drives.gear", &d.gear, joints, 1.0)?;
-        if let Some(k) = gears.iter().position(|g| !(*g > 0.0)) {
-            return Err(ParamError { field: format!("drives.gear[{k}]"), message: format!("must be positive, got {}", gears[k]) });
+        if let Some(k) = gears.iter().position(|g| !(*g > 0.0 && *g <= 1e4)) {
+            return Err(ParamError { field: format!("drives.gear[{k}]"), message: format!("must be in (0, 10000], got {}", gears[k]) });
         }
-        per_joint("drives.offset", &d.offset, joints, 0.0)?;
-        check_positive("drives.heartbeat_timeout", d.heartbeat_timeout)?;
-        check_positive("drives.pdo_timeout", d.pdo_timeout)?;
+        // The drives report position as i32 counts, with no multi-turn unwrapping here: the
+        // counts must span at least ±2 joint revolutions.
+        for (k, g) in gears.iter().enumerate() {
+            let revs = f64::from(i32::MAX) / (f64::from(d.counts_per_rev) * g);
+            if revs < 2.0 {
+                return Err(ParamError { field: format!("drives.gear[{k}]"), message: format!("counts_per_rev × gear = {} counts per joint revolution leaves ±{revs:.2} revolutions in the drives' 32-bit position", f64::from(d.counts_per_rev) * g) });
+            }
+        }
+        let offsets = per_joint("drives.offset", &d.offset, joints, 0.0)?;
+        if let Some(k) = offsets.iter().position(|o| o.abs() > 100.0) {
+            return Err(ParamError { field: format!("drives.offset[{k}]"), message: format!("a joint angle in rad, at most 100 in size; got {}", offsets[k]) });
+        }
+        check_timeout("drives.heartbeat_timeout", d.heartbeat_timeout)?;
+        check_timeout("drives.pdo_timeout", d.pdo_timeout)?;
         check_positive("drives.rated_torque", d.rated_torque)?;
         if d.heartbeat_ms == 0 || f64::from(d.heartbeat_ms) * 1e-3 >= d.heartbeat_timeout {
             return Err(ParamError { field: "drives.heartbeat_ms".into(), message: format!("must be positive and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout) });
@@ -282,6 +304,9 @@ impl AgentIoSpec {
         if let Some(t) = d.fault_at {
             check_positive("drives.fault_at", t)?;
         }
+        if !(d.rated_torque <= 1e6) {
+            return Err(ParamError { field: "drives.rated_torque".into(), message: format!("N·m, at most 1e6; got {}", d.rated_torque) });
+        }
         match d.transport {
             CanTransportKind::Socketcan if d.interface.as_deref().is_none_or(str::is_empty) => {
                 return Err(ParamError { field: "drives.interface".into(), message: "SocketCAN needs an interface, e.g. \"can0\"".into() })
@@ -294,13 +319,13 @@ impl AgentIoSpec {
         if !hardware && d.transport == CanTransportKind::Socketcan {
             return Err(ParamError { field: "drives.transport".into(), message: "simulated drives speak cannelloni; SocketCAN is for hardware mode".into() });
         }
-        check_positive("answer_timeout", self.answer_timeout)?;
-        check_positive("startup_timeout", self.startup_timeout)?;
+        check_timeout("answer_timeout", self.answer_timeout)?;
+        check_timeout("startup_timeout", self.startup_timeout)?;
         if let Some(f) = &self.netft {
             f.sensor(hardware)?;
             check_positive("netft.counts_per_force", f.counts_per_force)?;
             check_positive("netft.counts_per_torque", f.counts_per_torque)?;
-            check_positive("netft.timeout", f.timeout)?;
+            check_timeout("netft.timeout", f.timeout)?;
             cohort_plant::params::check_finite("netft.mount_angle", f.mount_angle)?;
             cohort_plant::params::check_non_negative("netft.status_at", f.status_at)?;
         }

@@ -157,6 +157,9 @@ impl CannelloniUdp {
     }
 }
 
+/// Datagrams one `try_recv` reads at most before it returns.
+pub const MAX_DATAGRAMS_PER_RECV: usize = 64;
+
 impl CanTransport for CannelloniUdp {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError> {
         let len = encoded_frame_len(frame);
@@ -171,7 +174,9 @@ impl CanTransport for CannelloniUdp {
     }
 
     fn try_recv(&mut self) -> Result<Option<CanFrame>, TransportError> {
-        loop {
+        // Bounded: a flood of foreign or malformed datagrams cannot hold the caller; what is
+        // left waits for the next call.
+        for _ in 0..MAX_DATAGRAMS_PER_RECV {
             if let Some(f) = self.rx_frames.pop_front() {
                 return Ok(Some(f));
             }
@@ -196,6 +201,7 @@ impl CanTransport for CannelloniUdp {
                 }
             }
         }
+        Ok(self.rx_frames.pop_front())
     }
 
     fn flush(&mut self) -> Result<(), TransportError> {

@@ -52,15 +52,17 @@ impl DriveHost {
             let epoch = Instant::now();
             let mut bufs = LinkBuffers::default();
             while !flag.load(Ordering::Relaxed) {
-                while let Ok(c) = rx.try_recv() {
-                    apply(&mut sims, c);
-                }
                 // Heartbeats need a step at least every millisecond even on a quiet bus.
                 let _ = link.wait_readable(Duration::from_millis(1));
                 let now = epoch.elapsed();
-                let _ = exchange(&mut link, now, &mut bufs, |now, rx, tx| {
+                let _ = exchange(&mut link, now, &mut bufs, |now, frames, tx| {
+                    // Injections queued before these frames were sent take effect before the
+                    // drives see them: a fault queued ahead of SYNC k acts at SYNC k, every run.
+                    while let Ok(c) = rx.try_recv() {
+                        apply(&mut sims, c);
+                    }
                     for d in sims.iter_mut() {
-                        d.step_into(now, rx, tx);
+                        d.step_into(now, frames, tx);
                     }
                 });
             }

@@ -53,7 +53,18 @@ pub struct ArmStation {
     sync_at: Duration,
     last: ArmSample,
     counters: StationCounters,
+    strict: bool,
+    /// Latched: the force sensor faulted (silent, fault status, or a missing record when
+    /// strict); the drives stay stopped for the rest of the run.
+    force_fault: bool,
+    /// Latched: a strict run missed a drive's answer.
+    answer_fault: bool,
+    /// Start-up is over: faults latch.
+    armed: bool,
 }
+
+/// Frames read per drain at most.
+pub const MAX_FRAMES_PER_READ: usize = 256;
 
 impl ArmStation {
     /// Opens the transport and the sensor socket; nothing is sent yet.
@@ -78,11 +89,15 @@ impl ArmStation {
             joints: cfg.drives.joints.clone(),
             answer_timeout: cfg.answer_timeout,
             epoch: Instant::now(),
-            rx: Vec::with_capacity(64),
-            tx: Vec::with_capacity(64),
+            rx: Vec::with_capacity(MAX_FRAMES_PER_READ),
+            tx: Vec::with_capacity(MAX_FRAMES_PER_READ),
             sync_at: Duration::ZERO,
             last: ArmSample::default(),
             counters: StationCounters::default(),
+            strict: false,
+            force_fault: false,
+            answer_fault: false,
+            armed: false,
         })
     }
 
@@ -102,8 +117,9 @@ impl ArmStation {
             let sample = self.collect(now + period.min(self.answer_timeout));
             let force_up = self.force.as_ref().is_none_or(|(c, _)| c.latest().is_some() && !c.tare_pending());
             if self.master.all_enabled() && sample.drives_fresh && force_up {
-                // Periods count from here: start-up is not late.
+                // Periods count from here: start-up is not late, and faults latch from now on.
                 self.counters = StationCounters::default();
+                self.armed = true;
                 return Ok(());
             }
             if let Some(n) = self.master.nodes().find(|n| matches!(n.phase, NodePhase::Failed(_))) {
@@ -124,19 +140,50 @@ impl ArmStation {
     /// to quick-stop every drive. Frames that arrived since the last period are handled first.
     pub fn send(&mut self, now: Instant, torques: Option<[f64; 2]>, safe: bool) {
         let t = now.saturating_duration_since(self.epoch);
-        self.sync_at = t;
-        self.master.set_agent_safe(safe);
+        // A device fault this station latched (the force sensor, a missed answer in a strict
+        // run) stops the drives as the master's own faults do.
+        self.master.set_agent_safe(safe && !self.force_fault && !self.answer_fault);
         let tau = torques.unwrap_or([0.0; 2]);
         for (i, m) in self.joints.iter().enumerate() {
             self.master.set_torque(i, m.motor_torque(tau[i]));
         }
-        self.rx.clear();
-        while let Ok(Some(f)) = self.transport.try_recv() {
-            self.rx.push(f);
-        }
+        // Frames that came in before this SYNC answer an earlier one: stamped just before it,
+        // so a late answer is never taken for this period's.
+        self.drain();
         self.tx.clear();
-        self.master.step_into(t, &self.rx, &mut self.tx);
+        self.master.absorb(t.saturating_sub(Duration::from_nanos(1)), &self.rx, &mut self.tx);
+        self.sync_at = t;
+        self.master.step_into(t, &[], &mut self.tx);
         self.transmit();
+    }
+
+    /// Reads what arrived, at most [`MAX_FRAMES_PER_READ`] frames (a flood cannot hold the
+    /// loop; the rest wait for the next read).
+    fn drain(&mut self) {
+        self.rx.clear();
+        while self.rx.len() < MAX_FRAMES_PER_READ {
+            match self.transport.try_recv() {
+                Ok(Some(f)) => self.rx.push(f),
+                _ => break,
+            }
+        }
+    }
+
+    /// Between start-up and the first tick: one SYNC with zero torque and its answers, so
+    /// the drives' and the master's supervision keep seeing traffic. Not counted as a period.
+    pub fn keep_alive(&mut self, now: Instant) {
+        let (counters, strict) = (self.counters, self.strict);
+        self.strict = false;
+        self.send(now, None, true);
+        let _ = self.collect(now + self.answer_timeout);
+        self.counters = counters;
+        self.strict = strict;
+    }
+
+    /// In a strict run (hardware in the loop, lock-step) every period must bring every
+    /// drive's answer and a new force record: one missing is a device fault, not a late one.
+    pub fn set_strict(&mut self, strict: bool) {
+        self.strict = strict;
     }
 
     fn transmit(&mut self) {
@@ -148,11 +195,22 @@ impl ArmStation {
         let _ = self.transport.flush();
     }
 
+    fn node_answered(&self, n: &crate::cia402::NodeStatus) -> bool {
+        n.phase == NodePhase::Operational
+            && n.feedback.tpdo1_at.is_some_and(|a| a >= self.sync_at)
+            && n.feedback.tpdo2_at.is_some_and(|a| a >= self.sync_at)
+    }
+
     fn answered(&self) -> bool {
+        self.master.nodes().all(|n| self.node_answered(n))
+    }
+
+    /// Every drive that can still answer has answered (a failed node, or one whose PDOs or
+    /// heartbeat are already lost, is not waited for).
+    fn nothing_to_wait_for(&self) -> bool {
         self.master.nodes().all(|n| {
-            n.phase == NodePhase::Operational
-                && n.feedback.tpdo1_at.is_some_and(|a| a >= self.sync_at)
-                && n.feedback.tpdo2_at.is_some_and(|a| a >= self.sync_at)
+            let gone = n.phase != NodePhase::Operational || n.stop.pdo_stale || n.stop.heartbeat_lost || n.stop.node_failed;
+            gone || self.node_answered(n)
         })
     }
 
@@ -162,17 +220,14 @@ impl ArmStation {
         let deadline = deadline.min(self.epoch + self.sync_at + self.answer_timeout);
         self.counters.periods += 1;
         loop {
-            self.rx.clear();
-            while let Ok(Some(f)) = self.transport.try_recv() {
-                self.rx.push(f);
-            }
+            self.drain();
             let now = Instant::now().saturating_duration_since(self.epoch);
             self.tx.clear();
             self.master.absorb(now, &self.rx, &mut self.tx);
             if !self.tx.is_empty() {
                 self.transmit();
             }
-            if self.answered() {
+            if self.nothing_to_wait_for() {
                 break;
             }
             let fd = self.transport.poll_fd();
@@ -196,6 +251,9 @@ impl ArmStation {
         let fresh = self.answered();
         if !fresh {
             self.counters.late_answers += 1;
+            if self.strict && self.armed {
+                self.answer_fault = true;
+            }
         }
         let mut s = ArmSample { drives_fresh: fresh, force: self.last.force, ..ArmSample::default() };
         for (i, n) in self.master.nodes().enumerate() {
@@ -227,11 +285,22 @@ impl ArmStation {
                     let f = mount.to_world(s.q[0] + s.q[1], Vector2::new(r.wrench[0], r.wrench[1]));
                     s.force = [f.x, f.y];
                 }
-                None => self.counters.force_missing += 1,
+                None => {
+                    self.counters.force_missing += 1;
+                    if self.strict && self.armed {
+                        self.force_fault = true;
+                    }
+                }
             }
-            if client.health(now).is_fault() {
-                s.faults |= FAULT_FORCE;
+            if client.health(now).is_fault() && self.armed {
+                self.force_fault = true;
             }
+        }
+        if self.force_fault {
+            s.faults |= FAULT_FORCE;
+        }
+        if self.answer_fault {
+            s.faults |= FAULT_PDO;
         }
         self.last = s;
         s
