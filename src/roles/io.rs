@@ -91,84 +91,90 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut plant_tick: Option<u64> = None;
     let mut plant_late = 0u64;
     let mut ticking = false;
-    'run: loop {
-        if ticking {
-            ticks.wait(None)?;
-        } else {
-            ticks.wait(Some(period))?;
-        }
-        let mut got = false;
-        while let Some(t) = ticks.next()? {
-            got = true;
-            ticking = true;
-            if t.stop != 0 {
-                break 'run;
+    // Whatever ends the loop (the stop tick, or an error), the drives are quick-stopped and
+    // the report is written.
+    let mut serve = || -> Result<(), String> {
+        loop {
+            if ticking {
+                ticks.wait(None)?;
+            } else {
+                ticks.wait(Some(period))?;
             }
-            let k = t.tick;
-            if k == super::plant::STEADY_FROM {
-                window.start();
-            }
-            if window.started() {
-                window.ticks += 1;
-                window.sends += served.len() as u64;
-            }
-            // Hardware in the loop: the simulated devices must hold the state of tick k.
-            if let Some(p) = &plant {
-                let limit = if args.lockstep { LOCKSTEP_WAIT } else { period };
-                if !await_plant(p, k, &mut plant_tick, Instant::now() + limit)? {
-                    plant_late += 1;
+            let mut got = false;
+            while let Some(t) = ticks.next()? {
+                got = true;
+                ticking = true;
+                if t.stop != 0 {
+                    return Ok(());
                 }
-            }
-            take_commands(&commands, &t, &mut served)?;
-            let now = Instant::now();
-            for s in served.iter_mut() {
-                s.station.send(now, s.held, s.safe);
-            }
-            let answers_by = now + if args.lockstep { LOCKSTEP_WAIT } else { period };
-            for s in served.iter_mut() {
-                let sample = s.station.collect(answers_by);
-                if sample.faults != 0 && s.first_fault.is_none() {
-                    s.first_fault = Some((k, sample.faults));
+                let k = t.tick;
+                if k == super::plant::STEADY_FROM {
+                    window.start();
                 }
-                s.faults_seen |= sample.faults;
-                s.out.send_with(|m| {
-                    m.tick = k;
-                    m.stamp_ns = now_ns();
-                    m.agent = s.agent as u32;
-                    m.kind = SENSE_ARM;
-                    let v = [sample.q[0], sample.q[1], sample.qd[0], sample.qd[1], sample.force[0], sample.force[1]];
-                    m.sensed[..6].copy_from_slice(&v);
-                    m.truth[..6].copy_from_slice(&v);
-                    m.fresh_mask = t.apply_mask;
-                    m.faults = sample.faults;
-                })?;
-                if s.record.len() < s.record.capacity() {
-                    s.record.push((k, sample, s.held.unwrap_or([0.0; 2])));
+                if window.started() {
+                    window.ticks += 1;
+                    window.sends += served.len() as u64;
                 }
-                while let Some(e) = s.station.master().pop_event() {
-                    if s.events.len() < s.events.capacity() {
-                        s.events.push((k, e));
-                    } else {
-                        s.events_dropped += 1;
+                // Hardware in the loop: the simulated devices must hold the state of tick k.
+                if let Some(p) = &plant {
+                    let limit = if args.lockstep { LOCKSTEP_WAIT } else { period };
+                    if !await_plant(p, k, &mut plant_tick, Instant::now() + limit)? {
+                        plant_late += 1;
+                    }
+                }
+                take_commands(&commands, &t, &mut served)?;
+                let now = Instant::now();
+                for s in served.iter_mut() {
+                    s.station.send(now, s.held, s.safe);
+                }
+                let answers_by = now + if args.lockstep { LOCKSTEP_WAIT } else { period };
+                for s in served.iter_mut() {
+                    let sample = s.station.collect(answers_by);
+                    if sample.faults != 0 && s.first_fault.is_none() {
+                        s.first_fault = Some((k, sample.faults));
+                    }
+                    s.faults_seen |= sample.faults;
+                    s.out.send_with(|m| {
+                        m.tick = k;
+                        m.stamp_ns = now_ns();
+                        m.agent = s.agent as u32;
+                        m.kind = SENSE_ARM;
+                        let v = [sample.q[0], sample.q[1], sample.qd[0], sample.qd[1], sample.force[0], sample.force[1]];
+                        m.sensed[..6].copy_from_slice(&v);
+                        m.truth[..6].copy_from_slice(&v);
+                        m.fresh_mask = t.apply_mask;
+                        m.faults = sample.faults;
+                    })?;
+                    if s.record.len() < s.record.capacity() {
+                        s.record.push((k, sample, s.held.unwrap_or([0.0; 2])));
+                    }
+                    while let Some(e) = s.station.master().pop_event() {
+                        if s.events.len() < s.events.capacity() {
+                            s.events.push((k, e));
+                        } else {
+                            s.events_dropped += 1;
+                        }
                     }
                 }
             }
-        }
-        if !got && !ticking {
-            // Before the first tick: keep SYNC going, or the drives' PDO and heartbeat
-            // supervision would run out while the agents start.
-            let now = Instant::now();
-            for s in served.iter_mut() {
-                s.station.keep_alive(now);
+            if !got && !ticking {
+                // Before the first tick: keep SYNC going, or the drives' PDO and heartbeat
+                // supervision would run out while the agents start.
+                let now = Instant::now();
+                for s in served.iter_mut() {
+                    s.station.keep_alive(now);
+                }
             }
         }
-    }
+    };
+    let result = serve();
     window.write(&args.out, "io");
     for s in served.iter_mut() {
         let _ = s.out.send_with(|m| m.stop = 1);
         s.station.shut_down(period);
     }
-    write_report(args, &served, plant_late)
+    let written = write_report(args, &served, plant_late);
+    result.and(written)
 }
 
 /// Waits until the plant has published tick `k` (or `deadline`); false when it did not.
