@@ -51,6 +51,11 @@ enum BenchCommand {
     Jitter(bench::jitter::JitterArgs),
     /// The full tick for growing agent counts: real-time latency and lock-step throughput.
     Chain(bench::chain::ChainArgs),
+    /// One hop between two processes: our message path against raw iceoryx2 and UDP.
+    Ipc(bench::ipc::IpcArgs),
+    /// The echo process of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcEcho(bench::ipc::EchoArgs),
 }
 
 fn main() -> ExitCode {
@@ -74,5 +79,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => cli::replay::replay(&args),
         Command::Bench(BenchCommand::Jitter(args)) => bench::jitter::run(&args),
         Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),
+        Command::Bench(BenchCommand::Ipc(args)) => bench::ipc::run(&args),
+        Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
     }
 }

@@ -1,4 +1,5 @@
 //! `cohort bench …`: evidence a user can regenerate on their own target (issue 6).
 
 pub mod chain;
+pub mod ipc;
 pub mod jitter;
