@@ -56,6 +56,9 @@ enum BenchCommand {
     /// The echo process of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcEcho(bench::ipc::EchoArgs),
+    /// Latency-percentile SVG of .hgrm files (for the report).
+    #[command(hide = true)]
+    Plot(bench::plot::PlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,5 +84,6 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),
         Command::Bench(BenchCommand::Ipc(args)) => bench::ipc::run(&args),
         Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
+        Command::Bench(BenchCommand::Plot(args)) => bench::plot::run(&args),
     }
 }

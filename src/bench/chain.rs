@@ -14,6 +14,9 @@ pub struct ChainArgs {
     /// Simulated seconds per run.
     #[arg(long, default_value_t = 5.0)]
     pub seconds: f64,
+    /// Directory for `chain.json` and each N's real-time end-to-end histogram (`.hgrm`).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
 }
 
 fn scenario(n: usize) -> String {
@@ -42,6 +45,7 @@ pub fn run(args: &ChainArgs) -> ExitCode {
         }
     };
     let root = std::env::temp_dir().join(format!("cohort-bench-chain-{}", std::process::id()));
+    let mut rows = Vec::new();
     println!("{:>4} {:>12} {:>12} {:>12} {:>12} {:>10} {:>10} {:>14}", "N", "e2e p50 µs", "e2e p99 µs", "e2e p99.9 µs", "e2e max µs", "misses", "overruns", "lock-step ×RT");
     for &n in &args.agents {
         let dir = root.join(format!("n{n}"));
@@ -76,7 +80,24 @@ pub fn run(args: &ChainArgs) -> ExitCode {
             rt["overruns"].as_u64().unwrap_or(0),
             simulated / wall
         );
+        if let Some(out) = &args.out {
+            let _ = std::fs::create_dir_all(out);
+            let _ = std::fs::copy(dir.join("rt").join("end_to_end.hgrm"), out.join(format!("chain-n{n}-end_to_end.hgrm")));
+        }
+        let compute_p99 = rt["agents"].as_array().map_or(0, |a| a.iter().filter_map(|x| x["compute_ns"]["p99"].as_u64()).max().unwrap_or(0));
+        rows.push(serde_json::json!({
+            "agents": n, "processes": n + 2, "end_to_end_ns": rt["end_to_end_ns"], "wake_up_ns": rt["wake_up_ns"],
+            "agent_compute_p99_ns": compute_p99, "misses": misses, "ticks": rt["ticks"], "overruns": rt["overruns"],
+            "lockstep_wall_s": wall, "lockstep_simulated_s": simulated, "lockstep_x_real_time": simulated / wall,
+        }));
     }
     let _ = std::fs::remove_dir_all(&root);
+    if let Some(out) = &args.out {
+        let v = serde_json::json!({"seconds": args.seconds, "scenario": "N unicycles on their own circles (unicycle_tracking)", "rows": rows});
+        if let Err(e) = std::fs::write(out.join("chain.json"), serde_json::to_string_pretty(&v).unwrap_or_default()) {
+            eprintln!("cohort bench chain: {}: {e}", out.display());
+            return ExitCode::from(1);
+        }
+    }
     ExitCode::SUCCESS
 }

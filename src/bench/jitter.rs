@@ -26,14 +26,18 @@ pub struct JitterArgs {
     /// Pin both sides to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Directory for `jitter.json` and both distributions as `.hgrm` files.
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// One block of our pacing loop, on a thread of its own (priority and CPU applied there).
-fn ours(args: &JitterArgs, ticks: u64, into: &mut Latency) {
+/// Returns what the operating system refused of the real-time set-up (nothing: all granted).
+fn ours(args: &JitterArgs, ticks: u64, into: &mut Latency) -> Vec<String> {
     let (period, prio, cpu) = (Duration::from_micros(args.period_us), args.priority, args.cpu);
-    let lat = std::thread::scope(|s| {
+    let (lat, refused) = std::thread::scope(|s| {
         s.spawn(move || {
-            let _ = apply(&RealtimeRequest { lock_memory: true, priority: (prio > 0).then_some(prio), cpu });
+            let refused = apply(&RealtimeRequest { lock_memory: true, priority: (prio > 0).then_some(prio), cpu }).refusals();
             let mut l = Latency::new("cohort");
             let mut pacer = Pacer::new(period, Duration::from_millis(1), WaitStrategy::Blocking);
             for k in 0..ticks {
@@ -43,12 +47,13 @@ fn ours(args: &JitterArgs, ticks: u64, into: &mut Latency) {
                 // stall, wait for the next release rather than counting a burst of catch-ups.
                 pacer.shift_after_overrun(late);
             }
-            l
+            (l, refused)
         })
         .join()
         .expect("pacing thread")
     });
     into.merge(&lat);
+    refused
 }
 
 /// One block of cyclictest; its µs histogram goes into `into`. `None` if it is not installed.
@@ -114,8 +119,9 @@ pub fn run(args: &JitterArgs) -> ExitCode {
     let mut b = Latency::new("cyclictest");
     let mut have_cyclictest = true;
     println!("{} blocks of {per_block} periods of {} µs each side, priority {}, cpu {:?}", args.blocks, args.period_us, args.priority, args.cpu);
+    let mut refused = Vec::new();
     for _ in 0..args.blocks {
-        ours(args, per_block, &mut a);
+        refused = ours(args, per_block, &mut a);
         if have_cyclictest {
             match theirs(args, per_block, &mut b) {
                 Ok(true) => {}
@@ -129,6 +135,9 @@ pub fn run(args: &JitterArgs) -> ExitCode {
                 }
             }
         }
+    }
+    for r in &refused {
+        println!("real-time set-up refused: {r}");
     }
     println!("\n{}", table_header());
     let (sa, sb) = (a.summary(), b.summary());
@@ -147,5 +156,30 @@ pub fn run(args: &JitterArgs) -> ExitCode {
             r(|s| s.max)
         );
     }
+    if let Some(dir) = &args.out {
+        if let Err(e) = write(dir, args, &a, have_cyclictest.then_some(&b), &refused) {
+            eprintln!("cohort bench jitter: {e}");
+            return ExitCode::from(1);
+        }
+    }
     ExitCode::SUCCESS
+}
+
+/// `jitter.json` (settings, what was granted, both summaries) and one `.hgrm` per side.
+fn write(dir: &std::path::Path, args: &JitterArgs, ours: &Latency, cyclictest: Option<&Latency>, refused: &[String]) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let put = |file: &str, text: String| std::fs::write(dir.join(file), text).map_err(|e| format!("{file}: {e}"));
+    put("jitter-cohort.hgrm", ours.percentile_distribution())?;
+    if let Some(c) = cyclictest {
+        put("jitter-cyclictest.hgrm", c.percentile_distribution())?;
+    }
+    let v = serde_json::json!({
+        "period_us": args.period_us, "seconds": args.seconds, "blocks": args.blocks,
+        "priority": args.priority, "cpu": args.cpu,
+        "sched_fifo_granted": args.priority > 0 && !refused.iter().any(|r| r.starts_with("SCHED_FIFO")),
+        "refused": refused,
+        "cohort_ns": ours.summary(),
+        "cyclictest_ns": cyclictest.map(|c| c.summary()),
+    });
+    put("jitter.json", serde_json::to_string_pretty(&v).unwrap_or_default())
 }
