@@ -56,6 +56,8 @@ enum BenchCommand {
     /// The echo process of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcEcho(bench::ipc::EchoArgs),
+    /// Where a lock-step tick's time goes: placements, scheduler events, instructions.
+    Profile(bench::profile::ProfileArgs),
     /// Latency-percentile SVG of .hgrm files (for the report).
     #[command(hide = true)]
     Plot(bench::plot::PlotArgs),
@@ -85,5 +87,6 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Ipc(args)) => bench::ipc::run(&args),
         Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
         Command::Bench(BenchCommand::Plot(args)) => bench::plot::run(&args),
+        Command::Bench(BenchCommand::Profile(args)) => bench::profile::run(&args),
     }
 }

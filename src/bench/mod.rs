@@ -4,3 +4,4 @@ pub mod chain;
 pub mod ipc;
 pub mod jitter;
 pub mod plot;
+pub mod profile;
