@@ -58,6 +58,9 @@ enum BenchCommand {
     IpcEcho(bench::ipc::EchoArgs),
     /// Where a lock-step tick's time goes: placements, scheduler events, instructions.
     Profile(bench::profile::ProfileArgs),
+    /// docs/benchmarks.md from a results directory (for benches/report.sh).
+    #[command(hide = true)]
+    Report(bench::report::ReportArgs),
     /// Latency-percentile SVG of .hgrm files (for the report).
     #[command(hide = true)]
     Plot(bench::plot::PlotArgs),
@@ -88,5 +91,6 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
         Command::Bench(BenchCommand::Plot(args)) => bench::plot::run(&args),
         Command::Bench(BenchCommand::Profile(args)) => bench::profile::run(&args),
+        Command::Bench(BenchCommand::Report(args)) => bench::report::run(&args),
     }
 }

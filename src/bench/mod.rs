@@ -5,3 +5,4 @@ pub mod ipc;
 pub mod jitter;
 pub mod plot;
 pub mod profile;
+pub mod report;

@@ -168,3 +168,64 @@ mod tests {
         assert!(svg.starts_with("<svg") && svg.contains("99.9 %") && svg.contains("1 ms"));
     }
 }
+
+/// Horizontal stacked bars: one row per `(label, [(part, value)])`, parts coloured alike
+/// across rows and named in the legend. For small breakdowns (where a tick's time goes).
+pub fn bars(title: &str, x_desc: &str, rows: &[(String, Vec<(String, f64)>)]) -> Result<String, String> {
+    let x_max = rows.iter().map(|(_, p)| p.iter().map(|q| q.1.max(0.0)).sum::<f64>()).fold(0.0f64, f64::max) * 1.15;
+    if rows.is_empty() || x_max <= 0.0 {
+        return Err("no data to plot".into());
+    }
+    let n = rows.len();
+    let labels: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 120 + 60 * n as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(16)
+            .margin_right(48)
+            .x_label_area_size(44)
+            .y_label_area_size(90)
+            .build_cartesian_2d(0f64..x_max, -0.5f64..n as f64 - 0.5)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_y_mesh()
+            .y_labels(n)
+            .y_label_formatter(&|y| {
+                let i = y.round();
+                if (y - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+                    labels[n - 1 - i as usize].clone()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc(x_desc)
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        let parts: Vec<String> = rows.iter().flat_map(|r| r.1.iter().map(|p| p.0.clone())).fold(Vec::new(), |mut v, p| {
+            if !v.contains(&p) {
+                v.push(p);
+            }
+            v
+        });
+        for (k, part) in parts.iter().enumerate() {
+            let c = colour(k);
+            let mut rects = Vec::new();
+            for (i, (_, segs)) in rows.iter().enumerate() {
+                let y = (n - 1 - i) as f64;
+                let start: f64 = segs.iter().take_while(|s| &s.0 != part).map(|s| s.1.max(0.0)).sum();
+                if let Some(s) = segs.iter().find(|s| &s.0 == part) {
+                    rects.push(Rectangle::new([(start, y - 0.3), (start + s.1.max(0.0), y + 0.3)], c.filled()));
+                }
+            }
+            chart.draw_series(rects).map_err(err)?.label(part.clone()).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()));
+        }
+        chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.9)).border_style(BLACK).draw().map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
+}

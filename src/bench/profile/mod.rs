@@ -44,7 +44,7 @@ const PLACEMENTS: [(&str, &[&str], f64); 4] = [
     ("default (blocking, SCHED_FIFO 80/70/60, any CPU)", &[], 1.0),
     ("all on CPU 0 (--cpus 0,0,0)", &["--cpus", "0,0,0"], 1.0),
     ("normal priority (--priority 0)", &["--priority", "0"], 1.0),
-    ("spinning, normal priority (--wait spinning --priority 0)", &["--wait", "spinning", "--priority", "0"], 0.1),
+    ("spinning, normal priority (--wait spinning --priority 0)", &["--wait", "spinning", "--priority", "0"], 0.05),
 ];
 
 #[derive(Debug, Clone, Serialize)]
