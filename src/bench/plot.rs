@@ -172,7 +172,7 @@ mod tests {
 /// Horizontal stacked bars: one row per `(label, [(part, value)])`, parts coloured alike
 /// across rows and named in the legend. For small breakdowns (where a tick's time goes).
 pub fn bars(title: &str, x_desc: &str, rows: &[(String, Vec<(String, f64)>)]) -> Result<String, String> {
-    let x_max = rows.iter().map(|(_, p)| p.iter().map(|q| q.1.max(0.0)).sum::<f64>()).fold(0.0f64, f64::max) * 1.15;
+    let x_max = rows.iter().map(|(_, p)| p.iter().map(|q| q.1.max(0.0)).sum::<f64>()).fold(0.0f64, f64::max) * 1.6;
     if rows.is_empty() || x_max <= 0.0 {
         return Err("no data to plot".into());
     }
