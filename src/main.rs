@@ -55,6 +55,19 @@ enum BenchCommand {
     Jitter(bench::jitter::JitterArgs),
     /// The full tick for growing agent counts: real-time latency and lock-step throughput.
     Chain(bench::chain::ChainArgs),
+    /// One hop between two processes: our message path against raw iceoryx2 and UDP.
+    Ipc(bench::ipc::IpcArgs),
+    /// The echo process of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcEcho(bench::ipc::EchoArgs),
+    /// Where a lock-step tick's time goes: placements, scheduler events, instructions.
+    Profile(bench::profile::ProfileArgs),
+    /// docs/benchmarks.md from a results directory (for benches/report.sh).
+    #[command(hide = true)]
+    Report(bench::report::ReportArgs),
+    /// Latency-percentile SVG of .hgrm files (for the report).
+    #[command(hide = true)]
+    Plot(bench::plot::PlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -79,5 +92,10 @@ fn main() -> ExitCode {
         Command::Replay(args) => cli::replay::replay(&args),
         Command::Bench(BenchCommand::Jitter(args)) => bench::jitter::run(&args),
         Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),
+        Command::Bench(BenchCommand::Ipc(args)) => bench::ipc::run(&args),
+        Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
+        Command::Bench(BenchCommand::Plot(args)) => bench::plot::run(&args),
+        Command::Bench(BenchCommand::Profile(args)) => bench::profile::run(&args),
+        Command::Bench(BenchCommand::Report(args)) => bench::report::run(&args),
     }
 }
