@@ -188,6 +188,29 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
         }
     }
 
+    /// Waits like [`wait`](Self::wait), but first polls the subscriber for up to `spin`,
+    /// yielding the CPU between polls. In lock-step the next sample usually arrives within
+    /// one hop, and sleeping on the event costs a context switch and, on an idle core, a
+    /// wake-up that is far slower. Notifications left by samples found while polling are
+    /// cleared before sleeping, so the sleep is not cut short by an old one.
+    pub fn wait_polling_first(&self, spin: Duration, timeout: Option<Duration>) -> Result<(), String> {
+        let until = std::time::Instant::now() + spin;
+        loop {
+            if self.subscriber.has_samples().map_err(|e| err("has_samples", e))? {
+                return Ok(());
+            }
+            if std::time::Instant::now() >= until {
+                break;
+            }
+            std::thread::yield_now();
+        }
+        self.clear()?;
+        if self.subscriber.has_samples().map_err(|e| err("has_samples", e))? {
+            return Ok(());
+        }
+        self.wait(timeout)
+    }
+
     /// Clears pending notifications without blocking.
     pub fn clear(&self) -> Result<(), String> {
         self.listener.try_wait(|_| {}).map(|_| ()).map_err(|e| err("try_wait", e))

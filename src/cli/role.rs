@@ -34,6 +34,9 @@ pub struct Common {
     /// Ticks the run will release.
     #[arg(long)]
     ticks: Option<u64>,
+    /// Lock-step: poll for the next message this long before sleeping, µs.
+    #[arg(long, default_value_t = 0)]
+    poll_us: u64,
 }
 
 fn io_mode(s: &str) -> IoMode {
@@ -71,6 +74,7 @@ impl Common {
             io: io_mode(&self.io),
             lockstep: self.lockstep,
             ticks: self.ticks,
+            poll: std::time::Duration::from_micros(if self.lockstep { self.poll_us } else { 0 }),
         }
     }
 }

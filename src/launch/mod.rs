@@ -59,9 +59,16 @@ pub struct LaunchArgs {
     /// Consecutive deadline misses after which an agent is faulted (its drives held safe).
     #[arg(long, default_value_t = 3)]
     pub fault_after: u32,
-    /// SCHED_FIFO priorities scheduler/plant/agents; 0 leaves normal scheduling.
-    #[arg(long, default_value_t = 80)]
-    pub priority: i32,
+    /// SCHED_FIFO priority of the scheduler (plant and IO 10 below, agents 20 below); 0 leaves
+    /// normal scheduling. Default: 80 in real time; 0 in lock-step, which has no deadlines to
+    /// meet, and where a polling process at a fixed priority would starve the others on a
+    /// machine with fewer cores than processes.
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// Lock-step: how long each process polls for its next message before it sleeps, µs
+    /// (an answer usually comes within one hop; sleeping costs a context switch and a wake-up).
+    #[arg(long, default_value_t = 60)]
+    pub poll_us: u64,
     /// Pin the scheduler, the plant and the agents to these CPUs (e.g. 1,1,0); the IO
     /// process shares the plant's.
     #[arg(long, value_delimiter = ',')]
@@ -116,7 +123,7 @@ fn child_args(args: &LaunchArgs, prefix: &str, out: &std::path::Path, role: &[St
         a.push("--spin".into());
     }
     if matches!(args.mode, ModeArg::Lockstep) {
-        a.push("--lockstep".into());
+        a.extend(["--lockstep".into(), "--poll-us".into(), args.poll_us.to_string()]);
     }
     a
 }
@@ -169,7 +176,8 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     let tick_out: Outlet<TickMsg> = ipc.outlet(&node, names::TICK)?;
     let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
     let ready = ipc.listener(&node, names::READY)?;
-    let prio = |offset: i32| (args.priority > 0).then_some((args.priority - offset).max(1));
+    let priority = args.priority.unwrap_or(if matches!(args.mode, ModeArg::Lockstep) { 0 } else { 80 });
+    let prio = |offset: i32| (priority > 0).then_some((priority - offset).max(1));
     let cpu = |k: usize| args.cpus.as_ref().and_then(|c| c.get(k).copied());
     let io = io_mode(args, scenario);
     let plan = DevicePlan::make(scenario, io)?;
@@ -235,6 +243,7 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
         },
         fault_after: args.fault_after.max(1),
         injections,
+        poll: Duration::from_micros(args.poll_us),
     };
     let progress = Arc::new(Progress::default());
     let show = summary::progress_thread(progress.clone(), ticks, spec.period);

@@ -33,6 +33,8 @@ pub struct LoopConfig {
     pub fault_after: u32,
     /// `(tick, agent, signal)`: faults the scenario injects into real processes.
     pub injections: Vec<(u64, usize, libc::c_int)>,
+    /// Lock-step: poll for the agents' commands this long before sleeping.
+    pub poll: Duration,
 }
 
 /// Live figures for the progress line.
@@ -97,6 +99,7 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, core: &mut [ChildProc], agents: 
     let mut pacer = Pacer::new(cfg.period, Duration::from_millis(50), cfg.wait);
     let warmup = if cfg.mode == Mode::Realtime { WARMUP_TICKS.min(cfg.ticks) } else { 0 };
     let mut release_prev = 0u64;
+    let mut last_look = 0u64;
     for k in 0..cfg.ticks {
         if stop_requested() {
             res.interrupted = true;
@@ -145,9 +148,12 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, core: &mut [ChildProc], agents: 
             })?;
             account(&mut res, &mut in_row, &got, &stamp, release_prev, if k > GRACE_TICKS { cfg.fault_after } else { u32::MAX }, k - 1, agents, progress);
         }
-        if let Some(why) = core_died(core, k) {
-            res.plant_died = Some(why);
-            break;
+        if now_ns() - last_look > 10_000_000 {
+            last_look = now_ns();
+            if let Some(why) = core_died(core, k) {
+                res.plant_died = Some(why);
+                break;
+            }
         }
         let mask = res.faults.iter().enumerate().filter(|(_, f)| f.is_some()).fold(0u64, |m, (i, _)| m | (1 << i.min(63)));
         let apply = if k == 0 { 0 } else { got.iter().enumerate().filter(|(_, &g)| g).fold(0u64, |m, (i, _)| m | (1 << i.min(63))) };
@@ -159,7 +165,7 @@ pub fn run(cfg: &LoopConfig, ports: &Ports<'_>, core: &mut [ChildProc], agents: 
         })?;
         got.iter_mut().for_each(|g| *g = false);
         if !paced {
-            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, core, cfg.wait == WaitStrategy::Spinning)?;
+            lockstep_wait(&mut res, ports, &mut got, &mut stamp, k, release, agents, core, cfg.wait == WaitStrategy::Spinning, &mut last_look, cfg.poll)?;
             if res.plant_died.is_some() {
                 break;
             }
@@ -209,7 +215,7 @@ fn core_died(core: &mut [ChildProc], k: u64) -> Option<String> {
 /// Lock-step: wait until every live agent answered tick `k`; a dead process is faulted, a
 /// silent one (stopped) after two seconds without progress.
 #[allow(clippy::too_many_arguments)]
-fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], core: &mut [ChildProc], spin: bool) -> Result<(), String> {
+fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stamp: &mut [u64], k: u64, release: u64, agents: &mut [ChildProc], core: &mut [ChildProc], spin: bool, last_look: &mut u64, poll: Duration) -> Result<(), String> {
     let n = got.len();
     let mut quiet_since = now_ns();
     loop {
@@ -233,15 +239,20 @@ fn lockstep_wait(res: &mut LoopResult, ports: &Ports<'_>, got: &mut [bool], stam
                 std::hint::spin_loop();
             }
         } else {
-            ports.commands.wait(Some(Duration::from_millis(50)))?;
+            ports.commands.wait_polling_first(poll, Some(Duration::from_millis(50)))?;
         }
-        if let Some(why) = core_died(core, k) {
-            res.plant_died = Some(why);
-            return Ok(());
-        }
-        for i in 0..n {
-            if res.faults[i].is_none() && !got[i] && !agents[i].alive() {
-                res.faults[i] = Some((k, format!("process exited ({:?})", agents[i].exited)));
+        // Children are looked after every 10 ms, not at every wake-up: each look is a
+        // `wait4` per child, several per tick otherwise.
+        if now_ns() - *last_look > 10_000_000 {
+            *last_look = now_ns();
+            if let Some(why) = core_died(core, k) {
+                res.plant_died = Some(why);
+                return Ok(());
+            }
+            for i in 0..n {
+                if res.faults[i].is_none() && !got[i] && !agents[i].alive() {
+                    res.faults[i] = Some((k, format!("process exited ({:?})", agents[i].exited)));
+                }
             }
         }
         if got.iter().any(|&g| g) {

@@ -39,12 +39,13 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
     let mut malformed = 0u64;
     let mut device_faults = 0u64;
     let mut window = crate::alloc_count::Window::default();
+    let poll = args.poll;
     let role = format!("agent{me}");
     loop {
         if args.spin {
             std::hint::spin_loop();
         } else {
-            sensor.wait(None)?;
+            sensor.wait_polling_first(poll, None)?;
         }
         let mut newest: Option<SensorMsg> = None;
         sensor.drain(|m| newest = Some(*m))?;
@@ -70,7 +71,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
         // Wait (briefly) for every neighbour publication of tick k−1 the scheduler has seen:
         // a sample reaches its subscribers one after another.
         let want = msg.fresh_mask & !(1u64 << me.min(63));
-        let deadline = now_ns() + 5_000_000;
+        let deadline = now_ns() + args.seen_sample_wait_ns();
         loop {
             neighbours.drain(|c| {
                 let j = c.agent as usize;
@@ -83,7 +84,8 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
             if have & want == want || now_ns() > deadline {
                 break;
             }
-            std::hint::spin_loop();
+            // The publisher is between two deliveries: let it run (this machine may have one core for both).
+            std::thread::yield_now();
         }
         for j in 0..n {
             seen[j] = match latest[j] {

@@ -88,6 +88,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut window = crate::alloc_count::Window::default();
+    let poll = args.poll;
     let mut plant_tick: Option<u64> = None;
     let mut plant_late = 0u64;
     let mut ticking = false;
@@ -96,7 +97,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut serve = || -> Result<(), String> {
         loop {
             if ticking {
-                ticks.wait(None)?;
+                ticks.wait_polling_first(poll, None)?;
             } else {
                 ticks.wait(Some(period))?;
             }
@@ -122,7 +123,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                         plant_late += 1;
                     }
                 }
-                take_commands(&commands, &t, &mut served)?;
+                take_commands(&commands, &t, &mut served, args.seen_sample_wait_ns())?;
                 let now = Instant::now();
                 for s in served.iter_mut() {
                     s.station.send(now, s.held, s.safe);
@@ -194,13 +195,13 @@ fn await_plant(p: &Inlet<PlantMsg>, k: u64, seen: &mut Option<u64>, deadline: In
 
 /// The commands of tick k−1 the scheduler has seen (a sample reaches its subscribers one after
 /// another: wait briefly for each), held per robot; a robot the scheduler faulted is stopped.
-fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served]) -> Result<(), String> {
+fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served], wait_ns: u64) -> Result<(), String> {
     let k = t.tick;
     let bit = |i: usize| 1u64 << i.min(63);
     for s in served.iter_mut() {
         s.fresh = None;
     }
-    let deadline = now_ns() + 5_000_000;
+    let deadline = now_ns() + wait_ns;
     loop {
         commands.drain(|c| {
             if c.tick + 1 == k {
@@ -213,7 +214,7 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
         if all || now_ns() > deadline {
             break;
         }
-        std::hint::spin_loop();
+        std::thread::yield_now();
     }
     for s in served.iter_mut() {
         if t.apply_mask & bit(s.agent) != 0 {

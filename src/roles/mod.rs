@@ -27,6 +27,8 @@ pub struct RoleArgs {
     pub lockstep: bool,
     /// Ticks the run will release (the launch's `--duration`), if told.
     pub ticks: Option<u64>,
+    /// Lock-step: poll this long for the next message before sleeping (zero in real time).
+    pub poll: std::time::Duration,
 }
 
 /// Common start of every child: Ctrl-C in the terminal reaches the whole process group, but
@@ -47,4 +49,18 @@ pub fn load(path: &Path, period: Option<f64>) -> Result<Scenario, ScenarioError>
         s.spec.period = p;
     }
     Ok(s)
+}
+
+impl RoleArgs {
+    /// How long to wait for a sample the scheduler has already seen to reach this process
+    /// (delivery to subscribers is one after another). Real time: a few milliseconds, then go
+    /// on without it. Lock-step: as long as the scheduler waits for an agent, so that a stall
+    /// of the machine can never change what a tick applies (reproducibility).
+    pub fn seen_sample_wait_ns(&self) -> u64 {
+        if self.lockstep {
+            2_000_000_000
+        } else {
+            5_000_000
+        }
+    }
 }

@@ -82,11 +82,12 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut fault: Option<String> = None;
     let mut ticks_done = 0u64;
     let mut window = crate::alloc_count::Window::default();
+    let poll = args.poll;
     'run: loop {
         if args.spin {
             std::hint::spin_loop();
         } else {
-            ticks.wait(None)?;
+            ticks.wait_polling_first(poll, None)?;
         }
         // Every tick in order, however many queued up while the plant was busy.
         while let Some(t) = ticks.next()? {
@@ -109,7 +110,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             // A sample reaches its subscribers one after another: wait (briefly) for every
             // command the scheduler has already seen, so all processes apply the same set.
             let want = t.apply_mask;
-            let deadline = now_ns() + 5_000_000;
+            let deadline = now_ns() + args.seen_sample_wait_ns();
             loop {
                 commands.drain(|c| {
                     if (c.agent as usize) < n && c.tick + 1 == k {
@@ -120,7 +121,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 if have & want == want || now_ns() > deadline {
                     break;
                 }
-                std::hint::spin_loop();
+                std::thread::yield_now();
             }
             for (i, f) in fresh.iter_mut().enumerate() {
                 if want & (1 << i.min(63)) == 0 {

@@ -40,11 +40,12 @@ pub struct ProfileArgs {
 }
 
 /// Process placements compared: (label, extra launch arguments, share of `--seconds`).
-const PLACEMENTS: [(&str, &[&str], f64); 4] = [
-    ("default (blocking, SCHED_FIFO 80/70/60, any CPU)", &[], 1.0),
+const PLACEMENTS: [(&str, &[&str], f64); 5] = [
+    ("default (normal priority, poll 60 µs then block, any CPU)", &[], 1.0),
+    ("no polling (--poll-us 0): block at once", &["--poll-us", "0"], 1.0),
+    ("SCHED_FIFO 80/70/60, no polling (--priority 80 --poll-us 0)", &["--priority", "80", "--poll-us", "0"], 1.0),
     ("all on CPU 0 (--cpus 0,0,0)", &["--cpus", "0,0,0"], 1.0),
-    ("normal priority (--priority 0)", &["--priority", "0"], 1.0),
-    ("spinning, normal priority (--wait spinning --priority 0)", &["--wait", "spinning", "--priority", "0"], 0.05),
+    ("spinning (--wait spinning)", &["--wait", "spinning"], 0.05),
 ];
 
 #[derive(Debug, Clone, Serialize)]
