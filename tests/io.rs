@@ -280,3 +280,63 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     assert!(io["agents"][0]["late_answers"].as_u64().is_some() && io["plant_late"].as_u64().is_some());
     assert!(leftovers(pid).is_empty(), "shared memory left behind: {:?}", leftovers(pid));
 }
+
+/// Pid of the IO process of the run writing to `run`.
+fn io_pid(run: &Path) -> Option<i32> {
+    let want = run.display().to_string();
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_string_lossy().parse().ok()?;
+        let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        (args.iter().any(|a| a == "io") && args.iter().any(|a| a == "role") && args.iter().any(|a| *a == want)).then_some(pid)
+    })
+}
+
+#[test]
+fn drives_stop_themselves_when_the_io_process_dies() {
+    let _serial = serial();
+    let dir = tmp("watchdog");
+    let (master, drives) = (free_port(), free_port());
+    let (m, d) = (master.to_string(), drives.to_string());
+    let drive_proc = device(&["drives", "--bind", &d, "--peer", &m, "--nodes", "1,2"]);
+    // Hardware mode without a force sensor: the drives alone, commanded by the arm's law.
+    let text12 = std::fs::read_to_string(scenario("s12_force_control_hil.toml")).unwrap()
+        .replace("mode = \"hil\"", "mode = \"hardware\"")
+        .replace("transport = \"cannelloni\"", &format!("transport = \"cannelloni\"\nlocal = \"{m}\"\nremote = \"{d}\""))
+        .replace("offset = [0.0, 0.0]", "offset = [1.1162026186146694, -1.4301694697300469]");
+    let text12 = text12[..text12.find("[agents.io.netft]").unwrap()].to_string() + "\n[criteria]\n";
+    let file = dir.join("hardware.toml");
+    std::fs::write(&file, text12).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let run = dir.join("run");
+    let launch = Command::new(bin())
+        .args(["launch", file.to_str().unwrap(), "--mode", "realtime", "--duration", "30", "--fault-after", "1000000", "--record", run.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the IO process runs (its devices are up once the run has begun), then kill it.
+    let t0 = std::time::Instant::now();
+    let pid = loop {
+        if let Some(p) = io_pid(&run).filter(|_| run.join("devices.json").exists()) {
+            break p;
+        }
+        assert!(t0.elapsed().as_secs() < 20, "no IO process");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    // SAFETY: signalling a process of this test's run.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let o = launch.wait_with_output().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let report = finish(drive_proc);
+    // The supervisor saw the IO process die and ended the run.
+    assert!(text(&o).contains("io process exited"), "{}", text(&o));
+    // No quick stop came from the master (it was killed): the drives stopped themselves, one
+    // heartbeat EMCY each, power off the motors, zero torque.
+    assert_eq!(report["enabled"], serde_json::json!([false, false]), "{report}");
+    assert_eq!(report["torque_nm"], serde_json::json!([0.0, 0.0]), "{report}");
+    for dr in report["drives"].as_array().unwrap() {
+        assert!(dr["emcys_sent"].as_u64().unwrap() >= 1 && dr["rpdos_applied"].as_u64().unwrap() > 100, "{report}");
+    }
+}

@@ -43,6 +43,7 @@ fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
     }
     master.heartbeat_timeout = Duration::from_millis(500);
     master.pdo_timeout = Duration::from_millis(500);
+    master.consumer_timeout = Duration::from_millis(500);
     let mut client = NetFtConfig::new(devices.netft_addr().unwrap(), cal);
     client.silence_timeout = Duration::from_millis(500);
     let cfg = ArmStationConfig {

@@ -124,6 +124,10 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
     }
     master.heartbeat_producer_ms = d.heartbeat_ms;
     master.heartbeat_timeout = floor(d.heartbeat_timeout);
+    // The drives' watch on the master's own heartbeat (0x1016): three producer periods, as
+    // long as the master's supervision in a lock-step run.
+    let consumer = Duration::from_millis(3 * u64::from(d.heartbeat_ms));
+    master.consumer_timeout = if lockstep { consumer.max(LOCKSTEP_SUPERVISION) } else { consumer };
     master.pdo_timeout = floor(d.pdo_timeout);
     master.torque_limit_permille = d.torque_limit;
     let force = match &spec.netft {

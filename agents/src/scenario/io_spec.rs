@@ -292,8 +292,9 @@ impl AgentIoSpec {
         check_timeout("drives.heartbeat_timeout", d.heartbeat_timeout)?;
         check_timeout("drives.pdo_timeout", d.pdo_timeout)?;
         check_positive("drives.rated_torque", d.rated_torque)?;
-        if d.heartbeat_ms == 0 || f64::from(d.heartbeat_ms) * 1e-3 >= d.heartbeat_timeout {
-            return Err(ParamError { field: "drives.heartbeat_ms".into(), message: format!("must be positive and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout) });
+        // The drives watch the master's heartbeat for three of its periods (0x1016, ≤ 65535 ms).
+        if d.heartbeat_ms == 0 || d.heartbeat_ms > 20_000 || f64::from(d.heartbeat_ms) * 1e-3 >= d.heartbeat_timeout {
+            return Err(ParamError { field: "drives.heartbeat_ms".into(), message: format!("must be 1..=20000 ms and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout) });
         }
         if !(1..=i16::MAX).contains(&d.torque_limit) {
             return Err(ParamError { field: "drives.torque_limit".into(), message: format!("must be 1..=32767 ‰, got {}", d.torque_limit) });

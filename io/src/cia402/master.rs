@@ -4,19 +4,27 @@
 //!
 //! Start-up per node (PROTOCOLS.md): NMT pre-operational, then over SDO: check 0x1000 is a
 //! CiA 402 device, mode 10 → 0x6060, the CST PDO mapping (RPDO1, TPDO1, TPDO2, type 1), other
-//! PDOs disabled, 0x1017 heartbeat time, read 0x6076 rated torque; then NMT start. Every
-//! period after that: SYNC, then one RPDO1 per started node (controlword from the power
-//! controller, target torque in ‰ of rated torque, saturated). The RPDO1 sent after SYNC k
-//! takes effect at SYNC k+1 (one period of delay); TPDOs answering SYNC k are decoded at the
-//! next step.
+//! PDOs disabled, 0x1017 heartbeat time, 0x6007 abort connection option, 0x1016 sub 1
+//! consumer heartbeat time (the master's node id and `consumer_timeout`), read 0x6076 rated
+//! torque; then NMT start. Every period after that: SYNC, then one RPDO1 per started node
+//! (controlword from the power controller, target torque in ‰ of rated torque, saturated).
+//! The RPDO1 sent after SYNC k takes effect at SYNC k+1 (one period of delay); TPDOs
+//! answering SYNC k are decoded at the next step.
+//!
+//! The master's own heartbeat (0x700 + `master_node_id`, operational 0x05) goes out from
+//! `step`, the first at the first step and then every `heartbeat_producer_ms` of `now` (at
+//! the end of the step's frames). It is what the drives consume: a master that dies or
+//! stalls stops it, and after `consumer_timeout` every drive applies 0x6007 (default quick
+//! stop) on its own.
 //!
 //! Safety: any latched stop reason (drive fault: statusword or a device-class EMCY, see
 //! [`emcy_is_fault`]; heartbeat loss; stale TPDO1; a refused non-finite torque; a failed
-//! node) or `set_agent_safe(false)` sends quick stop (0x02, torque 0) — to every drive when
+//! node; EMCY 0x8130 from a drive, which lost the master's heartbeat and stopped itself) or
+//! `set_agent_safe(false)` sends quick stop (0x02, torque 0) — to every drive when
 //! `stop_all_on_fault`. Torque other than 0 is sent
 //! only to a drive seen in operation enabled with mode display 10.
 
-use super::cob::{self, sync_frame};
+use super::cob::{self, heartbeat_frame, sync_frame, NmtState};
 use super::heartbeat::{HeartbeatMonitor, HeartbeatStatus};
 use super::master_types::*;
 use super::od;
@@ -46,6 +54,7 @@ pub struct Master {
     agent_safe: bool,
     enable: bool,
     events: VecDeque<MasterEvent>,
+    next_heartbeat: Option<Duration>,
     pub(super) counters: MasterCounters,
 }
 
@@ -70,13 +79,29 @@ impl Master {
                 return Err(ConfigError::ZeroCountsPerRev(d.node_id));
             }
         }
+        if cfg.heartbeat_producer_ms == 0 {
+            return Err(ConfigError::ZeroHeartbeatPeriod);
+        }
+        if !cob::valid_node(cfg.master_node_id) {
+            return Err(ConfigError::BadMasterNodeId(cfg.master_node_id));
+        }
+        if seen.contains(&cfg.master_node_id) {
+            return Err(ConfigError::MasterNodeIdTaken(cfg.master_node_id));
+        }
+        if consumer_ms(&cfg).is_none() {
+            return Err(ConfigError::BadConsumerTimeout(cfg.consumer_timeout));
+        }
+        if !(0..=3).contains(&cfg.abort_option) {
+            return Err(ConfigError::BadAbortOption(cfg.abort_option));
+        }
         let nodes = cfg.drives.iter().map(|d| Node::new(d.clone(), &cfg)).collect();
         Ok(Self {
             enable: cfg.auto_enable,
             cfg,
             nodes,
             agent_safe: true,
-            events: VecDeque::new(),
+            events: VecDeque::with_capacity(MAX_EVENTS),
+            next_heartbeat: None,
             counters: MasterCounters::default(),
         })
     }
@@ -103,6 +128,21 @@ impl Master {
             self.supervise(i, now, out);
         }
         self.cyclic(out);
+        self.produce_heartbeat(now, out);
+    }
+
+    /// The master's heartbeat when due: on the grid of `heartbeat_producer_ms` from the first
+    /// step, restarted from `now` after a gap of more than a period.
+    fn produce_heartbeat(&mut self, now: Duration, out: &mut Vec<CanFrame>) {
+        let due = *self.next_heartbeat.get_or_insert(now);
+        if now < due {
+            return;
+        }
+        let period = Duration::from_millis(self.cfg.heartbeat_producer_ms as u64);
+        let next = due + period;
+        self.next_heartbeat = Some(if next <= now { now + period } else { next });
+        out.push(heartbeat_frame(self.cfg.master_node_id, NmtState::Operational));
+        self.counters.heartbeats_sent += 1;
     }
 
     /// Handle frames that arrived after this period's `step`: the drives' answers to its SYNC,
@@ -297,10 +337,19 @@ impl Master {
 
 /// Whether an EMCY code means the drive faulted: any code but 0x0000 (error reset) and the
 /// CANopen communication class 0x81xx / 0x82xx (CAN overrun, PDO length, …), which report a
-/// protocol problem, not a drive fault; those are events only. The statusword fault bit
-/// catches a fault whose EMCY was lost.
+/// protocol problem, not a drive fault; those are events only. Except 0x8130 (heartbeat
+/// error): the drive lost the master's heartbeat and stopped itself (0x6007), and must not
+/// be re-enabled before `reset_faults`. The statusword fault bit catches a fault whose EMCY
+/// was lost.
 pub fn emcy_is_fault(code: u16) -> bool {
-    code != 0 && !(0x8100..=0x82FF).contains(&code)
+    code == cob::emcy_code::HEARTBEAT || (code != 0 && !(0x8100..=0x82FF).contains(&code))
+}
+
+/// `consumer_timeout` in ms for 0x1016 (rounded up to a whole ms), when valid: 1..=65535,
+/// longer than the producer period.
+pub(super) fn consumer_ms(cfg: &MasterConfig) -> Option<u16> {
+    let ms = cfg.consumer_timeout.as_nanos().div_ceil(1_000_000);
+    u16::try_from(ms).ok().filter(|&ms| ms > cfg.heartbeat_producer_ms)
 }
 
 /// N·m → ‰ of rated torque (mN·m), rounded, saturated at ± `limit`; 0 when the rated torque

@@ -1,10 +1,12 @@
 //! The master's start-up configuration of one node (PROTOCOLS.md start-up sequence): the SDO
-//! job list run in pre-operational, and what each answer means. A required transfer that
+//! job list run in pre-operational (device type, mode, PDO mapping, producer heartbeat,
+//! abort connection option 0x6007, consumer heartbeat 0x1016 sub 1 = master node id << 16 |
+//! consumer time in ms, rated torque), and what each answer means. A required transfer that
 //! fails fails the node; disabling unused PDOs may be refused harmlessly. When the last job
 //! (the rated torque read) succeeds, NMT start goes out.
 
 use super::cob::{nmt_frame, NmtCommand};
-use super::master::Master;
+use super::master::{consumer_ms, Master};
 use super::master_types::{MasterEvent, NodeFailure, NodePhase};
 use super::od;
 use super::pdo::{cst_mapping_jobs, disable_unused_jobs};
@@ -35,6 +37,11 @@ impl Master {
             n.sdo.push(j.tagged(TAG_OPTIONAL));
         }
         n.sdo.push(SdoJob::write_u16(od::HEARTBEAT_TIME, 0, self.cfg.heartbeat_producer_ms).tagged(TAG_HEARTBEAT));
+        // The drive's watch on the master: what to do, then whom to watch (the reaction is set
+        // before the consumer can trigger it).
+        n.sdo.push(SdoJob::write_i16(od::ABORT_CONNECTION, 0, self.cfg.abort_option).tagged(TAG_REQUIRED));
+        let entry = od::consumer_heartbeat_entry(self.cfg.master_node_id, consumer_ms(&self.cfg).unwrap_or(0));
+        n.sdo.push(SdoJob::write_u32(od::CONSUMER_HEARTBEAT_TIME, 1, entry).tagged(TAG_REQUIRED));
         n.sdo.push(SdoJob::read(od::RATED_TORQUE, 0).tagged(TAG_RATED_TORQUE));
         if let Some(done) = n.sdo.poll(now, out) {
             self.completed(i, now, done, out);

@@ -20,9 +20,23 @@ pub struct DriveConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct MasterConfig {
     pub drives: Vec<DriveConfig>,
-    /// Written to each drive's 0x1017 (producer heartbeat time).
+    /// Written to each drive's 0x1017 (producer heartbeat time), and the period of the
+    /// master's own heartbeat. Not 0.
     pub heartbeat_producer_ms: u16,
-    /// Heartbeat consumer timeout: no heartbeat for longer → fault.
+    /// The master's node id: its heartbeat goes out on 0x700 + this id, and the drives
+    /// consume it. A valid node id (1..=127) and none of the drives'.
+    pub master_node_id: u8,
+    /// Written to each drive's 0x1016 sub 1 (consumer heartbeat time): a drive that sees no
+    /// heartbeat from the master for longer acts on `abort_option`. Sent in ms, rounded up;
+    /// at most 65535 ms, longer than the producer period (and than the longest gap between
+    /// two `step`s: the heartbeat goes out from `step`; a lock-step run whose periods are not
+    /// wall time needs as much room here as in `heartbeat_timeout`).
+    pub consumer_timeout: Duration,
+    /// Written to each drive's 0x6007 (abort connection option code), what a drive does
+    /// when the master's heartbeat is lost: 0 nothing, 1 fault, 2 disable voltage, 3 quick
+    /// stop ([`super::od::abort_connection`]).
+    pub abort_option: i16,
+    /// The master's own consumer timeout for each drive's heartbeat: none for longer → fault.
     pub heartbeat_timeout: Duration,
     /// No TPDO1 for longer than this while operational → fault (stale feedback).
     pub pdo_timeout: Duration,
@@ -44,12 +58,16 @@ pub struct MasterConfig {
 
 impl MasterConfig {
     /// Defaults for these nodes: 4096 counts/rev, heartbeat 10 ms produced / 30 ms timeout,
-    /// PDO timeout 30 ms, SDO 50 ms × 3 tries, start timeout 500 ms, limit ±1000 ‰.
+    /// master node id 127 with a 30 ms consumer timeout in the drives and quick stop (3) on
+    /// its loss, PDO timeout 30 ms, SDO 50 ms × 3 tries, start timeout 500 ms, limit ±1000 ‰.
     pub fn new(node_ids: &[u8]) -> Self {
         Self {
             drives: node_ids.iter().map(|&node_id| DriveConfig { node_id, counts_per_rev: 4096 }).collect(),
             heartbeat_producer_ms: 10,
             heartbeat_timeout: Duration::from_millis(30),
+            master_node_id: DEFAULT_MASTER_NODE_ID,
+            consumer_timeout: Duration::from_millis(30),
+            abort_option: super::od::abort_connection::QUICK_STOP,
             pdo_timeout: Duration::from_millis(30),
             sdo_timeout: Duration::from_millis(50),
             sdo_retries: 2,
@@ -62,6 +80,9 @@ impl MasterConfig {
     }
 }
 
+/// The master's default node id: the highest, where drive ids (numbered from 1) rarely go.
+pub const DEFAULT_MASTER_NODE_ID: u8 = 127;
+
 /// Why a configuration was refused.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ConfigError {
@@ -70,6 +91,17 @@ pub enum ConfigError {
     DuplicateNodeId(u8),
     ZeroCountsPerRev(u8),
     BadTorqueLimit(i16),
+    /// `heartbeat_producer_ms` is 0: the drives would have no master heartbeat to watch.
+    ZeroHeartbeatPeriod,
+    /// `master_node_id` is not a node id (1..=127).
+    BadMasterNodeId(u8),
+    /// `master_node_id` is also a drive's.
+    MasterNodeIdTaken(u8),
+    /// `consumer_timeout`, in ms rounded up, is not longer than the producer period or is
+    /// over 65535 ms.
+    BadConsumerTimeout(Duration),
+    /// `abort_option` is not 0..=3.
+    BadAbortOption(i16),
 }
 
 /// Where a node is in its life.
@@ -212,6 +244,8 @@ pub struct MasterCounters {
     pub tpdos_received: u64,
     pub emcys_received: u64,
     pub heartbeats_received: u64,
+    /// The master's own heartbeats.
+    pub heartbeats_sent: u64,
     pub sdo_requests: u64,
     /// Frames on our nodes' COB-IDs that did not parse (ignored).
     pub malformed: u64,

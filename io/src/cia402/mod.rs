@@ -19,6 +19,7 @@ pub mod power;
 pub mod sdo;
 pub mod sdo_client;
 pub mod sim_bus;
+mod sim_consumer;
 pub mod sim_drive;
 pub mod sim_io;
 mod sim_malformed;

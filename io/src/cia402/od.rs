@@ -10,6 +10,9 @@ use std::collections::BTreeMap;
 pub const DEVICE_TYPE: u16 = 0x1000;
 /// Error register (u8).
 pub const ERROR_REGISTER: u16 = 0x1001;
+/// Consumer heartbeat time (array): sub 0 number of entries (u8), sub 1.. one producer each
+/// (u32, [`consumer_heartbeat_entry`]).
+pub const CONSUMER_HEARTBEAT_TIME: u16 = 0x1016;
 /// Producer heartbeat time, ms (u16).
 pub const HEARTBEAT_TIME: u16 = 0x1017;
 /// Identity object (sub 1 vendor, 2 product, 3 revision, 4 serial).
@@ -22,6 +25,9 @@ pub const RPDO_MAP: u16 = 0x1600;
 pub const TPDO_COMM: u16 = 0x1800;
 /// TPDO1 mapping (TPDO k: + k-1).
 pub const TPDO_MAP: u16 = 0x1A00;
+/// Abort connection option code (i16): what the drive does when the master's heartbeat is
+/// lost ([`abort_connection`]).
+pub const ABORT_CONNECTION: u16 = 0x6007;
 /// Error code (u16), last drive error.
 pub const ERROR_CODE: u16 = 0x603F;
 /// Controlword (u16).
@@ -55,6 +61,31 @@ pub const PROFILE_402: u32 = 402;
 pub const PDO_INVALID: u32 = 0x8000_0000;
 /// PDO transmission type 1: synchronous, every SYNC.
 pub const TRANSMISSION_SYNC: u8 = 1;
+
+/// Abort connection option codes (0x6007, CiA 402); negative codes are manufacturer-specific.
+pub mod abort_connection {
+    /// No action.
+    pub const NO_ACTION: i16 = 0;
+    /// Fault signal: fault reaction, then fault.
+    pub const FAULT: i16 = 1;
+    /// Disable voltage command: → switch-on disabled.
+    pub const DISABLE_VOLTAGE: i16 = 2;
+    /// Quick stop command: → quick stop active.
+    pub const QUICK_STOP: i16 = 3;
+}
+
+/// A consumer heartbeat time entry (0x1016 sub 1..): bits 16..=23 the producer's node id,
+/// bits 0..=15 the time in ms, bits 24..=31 reserved (0).
+pub const fn consumer_heartbeat_entry(producer: u8, ms: u16) -> u32 {
+    (producer as u32) << 16 | ms as u32
+}
+
+/// Split a consumer heartbeat time entry into (producer node id, ms); `None` when the entry
+/// is not used (CiA 301: node id 0 or above 127, or time 0).
+pub fn split_consumer_heartbeat(e: u32) -> Option<(u8, u16)> {
+    let (node, ms) = ((e >> 16) as u8, e as u16);
+    ((1..=127).contains(&node) && ms > 0).then_some((node, ms))
+}
 
 /// Data types used here; all little-endian on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

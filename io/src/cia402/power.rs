@@ -252,6 +252,27 @@ impl DevicePower {
         }
     }
 
+    /// The quick stop command from inside the drive (abort connection option 3): operation
+    /// enabled → quick stop active; ready to switch on / switched on → switch-on disabled;
+    /// other states unchanged. The last controlword (fault-reset edge) is kept.
+    pub fn quick_stop(&mut self) {
+        use PowerState::*;
+        self.state = match self.state {
+            OperationEnabled => QuickStopActive,
+            ReadyToSwitchOn | SwitchedOn => SwitchOnDisabled,
+            s => s,
+        };
+    }
+
+    /// The disable voltage command from inside the drive (abort connection option 2): any
+    /// state with voltage → switch-on disabled; other states unchanged.
+    pub fn disable_voltage(&mut self) {
+        use PowerState::*;
+        if matches!(self.state, ReadyToSwitchOn | SwitchedOn | OperationEnabled | QuickStopActive) {
+            self.state = SwitchOnDisabled;
+        }
+    }
+
     /// Apply a controlword; returns true when a fault reset edge was seen in fault (the
     /// caller clears its fault condition; the state is then switch-on disabled).
     pub fn apply(&mut self, cw: u16) -> bool {

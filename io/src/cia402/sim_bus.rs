@@ -1,8 +1,10 @@
 //! An in-process CAN bus between one [`Master`] and simulated drives, stepped one control
 //! period at a time with a virtual clock: the master steps first (SYNC + RPDOs), the drives
 //! see those frames in the same period, and what the drives send reaches the master at the
-//! next period. Frames can be injected either way, and every frame can be logged. Pure: no
-//! threads, no sockets, no wall clock.
+//! next period. Frames can be injected either way, and every frame can be logged. The master
+//! can also be left out of periods (a master process that died or stalled): the drives go on
+//! alone, and what they send waits for the master's next period, as in a socket's buffer.
+//! Pure: no threads, no sockets, no wall clock.
 
 use super::master::Master;
 use super::sim_drive::SimDrive;
@@ -102,6 +104,36 @@ impl SimBus {
         self.last_master_out = out;
         self.now += self.period;
         self.periods += 1;
+    }
+
+    /// Run one period of the drives only: the master is not stepped (it died or stalls), so
+    /// no SYNC, RPDO or master heartbeat goes out; injected frames still reach the drives.
+    /// What the drives send is kept for the master's next period.
+    pub fn period_without_master(&mut self) {
+        let now = self.now;
+        let to_drives = std::mem::take(&mut self.inject_drives);
+        for d in &mut self.drives {
+            d.step_into(now, &to_drives, &mut self.to_master);
+        }
+        if let Some(log) = &mut self.log {
+            log.extend(to_drives.iter().map(|f| (now, Direction::ToDrives, *f)));
+        }
+        self.last_master_out.clear();
+        self.now += self.period;
+        self.periods += 1;
+    }
+
+    /// Run `n` periods of the drives only ([`SimBus::period_without_master`]).
+    pub fn run_without_master(&mut self, n: usize) {
+        for _ in 0..n {
+            self.period_without_master();
+        }
+    }
+
+    /// Frames the drives sent that the master has not been given yet (it gets them at its
+    /// next period).
+    pub fn pending_to_master(&self) -> &[CanFrame] {
+        &self.to_master
     }
 
     /// Run `n` periods.

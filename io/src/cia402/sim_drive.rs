@@ -5,19 +5,31 @@
 //! (boot-up message, pre-operational, operational, stopped, both resets), the device power
 //! state machine, synchronous PDOs (an RPDO is buffered and takes effect at the next SYNC:
 //! one period of delay; TPDOs are sent on SYNC from whatever mapping was configured), a
-//! heartbeat producer (0x1017), encoder counts from a joint state fed in through a
+//! heartbeat producer (0x1017), a heartbeat consumer of the master (0x1016, reaction 0x6007;
+//! module `sim_consumer`), encoder counts from a joint state fed in through a
 //! [`DriveIo`] handle (rad → counts at `counts_per_rev`), and torque applied out through the
 //! same handle (‰ × rated torque). Faults can be injected: a drive fault (fault reaction,
 //! fault, EMCY), heartbeat loss, silence, malformed frames.
 //!
+//! Master heartbeat lost (0x1016 sub 1 = master node id << 16 | ms, written by the master at
+//! start-up): while NMT operational, more than that time without a heartbeat from that node
+//! (counted from entering operational, so a master that never sends one is caught) applies
+//! 0x6007 once — 3 quick stop (→ quick stop active), 2 disable voltage (→ switch-on
+//! disabled), 1 fault (fault reaction → fault), 0 nothing — with torque 0 and one EMCY
+//! 0x8130. Enable operation is refused until the master's heartbeat is back; the master then
+//! recovers the drive through the power state machine as from any other stop.
+//!
 //! Tolerance (PROTOCOLS.md: drivers disagree): SDO requests shorter than 8 bytes are served
 //! when the bytes the command needs are there; RPDOs longer than their mapping are accepted;
 //! SYNC with or without a counter. Simplifications: leaving NMT operational while operation
-//! is enabled quick-stops the drive (torque 0); no SYNC or heartbeat consumer in the drive.
+//! is enabled quick-stops the drive (torque 0); no SYNC timeout monitoring (a master whose
+//! heartbeat goes on but whose SYNC stops leaves the last torque applied); one heartbeat
+//! consumer entry only.
 
 use super::cob::{self, classify, emcy_code, heartbeat_frame, parse_nmt, Cob, Emcy, NmtCommand, NmtState};
 use super::od::{self, ObjectDictionary};
-use super::power::{DevicePower, PowerState};
+use super::power::{decode_command, Command, DevicePower, PowerState};
+use super::sim_consumer::Consumer;
 use super::sim_io::DriveIo;
 pub use super::sim_malformed::Malformed;
 use super::sim_od::{self, SimIdentity};
@@ -59,6 +71,8 @@ pub struct SimDriveCounters {
     pub malformed: u64,
     /// RPDOs shorter than their mapping (ignored, EMCY 0x8210).
     pub rpdo_short: u64,
+    /// The master's heartbeat timed out (0x6007 applied, EMCY 0x8130).
+    pub consumer_timeouts: u64,
 }
 
 /// The simulated drive. See the module documentation.
@@ -74,6 +88,7 @@ pub struct SimDrive {
     pub(super) pending_rpdo: [Option<([u8; 8], usize)>; 4],
     pub(super) tpdo_syncs: [u32; 4],
     pub(super) fault_pending: Option<u16>,
+    pub(super) consumer: Consumer,
     pub(super) malformed: Vec<Malformed>,
     pub(super) io: DriveIo,
     pub(super) counters: SimDriveCounters,
@@ -94,6 +109,7 @@ impl SimDrive {
             pending_rpdo: [None; 4],
             tpdo_syncs: [0; 4],
             fault_pending: None,
+            consumer: Consumer::default(),
             malformed: Vec::new(),
             io: DriveIo::default(),
             counters: SimDriveCounters::default(),
@@ -173,6 +189,7 @@ impl SimDrive {
         for f in rx {
             self.receive(now, f, out);
         }
+        self.consumer_check(now, out);
         self.produce_heartbeat(now, out);
         for m in std::mem::take(&mut self.malformed) {
             out.push(self.malformed_frame(m));
@@ -196,10 +213,12 @@ impl SimDrive {
         self.next_heartbeat = (ms > 0).then(|| now + Duration::from_millis(ms));
     }
 
-    fn raise_fault(&mut self, code: u16, out: &mut Vec<CanFrame>) {
+    pub(super) fn raise_fault(&mut self, code: u16, out: &mut Vec<CanFrame>) {
         self.power.fault();
         self.od.set(od::ERROR_CODE, 0, code as u32);
-        let register = 0x01 | if code & 0xF000 == 0x2000 { 0x02 } else { 0 };
+        let current = if code & 0xF000 == 0x2000 { 0x02 } else { 0 };
+        let communication = if code & 0xF000 == 0x8000 { 0x10 } else { 0 };
+        let register = 0x01 | current | communication;
         self.od.set(od::ERROR_REGISTER, 0, register);
         self.emcy(code, register as u8, out);
         self.apply_torque();
@@ -248,6 +267,9 @@ impl SimDrive {
         let Some(id) = f.std_id() else { return };
         let data = f.data();
         let me = self.cfg.node_id;
+        if let Cob::Heartbeat(n) = classify(id) {
+            self.consumer_heartbeat(now, n, data, out);
+        }
         match classify(id) {
             Cob::Nmt => match parse_nmt(data) {
                 Some((cmd, node)) if node == 0 || node == me => self.nmt_command(now, cmd, out),
@@ -311,6 +333,9 @@ impl SimDrive {
         if self.nmt == NmtState::Operational && was != NmtState::Operational {
             self.tpdo_syncs = [0; 4];
         }
+        if self.nmt != was {
+            self.consumer_arm(now);
+        }
     }
 
     fn on_rpdo(&mut self, k: u16, data: &[u8], out: &mut Vec<CanFrame>) {
@@ -339,8 +364,12 @@ impl SimDrive {
 
     /// Run the power state machine on 0x6040; a fault reset clears the error and says so
     /// with EMCY 0x0000. Then update the applied torque.
+    /// While the master's heartbeat is lost, enable operation is applied as switch on.
     pub(super) fn apply_controlword(&mut self, out: &mut Vec<CanFrame>) {
-        let cw = self.od.get(od::CONTROLWORD, 0) as u16;
+        let mut cw = self.od.get(od::CONTROLWORD, 0) as u16;
+        if self.consumer_interlock() && decode_command(cw) == Command::EnableOperation {
+            cw &= !0x0008;
+        }
         if self.power.apply(cw) {
             self.od.set(od::ERROR_CODE, 0, 0);
             self.od.set(od::ERROR_REGISTER, 0, 0);

@@ -1,6 +1,9 @@
 //! The simulated drive's object dictionary: its default contents, the device rules an SDO
 //! write must pass (CiA 301 PDO reconfiguration rules, supported modes), and the generic PDO
 //! engine that packs TPDOs from, and unpacks RPDOs into, whatever mapping the master wrote.
+//! One consumer heartbeat entry (0x1016 sub 0 = 1, sub 1 unused until written) and the abort
+//! connection option code (0x6007, default 1 = fault) configure the drive's heartbeat
+//! consumer ([`super::sim_drive`]).
 //!
 //! Defaults are deliberately not the CST mapping (RPDO1 = controlword only, TPDO1 =
 //! statusword only, transmission type 0xFF), so a master that skips a configuration step
@@ -28,6 +31,9 @@ pub fn define_communication(od: &mut ObjectDictionary, id: &SimIdentity) {
     let n = id.node_id as u32;
     od.define(od::DEVICE_TYPE, 0, U32, Ro, false, 0x0002_0000 | od::PROFILE_402);
     od.define(od::ERROR_REGISTER, 0, U8, Ro, true, 0);
+    // One consumer entry, unused until the master writes it (no heartbeat consumed).
+    od.define(od::CONSUMER_HEARTBEAT_TIME, 0, U8, Ro, false, 1);
+    od.define(od::CONSUMER_HEARTBEAT_TIME, 1, U32, Rw, false, 0);
     od.define(od::HEARTBEAT_TIME, 0, U16, Rw, false, 0);
     od.define(od::IDENTITY, 0, U8, Ro, false, 4);
     od.define(od::IDENTITY, 1, U32, Ro, false, id.vendor_id);
@@ -60,6 +66,7 @@ pub fn build(id: &SimIdentity) -> ObjectDictionary {
     use OdType::*;
     let mut od = ObjectDictionary::new();
     define_communication(&mut od, id);
+    od.define(od::ABORT_CONNECTION, 0, I16, Rw, false, od::abort_connection::FAULT as u16 as u32);
     od.define(od::ERROR_CODE, 0, U16, Ro, true, 0);
     od.define(od::CONTROLWORD, 0, U16, Rw, true, 0);
     od.define(od::STATUSWORD, 0, U16, Ro, true, 0);
@@ -106,7 +113,9 @@ fn check_entry(od: &ObjectDictionary, rpdo: bool, entry: u32) -> Result<u8, u32>
 
 /// An SDO write with the device's rules: existence, access and length first, then the
 /// CiA 301 PDO rules (mapping only while the PDO is invalid and its count is 0; COB-ID not
-/// changed while valid; transmission types 241..=251 reserved) and the modes supported (0, 10).
+/// changed while valid; transmission types 241..=251 reserved), the modes supported (0, 10),
+/// the abort connection codes supported (0..=3) and the consumer heartbeat entry's reserved
+/// bits (24..=31, must be 0).
 pub fn sdo_write(od: &mut ObjectDictionary, index: u16, sub: u8, data: &[u8]) -> Result<(), u32> {
     let e = match od.entry(index, sub) {
         Some(e) => *e,
@@ -160,6 +169,12 @@ pub fn sdo_write(od: &mut ObjectDictionary, index: u16, sub: u8, data: &[u8]) ->
         }
     }
     if index == od::MODES_OF_OPERATION && !matches!(v as u8 as i8, 0 | od::MODE_CST) {
+        return Err(abort::VALUE_RANGE);
+    }
+    if index == od::ABORT_CONNECTION && !(0..=3).contains(&(v as u16 as i16)) {
+        return Err(abort::VALUE_RANGE);
+    }
+    if index == od::CONSUMER_HEARTBEAT_TIME && v >> 24 != 0 {
         return Err(abort::VALUE_RANGE);
     }
     od.write(index, sub, data)

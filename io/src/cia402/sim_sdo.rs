@@ -1,8 +1,9 @@
 //! The simulated drive's SDO expedited server: uploads from the object dictionary (live
 //! values refreshed first), downloads through the device rules of [`super::sim_od::sdo_write`]
-//! with their side effects (heartbeat time reschedules the producer; controlword, target
-//! torque and mode act at once), aborts with CiA 301 codes, segmented / block requests
-//! answered with abort 0x05040001, malformed requests ignored and counted.
+//! with their side effects (heartbeat time reschedules the producer, consumer heartbeat time
+//! restarts the consumer; controlword, target torque and mode act at once), aborts with
+//! CiA 301 codes, segmented / block requests answered with abort 0x05040001, malformed
+//! requests ignored and counted.
 
 use super::cob;
 use super::od;
@@ -35,6 +36,7 @@ impl SimDrive {
                     Ok(()) => {
                         match index {
                             od::HEARTBEAT_TIME => self.schedule_heartbeat(now),
+                            od::CONSUMER_HEARTBEAT_TIME => self.consumer_arm(now),
                             od::CONTROLWORD | od::TARGET_TORQUE | od::MODES_OF_OPERATION => {
                                 self.refresh();
                                 if index == od::CONTROLWORD {
