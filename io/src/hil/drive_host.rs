@@ -13,7 +13,10 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Fault injection and control, applied by the drives' thread at its next step.
+/// COB-ID of SYNC.
+const SYNC_COB_ID: u16 = 0x080;
+
+/// Fault injection and control, applied by the drives' thread at the next SYNC.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum DriveCommand {
     /// Drive `index` faults with this EMCY code.
@@ -56,10 +59,13 @@ impl DriveHost {
                 let _ = link.wait_readable(Duration::from_millis(1));
                 let now = epoch.elapsed();
                 let _ = exchange(&mut link, now, &mut bufs, |now, frames, tx| {
-                    // Injections queued before these frames were sent take effect before the
-                    // drives see them: a fault queued ahead of SYNC k acts at SYNC k, every run.
-                    while let Ok(c) = rx.try_recv() {
-                        apply(&mut sims, c);
+                    // Injections take effect at a SYNC, just before the drives see it: a
+                    // fault queued ahead of SYNC k acts at SYNC k, and its EMCY goes out with
+                    // the answers to SYNC k, in every run (reproducible lock-step).
+                    if frames.iter().any(|f| f.std_id() == Some(SYNC_COB_ID)) {
+                        while let Ok(c) = rx.try_recv() {
+                            apply(&mut sims, c);
+                        }
                     }
                     for d in sims.iter_mut() {
                         d.step_into(now, frames, tx);
