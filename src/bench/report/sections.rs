@@ -114,7 +114,7 @@ fn targets(inp: &Inputs) -> String {
         s += &row(&["N = 2 end-to-end p99 ≤ 1.3× (wake-up + 2 hops + compute, each p99)".into(), format!("{} µs vs 1.3 × {} µs = {} µs ({:.2}×)", fmt_us(p99), fmt_us(model), fmt_us(1.3 * model), p99 / model), met(Some(p99 <= 1.3 * model)).into()]);
     }
     if let Some(x) = lockstep_default(inp) {
-        s += &row(&["lock-step N = 2 (S5) ≥ 50 simulated s per wall s".into(), format!("{x:.1}× ({:.1}× short)", 50.0 / x), met(Some(x >= 50.0)).into()]);
+        s += &row(&["lock-step N = 2 (S5) ≥ 50 simulated s per wall s".into(), if x >= 50.0 { format!("{x:.1}×") } else { format!("{x:.1}× ({:.1}× short)", 50.0 / x) }, met(Some(x >= 50.0)).into()]);
     }
     s += "\n";
     s += &misses(inp);
