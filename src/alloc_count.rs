@@ -41,13 +41,20 @@ pub struct Window {
     pub sends: u64,
 }
 
-impl Window {
-    pub fn start(&mut self) {
-        self.start = Some(allocations());
-    }
+/// The steady state starts after the warm-up (first samples, lazily sized buffers).
+pub const STEADY_FROM: u64 = 20;
 
-    pub fn started(&self) -> bool {
-        self.start.is_some()
+impl Window {
+    /// Tick `k` of a process loop that sends `sends` samples per tick: the window opens at
+    /// [`STEADY_FROM`] and counts from there.
+    pub fn tick(&mut self, k: u64, sends: u64) {
+        if k == STEADY_FROM {
+            self.start = Some(allocations());
+        }
+        if self.start.is_some() {
+            self.ticks += 1;
+            self.sends += sends;
+        }
     }
 
     /// Writes `alloc_<role>.json` into `dir`: ticks, samples sent, allocations.

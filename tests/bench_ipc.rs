@@ -2,28 +2,12 @@
 //! produces samples, the output parses, and the run leaves nothing in shared memory. Only
 //! properties are asserted, never timings (this runs on noisy shared machines).
 
-use std::path::Path;
+mod common;
+
+use common::leftovers_with_prefix as leftovers;
 use std::process::Command;
 
 const VARIANTS: [&str; 6] = ["ours blocking", "raw iceoryx2 blocking", "udp loopback blocking", "ours spinning", "raw iceoryx2 spinning", "udp loopback spinning"];
-
-fn leftovers(prefix: &str) -> Vec<String> {
-    let mut v = Vec::new();
-    fn walk(dir: &Path, prefix: &str, v: &mut Vec<String>) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, prefix, v);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                v.push(p.display().to_string());
-            }
-        }
-    }
-    walk(Path::new("/dev/shm"), prefix, &mut v);
-    walk(Path::new("/tmp/iceoryx2"), prefix, &mut v);
-    v
-}
 
 #[test]
 fn every_variant_measures_and_nothing_is_left_behind() {

@@ -2,6 +2,9 @@
 //! ownership, stop/drop, tare and bias, latch reset, retries, wrong-source datagrams and a
 //! closed port. Every loop is bounded; every address is 127.0.0.1.
 
+mod common;
+
+use common::{cal, client_with, pump, sim_with, MS};
 use cohort_io::netft::rdt::Record;
 use cohort_io::netft::{
     CalibrationSource, CountsPerUnit, FaultReason, Faults, ForceUnit, Health, NetFtClient, NetFtConfig, SimConfig,
@@ -11,43 +14,9 @@ use std::net::{Ipv4Addr, UdpSocket};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-const MS: Duration = Duration::from_millis(1);
 
-fn cal() -> CountsPerUnit {
-    CountsPerUnit::si(1_000_000.0, 1_000_000.0).unwrap()
-}
 
-fn sim_with(f: impl FnOnce(&mut SimConfig)) -> SimNetFt {
-    let mut c = SimConfig::loopback(cal());
-    c.http_bind = None;
-    c.calinfo_bind = None;
-    f(&mut c);
-    SimNetFt::start(c).unwrap()
-}
 
-/// A client with a lenient silence timeout, no spontaneous restarts and a large receive
-/// buffer, so scheduling hiccups on a loaded machine cannot disturb the counts under test.
-fn client_with(sim: &SimNetFt, f: impl FnOnce(&mut NetFtConfig)) -> NetFtClient {
-    let mut c = NetFtConfig::new(sim.rdt_addr(), cal());
-    c.silence_timeout = 500 * MS;
-    c.start_retry = Duration::from_secs(5);
-    c.recv_buffer_bytes = Some(4 << 20);
-    f(&mut c);
-    NetFtClient::new(c).unwrap()
-}
-
-/// Polls every 200 µs until `done` or `limit`; true if done.
-fn pump(c: &mut NetFtClient, limit: Duration, mut done: impl FnMut(&NetFtClient) -> bool) -> bool {
-    let begin = Instant::now();
-    while begin.elapsed() < limit {
-        c.poll(Instant::now());
-        if done(c) {
-            return true;
-        }
-        sleep(Duration::from_micros(200));
-    }
-    false
-}
 
 fn wait(limit: Duration, mut done: impl FnMut() -> bool) -> bool {
     let begin = Instant::now();

@@ -4,50 +4,27 @@
 //! Counters are compared exactly with what the simulator says it did. Loopback only; every
 //! loop bounded.
 
+mod common;
+
+use common::{cal, client_with, pump, sim_with, MS};
 use cohort_io::netft::rdt::seq_delta;
-use cohort_io::netft::{
-    CountsPerUnit, FaultReason, Faults, Health, NetFtClient, NetFtConfig, SimConfig, SimNetFt, SimStats,
-};
+use cohort_io::netft::{FaultReason, Faults, Health, NetFtClient, SimConfig, SimNetFt, SimStats};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-const MS: Duration = Duration::from_millis(1);
-
-fn cal() -> CountsPerUnit {
-    CountsPerUnit::si(1_000_000.0, 1_000_000.0).unwrap()
-}
-
 /// 2 kHz: fast, yet far from what the loopback receive buffer holds between two polls.
 fn sim(faults: Faults) -> SimNetFt {
-    let mut c = SimConfig::loopback(cal());
-    c.http_bind = None;
-    c.calinfo_bind = None;
-    c.rate_hz = 2000;
-    c.faults = faults;
-    SimNetFt::start(c).unwrap()
+    sim_with(|c| {
+        c.rate_hz = 2000;
+        c.faults = faults;
+    })
 }
 
-/// Lenient timeout, no spontaneous restarts, a receive buffer that rides out a stalled test
-/// thread: counts depend only on the injected faults.
+/// The shared lenient client: counts depend only on the injected faults.
 fn client(sim: &SimNetFt) -> NetFtClient {
-    let mut c = NetFtConfig::new(sim.rdt_addr(), cal());
-    c.silence_timeout = 500 * MS;
-    c.start_retry = Duration::from_secs(5);
-    c.recv_buffer_bytes = Some(4 << 20);
-    NetFtClient::new(c).unwrap()
+    client_with(sim, |_| {})
 }
 
-fn pump(c: &mut NetFtClient, limit: Duration, mut done: impl FnMut(&NetFtClient) -> bool) -> bool {
-    let begin = Instant::now();
-    while begin.elapsed() < limit {
-        c.poll(Instant::now());
-        if done(c) {
-            return true;
-        }
-        sleep(Duration::from_micros(200));
-    }
-    false
-}
 
 /// Stream until `records` arrived, stop, wait for the simulator to stop, drain.
 fn run(c: &mut NetFtClient, sim: &SimNetFt, records: u64) -> SimStats {

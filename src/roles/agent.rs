@@ -61,13 +61,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
             return Ok(());
         }
         let k = msg.tick;
-        if k == super::plant::STEADY_FROM {
-            window.start();
-        }
-        if window.started() {
-            window.ticks += 1;
-            window.sends += 1;
-        }
+        window.tick(k, 1);
         // Wait (briefly) for every neighbour publication of tick k−1 the scheduler has seen:
         // a sample reaches its subscribers one after another.
         let want = msg.fresh_mask & !(1u64 << me.min(63));

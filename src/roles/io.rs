@@ -109,13 +109,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     return Ok(());
                 }
                 let k = t.tick;
-                if k == super::plant::STEADY_FROM {
-                    window.start();
-                }
-                if window.started() {
-                    window.ticks += 1;
-                    window.sends += served.len() as u64;
-                }
+                window.tick(k, served.len() as u64);
                 // Hardware in the loop: the simulated devices must hold the state of tick k.
                 if let Some(p) = &plant {
                     let limit = if args.lockstep { LOCKSTEP_WAIT } else { period };

@@ -15,9 +15,6 @@ use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::messages::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use std::path::Path;
 
-/// The steady state starts after the warm-up (first samples, lazily sized buffers).
-pub const STEADY_FROM: u64 = 20;
-
 /// The true state the record keeps per agent.
 fn truth(plant: &PlantModel, i: usize) -> [f64; 16] {
     let mut v = [0.0; 16];
@@ -96,13 +93,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 break 'run;
             }
             let k = t.tick;
-            if k == STEADY_FROM {
-                window.start();
-            }
-            if window.started() {
-                window.ticks += 1;
-                window.sends += sensor_out.iter().flatten().count() as u64 + 1;
-            }
+            window.tick(k, sensor_out.iter().flatten().count() as u64 + 1);
             // Commands of tick k−1 become the held ones; a missing one holds the previous.
             for f in fresh.iter_mut() {
                 *f = None;

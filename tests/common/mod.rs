@@ -36,7 +36,11 @@ pub fn json(path: &Path) -> serde_json::Value {
 
 /// Files of the runs whose supervisor had this pid, in /dev/shm and iceoryx2's directory.
 pub fn leftovers(pid: u32) -> Vec<String> {
-    let prefix = format!("cohort_{pid}_");
+    leftovers_with_prefix(&format!("cohort_{pid}_"))
+}
+
+/// Files whose names start with `prefix`, in /dev/shm and iceoryx2's directory.
+pub fn leftovers_with_prefix(prefix: &str) -> Vec<String> {
     let mut v = Vec::new();
     fn walk(dir: &Path, prefix: &str, v: &mut Vec<String>) {
         let Ok(rd) = std::fs::read_dir(dir) else { return };
@@ -49,8 +53,8 @@ pub fn leftovers(pid: u32) -> Vec<String> {
             }
         }
     }
-    walk(Path::new("/dev/shm"), &prefix, &mut v);
-    walk(Path::new("/tmp/iceoryx2"), &prefix, &mut v);
+    walk(Path::new("/dev/shm"), prefix, &mut v);
+    walk(Path::new("/tmp/iceoryx2"), prefix, &mut v);
     v
 }
 

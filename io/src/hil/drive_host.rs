@@ -108,27 +108,15 @@ impl DriveHost {
 }
 
 fn apply(sims: &mut [SimDrive], c: DriveCommand) {
+    let index = match c {
+        DriveCommand::Fault { index, .. } | DriveCommand::Heartbeat { index, .. } | DriveCommand::Silent { index, .. } | DriveCommand::Malformed { index, .. } => index,
+    };
+    let Some(d) = sims.get_mut(index) else { return };
     match c {
-        DriveCommand::Fault { index, code } => {
-            if let Some(d) = sims.get_mut(index) {
-                d.inject_fault(code);
-            }
-        }
-        DriveCommand::Heartbeat { index, on } => {
-            if let Some(d) = sims.get_mut(index) {
-                d.set_heartbeat_enabled(on);
-            }
-        }
-        DriveCommand::Silent { index, silent } => {
-            if let Some(d) = sims.get_mut(index) {
-                d.set_silent(silent);
-            }
-        }
-        DriveCommand::Malformed { index, kind } => {
-            if let Some(d) = sims.get_mut(index) {
-                d.inject_malformed(kind);
-            }
-        }
+        DriveCommand::Fault { code, .. } => d.inject_fault(code),
+        DriveCommand::Heartbeat { on, .. } => d.set_heartbeat_enabled(on),
+        DriveCommand::Silent { silent, .. } => d.set_silent(silent),
+        DriveCommand::Malformed { kind, .. } => d.inject_malformed(kind),
     }
 }
 
