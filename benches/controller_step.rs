@@ -5,8 +5,8 @@
 //! `cargo bench --bench controller_step` (under `cargo test` it runs a short smoke pass).
 
 use cohort_agents::interface::{Agent, Observation, Publication};
-use cohort_agents::scenario::Scenario;
-use cohort_agents::sim::{ClosedLoop, Quiet};
+use cohort_scenario::Scenario;
+use cohort_scenario::closed_loop::{ClosedLoop, Quiet};
 use cohort_plant::hosted::Sensing;
 use std::hint::black_box;
 use std::path::PathBuf;

@@ -97,3 +97,14 @@ pub fn resolve_all(specs: &[ObstacleSpec]) -> Result<Vec<Obstacle>, ParamError> 
         })
         .collect()
 }
+
+/// `[[obstacles]]`: a static obstacle and the two radii of the avoidance law about it.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleZone {
+    pub centre: [f64; 2],
+    /// Detection radius `R`: avoidance acts inside it, m.
+    pub detection: f64,
+    /// Avoidance radius `r < R`: never to be entered, m.
+    pub avoidance: f64,
+}

@@ -1,10 +1,10 @@
-//! The Cohort runtime: pacing, real-time set-up, timing statistics, messages and the
-//! iceoryx2 plumbing shared by every process of a run.
+//! The Cohort runtime: pacing, real-time set-up, timing statistics and the iceoryx2 plumbing
+//! shared by every process of a run. Knows nothing of controllers, scenarios or records.
 
 pub mod cleanup;
 pub mod clock;
 pub mod ipc;
-pub mod messages;
 pub mod realtime;
-pub mod record;
 pub mod stats;
+pub mod tick;
+pub mod timeouts;

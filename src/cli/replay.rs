@@ -5,7 +5,7 @@
 
 use clap::Args;
 use cohort_agents::interface::{Observation, Publication};
-use cohort_agents::scenario::Scenario;
+use cohort_scenario::Scenario;
 use cohort_plant::hosted::{PlantKind, Sensing};
 use cohort_plant::sensors::{ArmObservation, WmmObservation};
 use nalgebra::{SVector, Vector2, Vector3, Vector4};
@@ -54,7 +54,7 @@ pub fn replay(args: &ReplayArgs) -> ExitCode {
 }
 
 fn run(args: &ReplayArgs) -> Result<bool, String> {
-    let record = cohort_runtime::record::read_mcap(&args.run.join("record.mcap"))?;
+    let record = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
     let scenario = Scenario::load(&args.run.join("scenario.toml")).map_err(|e| e.to_string())?;
     let mut setup = scenario.setup().map_err(|e| e.to_string())?;
     let kind = scenario.spec.plant.kind;

@@ -1,7 +1,7 @@
 //! `cohort role …`: the child processes `cohort launch` starts (not for people to run).
 
 use clap::{Args, Subcommand};
-use cohort_agents::scenario::IoMode;
+use cohort_scenario::IoMode;
 use cohort_runtime::realtime::RealtimeRequest;
 use std::path::PathBuf;
 use std::process::ExitCode;

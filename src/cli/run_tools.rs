@@ -2,7 +2,7 @@
 //! reading the MCAP record (not the CSV the plant also wrote), so they work on any copy.
 
 use clap::Args;
-use cohort_agents::scenario::Scenario;
+use cohort_scenario::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -27,7 +27,7 @@ pub struct PlotArgs {
 }
 
 pub fn export(args: &ExportArgs) -> ExitCode {
-    let record = match cohort_runtime::record::read_mcap(&args.run.join("record.mcap")) {
+    let record = match cohort_record::read_mcap(&args.run.join("record.mcap")) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("cohort export: {e}");
@@ -55,7 +55,7 @@ pub fn export(args: &ExportArgs) -> ExitCode {
 
 pub fn plot(args: &PlotArgs) -> ExitCode {
     let run = || -> Result<Vec<PathBuf>, String> {
-        let record = cohort_runtime::record::read_mcap(&args.run.join("record.mcap"))?;
+        let record = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
         let scenario = Scenario::load(&args.run.join("scenario.toml")).map_err(|e| e.to_string())?;
         let out = args.out.clone().unwrap_or_else(|| args.run.join("figures"));
         crate::figures::write_figures(&record, &scenario.spec, &out)

@@ -3,10 +3,10 @@
 //! `cohort check SCENARIO` validates a file without running it.
 
 use clap::Args;
-use cohort_agents::scenario::Scenario;
-use cohort_agents::sim::metrics::Metrics;
-use cohort_agents::sim::record::{Both, Recorder};
-use cohort_agents::sim::ClosedLoop;
+use cohort_scenario::Scenario;
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::recorder::{Both, Recorder};
+use cohort_scenario::closed_loop::ClosedLoop;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;

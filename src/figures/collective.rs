@@ -3,7 +3,7 @@
 
 use super::plot::{self, colour, light, Line, Panel, INK};
 use super::{bound, command_lines, distance_panels, length_panel, number, push_time, with_keys, Data, Figures, Span};
-use cohort_agents::scenario::Bound;
+use cohort_scenario::Bound;
 
 pub(super) fn figures(d: &Data) -> Result<Figures, String> {
     let mut out = Figures::new();

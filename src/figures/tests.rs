@@ -2,9 +2,10 @@
 //! titled SVG; missing or ragged columns draw less and never panic.
 
 use super::write_figures;
-use cohort_agents::scenario::{FaultKind, FaultSpec, ObstacleZone, Scenario, ScenarioSpec};
-use cohort_agents::sim::record::{Both, Record, Recorder};
-use cohort_agents::sim::{metrics::Metrics, ClosedLoop};
+use cohort_scenario::{FaultKind, FaultSpec, ObstacleZone, Scenario, ScenarioSpec};
+use cohort_scenario::recorder::{Both, Record, Recorder};
+use cohort_scenario::closed_loop::ClosedLoop;
+use cohort_scenario::criteria::Metrics;
 use std::path::{Path, PathBuf};
 
 fn scenario(file: &str) -> Scenario {
@@ -140,7 +141,7 @@ fn unicycle_spec() -> ScenarioSpec {
     let mut spec = scenario("s05_two_wmm_bar.toml").spec;
     spec.id = "S3".into();
     spec.obstacles = vec![ObstacleZone { centre: [5.0, 10.0], detection: 4.0, avoidance: 2.0 }];
-    spec.criteria.tracking_error = Some(cohort_agents::scenario::Bound { max: 0.05, after: 30.0 });
+    spec.criteria.tracking_error = Some(cohort_scenario::Bound { max: 0.05, after: 30.0 });
     spec.criteria.robot_distance = Some(1.0);
     spec
 }

@@ -11,11 +11,11 @@ mod summary;
 use crate::roles;
 use children::ChildProc;
 use clap::{Args, ValueEnum};
-use cohort_agents::scenario::{FaultKind, IoMode};
+use cohort_scenario::{FaultKind, IoMode};
 use roles::devices::DevicePlan;
 use cohort_runtime::clock::WaitStrategy;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_runtime::messages::{CommandMsg, TickMsg};
+use cohort_msgs::{CommandMsg, TickMsg};
 use scheduler::{LoopConfig, Mode, Ports, Progress};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -88,7 +88,7 @@ pub enum IoArg {
 }
 
 /// The run's IO mode: the flag, else the scenario's.
-fn io_mode(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario) -> IoMode {
+fn io_mode(args: &LaunchArgs, scenario: &cohort_scenario::Scenario) -> IoMode {
     match args.io {
         Some(IoArg::Off) => IoMode::Off,
         Some(IoArg::Hil) => IoMode::Hil,
@@ -168,7 +168,7 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     result
 }
 
-fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, prefix: &str, out: &std::path::Path, ticks: u64) -> Result<bool, String> {
+fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &str, out: &std::path::Path, ticks: u64) -> Result<bool, String> {
     let spec = &scenario.spec;
     let n = spec.agents.len();
     let ipc = RunIpc::new(prefix, n)?;
@@ -269,7 +269,7 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_agents::scenario::Scenario, pr
     }
     let ok = summary::report(scenario, out, &result, wall, mode, io != IoMode::Hardware)?;
     if io != IoMode::Hardware {
-        match cohort_runtime::record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures"))) {
+        match cohort_record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures"))) {
             Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
             Err(e) => println!("figures: none ({e})"),
         }

@@ -6,7 +6,7 @@ use super::children::ChildProc;
 use super::signals::stop_requested;
 use cohort_runtime::clock::{now_ns, Pacer, WaitStrategy};
 use cohort_runtime::ipc::{Inlet, Outlet};
-use cohort_runtime::messages::{CommandMsg, TickMsg};
+use cohort_msgs::{CommandMsg, TickMsg};
 use cohort_runtime::stats::Latency;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;

@@ -3,7 +3,7 @@
 //! runs, only when stdout is a terminal.
 
 use super::scheduler::{LoopResult, Mode, Progress};
-use cohort_agents::scenario::Scenario;
+use cohort_scenario::Scenario;
 use cohort_runtime::stats::{table_header, table_row, Latency};
 use std::io::{IsTerminal, Write};
 use std::path::Path;

@@ -6,7 +6,7 @@ use super::load;
 use cohort_agents::interface::{Observation, Publication};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_runtime::messages::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
+use cohort_msgs::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
 
 pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
@@ -71,7 +71,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
                 let j = c.agent as usize;
                 if j < n && j != me && latest[j].is_none_or(|p| p.tick < c.tick) {
                     previous[j] = latest[j];
-                    latest[j] = Some(Publication::from(&c.publication));
+                    latest[j] = Some(super::publication::from_msg(&c.publication));
                 }
             })?;
             let have = (0..n).filter(|&j| latest[j].is_some_and(|p| p.tick + 1 >= k)).fold(0u64, |m, j| m | (1 << j.min(63)));
@@ -122,7 +122,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
                 None => m.refused = 1,
             }
             m.lost_mask = lost;
-            m.publication = PublicationMsg::from(&outcome.publication);
+            m.publication = super::publication::to_msg(&outcome.publication);
             m.stamp_ns = now_ns();
         })?;
     }

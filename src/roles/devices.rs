@@ -3,7 +3,7 @@
 //! hardware), written to `devices.json` in the run directory for the plant and the IO
 //! process; and the io crate's configurations built from the scenario's `[agents.io]`.
 
-use cohort_agents::scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
+use cohort_scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
 use cohort_io::cia402::{MasterConfig, SimDriveConfig};
 use cohort_io::netft::{CalibrationSource, CountsPerUnit, NetFtConfig, SimClock, SimConfig};
 use cohort_io::station::{ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig};

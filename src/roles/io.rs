@@ -7,13 +7,13 @@
 
 use super::devices::{station_config, DevicePlan};
 use super::load;
-use cohort_agents::scenario::IoMode;
+use cohort_scenario::IoMode;
 use cohort_io::cia402::MasterEvent;
 use cohort_io::station::{fault_names, ArmSample, ArmStation};
 use cohort_plant::hosted::CommandKind;
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_runtime::messages::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
+use cohort_msgs::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
 use std::io::Write;
 use std::time::{Duration, Instant};
 

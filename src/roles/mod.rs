@@ -6,8 +6,9 @@ pub mod devices;
 pub mod io;
 pub mod plant;
 mod plant_hil;
+pub mod publication;
 
-use cohort_agents::scenario::{IoMode, Scenario, ScenarioError};
+use cohort_scenario::{IoMode, Scenario, ScenarioError};
 use cohort_runtime::realtime::RealtimeRequest;
 use std::path::{Path, PathBuf};
 

@@ -5,14 +5,14 @@
 use super::devices::DevicePlan;
 use super::load;
 use super::plant_hil::Hil;
-use cohort_agents::scenario::IoMode;
-use cohort_agents::sim::metrics::Metrics;
-use cohort_agents::sim::record::{Both, Recorder};
-use cohort_agents::sim::{Observer, TickView};
+use cohort_scenario::IoMode;
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::recorder::{Both, Recorder};
+use cohort_scenario::closed_loop::{Observer, TickView};
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_runtime::messages::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
+use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use std::path::Path;
 
 /// The true state the record keeps per agent.
@@ -124,7 +124,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 if let Some(c) = &fresh[i] {
                     held[i] = c.command();
                     lost[i] = c.lost_mask;
-                    seen[i] = Some(cohort_agents::interface::Publication::from(&c.publication));
+                    seen[i] = Some(super::publication::from_msg(&c.publication));
                 }
                 if t.safe_mask & (1 << i.min(63)) != 0 {
                     held[i] = None;
@@ -211,7 +211,7 @@ fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, t
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let csv = out.join("record.csv");
     std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
-    cohort_runtime::record::write_mcap(&out.join("record.mcap"), id, &recorder.record).map_err(|e| format!("record.mcap: {e}"))?;
+    cohort_record::write_mcap(&out.join("record.mcap"), id, &recorder.record).map_err(|e| format!("record.mcap: {e}"))?;
     let results: Vec<serde_json::Value> = metrics
         .results()
         .iter()

@@ -5,12 +5,12 @@
 //! with the torque the drives apply, and feeds the new state to the encoders.
 
 use super::devices::{sim_config, DevicePlan};
-use cohort_agents::scenario::{AgentIoSpec, Scenario};
+use cohort_scenario::{AgentIoSpec, Scenario};
 use cohort_io::hil::{DriveCommand, SimArmDevices};
 use cohort_io::netft::Faults;
 use cohort_plant::hosted::{Command, CommandKind, PlantModel, Sensing};
 use cohort_runtime::ipc::Inlet;
-use cohort_runtime::messages::{unpack_sensing, SensorMsg};
+use cohort_msgs::{unpack_sensing, SensorMsg};
 use std::time::{Duration, Instant};
 
 struct Robot {

@@ -8,7 +8,7 @@ pub mod wmm_motion;
 
 use crate::interface::Controller;
 use cohort_plant::collective::PayloadParams;
-use crate::scenario::ObstacleZone;
+use cohort_plant::obstacle::ObstacleZone;
 use cohort_plant::params::ParamError;
 use serde::Deserialize;
 
@@ -58,32 +58,5 @@ impl ControllerSpec {
             ControllerSpec::Formation(c) => Box::new(unicycle::UnicycleFormation::build(c, ctx)?),
             ControllerSpec::WmmMotion(s) => Box::new(wmm_motion::WmmMotionController::build(s, ctx)?),
         })
-    }
-}
-
-impl ControllerSpec {
-    /// The references this controller was given, for the scenario's pass criteria.
-    pub fn references(&self) -> crate::sim::metrics::References {
-        use crate::sim::metrics::{BasePoint, References};
-        match self {
-            ControllerSpec::Cooperative(s) => References {
-                payload: s.payload_reference.pose("payload_reference").ok(),
-                base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Shoulder)),
-                internal_force: Some(s.internal_force),
-                ..References::default()
-            },
-            ControllerSpec::HybridImpedance(c) => References { contact_force: Some(c.f_d), ..References::default() },
-            ControllerSpec::UnicycleTracking(c) => References { tracking: c.reference.point("reference").ok(), ..References::default() },
-            ControllerSpec::Formation(c) => References {
-                formation: c.leader.map(|l| (l, nalgebra::Vector2::from(c.offset))),
-                ..References::default()
-            },
-            ControllerSpec::WmmMotion(s) => References {
-                tracking: s.base_reference.point("base_reference").ok(),
-                base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Axle)),
-                ee: s.ee_reference.point("ee_reference").ok(),
-                ..References::default()
-            },
-        }
     }
 }

@@ -4,7 +4,7 @@
 
 use super::BuildContext;
 use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
-use crate::scenario::ObstacleZone;
+use cohort_plant::obstacle::ObstacleZone;
 use crate::unicycle::avoidance::StaticObstacleSpec;
 use crate::unicycle::law::MAX_NEIGHBOURS;
 use crate::unicycle::{FormationConfig, FormationController, TrackingConfig, TrackingController};

@@ -5,7 +5,7 @@
 use super::BuildContext;
 use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
 use crate::reference::{PathSpec, PointPath};
-use crate::scenario::ObstacleZone;
+use cohort_plant::obstacle::ObstacleZone;
 use crate::unicycle::law::MAX_NEIGHBOURS;
 use crate::unicycle::{AvoidanceSpec, LawSpec, StaticObstacleSpec, TrackingLaw};
 use crate::wmm::cooperative::PointReference;

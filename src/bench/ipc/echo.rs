@@ -8,7 +8,7 @@ use super::wire::Wire;
 use super::MessageArg;
 use clap::Args;
 use cohort_runtime::clock::now_ns;
-use cohort_runtime::messages::{CommandMsg, SensorMsg, TickMsg};
+use cohort_msgs::{CommandMsg, SensorMsg, TickMsg};
 use cohort_runtime::realtime::{apply, RealtimeRequest};
 use std::io::Write;
 use std::process::ExitCode;

@@ -18,7 +18,7 @@ pub use echo::{run as run_echo, EchoArgs};
 
 use clap::{Args, ValueEnum};
 use cohort_runtime::clock::{now_ns, wait_until, WaitStrategy};
-use cohort_runtime::messages::{CommandMsg, SensorMsg, TickMsg};
+use cohort_msgs::{CommandMsg, SensorMsg, TickMsg};
 use cohort_runtime::realtime::{apply, RealtimeRequest};
 use cohort_runtime::stats::Latency;
 use side::{schedule, Role, Side, VARIANTS};

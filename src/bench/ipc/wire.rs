@@ -3,7 +3,7 @@
 //! moves. The raw iceoryx2 path and UDP move the same number of bytes (and, for UDP, the very
 //! same bytes); only where the stamps sit differs.
 
-use cohort_runtime::messages::{CommandMsg, SensorMsg, TickMsg};
+use cohort_msgs::{CommandMsg, SensorMsg, TickMsg};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The stamps of one round trip. The pinger fills `seq` and `sent`; the echo adds when it
@@ -132,8 +132,8 @@ mod tests {
     #[test]
     fn messages_have_no_implicit_padding() {
         // Sum of the fields' sizes equals the type's size, so `bytes` reads initialised memory.
-        assert_eq!(std::mem::size_of::<CommandMsg>(), 4 * 8 + 2 * 4 + 4 * 8 + 2 * 4 + 8 + std::mem::size_of::<cohort_runtime::messages::PublicationMsg>());
-        assert_eq!(std::mem::size_of::<cohort_runtime::messages::PublicationMsg>(), 8 + 9 * 8 + 2 * 4);
+        assert_eq!(std::mem::size_of::<CommandMsg>(), 4 * 8 + 2 * 4 + 4 * 8 + 2 * 4 + 8 + std::mem::size_of::<cohort_msgs::PublicationMsg>());
+        assert_eq!(std::mem::size_of::<cohort_msgs::PublicationMsg>(), 8 + 9 * 8 + 2 * 4);
         assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 32 * 8 + 8 + 2 * 4);
         assert_eq!(std::mem::size_of::<TickMsg>(), 4 * 8 + 2 * 4);
     }

@@ -51,7 +51,7 @@ const IPC: [&str; 7] = [
 /// figures, the summary): taken off, so that only the loop remains.
 fn after_loop(role: &str) -> &'static [&'static str] {
     match role {
-        "scheduler" => &["cohort_runtime::record::read_mcap", "cohort::figures::write_figures", "cohort::launch::summary::report"],
+        "scheduler" => &["cohort_record::read_mcap", "cohort::figures::write_figures", "cohort::launch::summary::report"],
         "plant" => &["cohort::roles::plant::write_outputs"],
         _ => &[],
     }
@@ -73,7 +73,7 @@ pub fn role_cost(role: &str, m: &BTreeMap<String, u64>) -> RoleCost {
         "scheduler" => vec![],
         "plant" => vec![
             ("physics (step, sensing)".to_string(), sum(m, &["cohort_plant::hosted::model::PlantModel::step", "cohort_plant::hosted::model::PlantModel::sense"])),
-            ("record and criteria".to_string(), sum(m, &["<cohort_agents::sim::record::Recorder as", "<cohort_agents::sim::metrics::Metrics as"])),
+            ("record and criteria".to_string(), sum(m, &["<cohort_scenario::recorder::Recorder as", "<cohort_scenario::criteria::Metrics as"])),
         ],
         _ => vec![("controller".to_string(), sum(m, &["cohort_agents::interface::Agent::tick"]))],
     };

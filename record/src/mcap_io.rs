@@ -2,7 +2,7 @@
 //! JSON-encoded messages with JSON schemas, so Foxglove and PlotJuggler open it as it is.
 //! Written once after the loop, from the in-memory record, never from the control loop.
 
-use cohort_agents::sim::record::Record;
+use crate::Record;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::Path;

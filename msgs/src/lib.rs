@@ -2,7 +2,6 @@
 //! `#[repr(C)]` data with stable type names: no heap, no `nalgebra` types (converted at the
 //! edge, here), so processes built separately still agree on the layout.
 
-use cohort_agents::interface::Publication;
 use cohort_plant::hosted::{Command, CommandKind, Sensing};
 use cohort_plant::sensors::{ArmObservation, WmmObservation};
 use iceoryx2::prelude::ZeroCopySend;
@@ -154,18 +153,6 @@ pub fn unpack_sensing(kind: u32, v: &[f64; 16]) -> Option<Sensing> {
     }
 }
 
-impl From<&Publication> for PublicationMsg {
-    fn from(p: &Publication) -> Self {
-        PublicationMsg { tick: p.tick, pose: p.pose, velocity: p.velocity, ee: p.ee, ee_velocity: p.ee_velocity, healthy: u32::from(p.healthy), _pad: 0 }
-    }
-}
-
-impl From<&PublicationMsg> for Publication {
-    fn from(p: &PublicationMsg) -> Self {
-        Publication { tick: p.tick, pose: p.pose, velocity: p.velocity, ee: p.ee, ee_velocity: p.ee_velocity, healthy: p.healthy != 0 }
-    }
-}
-
 impl CommandMsg {
     /// The command it carries, if any (refused or malformed: none).
     pub fn command(&self) -> Option<Command> {
@@ -193,11 +180,5 @@ mod tests {
             assert_eq!(unpack_sensing(k, &v), Some(s));
         }
         assert_eq!(unpack_sensing(9, &[0.0; 16]), None);
-    }
-
-    #[test]
-    fn publications_round_trip() {
-        let p = Publication { tick: 9, pose: [1.0, 2.0, 3.0], velocity: [4.0, 5.0], ee: [6.0, 7.0], ee_velocity: [8.0, 9.0], healthy: true };
-        assert_eq!(Publication::from(&PublicationMsg::from(&p)), p);
     }
 }

@@ -1,8 +1,8 @@
 //! Steady-state ticks of the closed loop (sensing, every controller, guards, the plant)
 //! never touch the heap: a counting global allocator proves it.
 
-use cohort_agents::scenario::Scenario;
-use cohort_agents::sim::{ClosedLoop, Quiet};
+use cohort_scenario::Scenario;
+use cohort_scenario::closed_loop::{ClosedLoop, Quiet};
 
 #[path = "../../plant/tests/support/counting_alloc.rs"]
 mod counting_alloc;
@@ -35,8 +35,8 @@ fn cooperative_closed_loop_allocates_nothing() {
 
 #[test]
 fn metrics_and_recorder_allocate_nothing_either() {
-    use cohort_agents::sim::metrics::Metrics;
-    use cohort_agents::sim::record::{Both, Recorder};
+    use cohort_scenario::criteria::Metrics;
+    use cohort_scenario::recorder::{Both, Recorder};
     for file in ["s05_two_wmm_bar.toml", "s11_agent_failure.toml", "s03_unicycles_head_on.toml", "s09_force_control.toml"] {
         let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(file);
         let s = Scenario::load(&path).unwrap();

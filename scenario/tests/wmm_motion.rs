@@ -4,10 +4,10 @@
 
 use cohort_agents::controllers::{BuildContext, ControllerSpec};
 use cohort_agents::interface::{Observation, Sensing};
-use cohort_agents::scenario::Scenario;
-use cohort_agents::sim::metrics::Metrics;
-use cohort_agents::sim::record::{Both, Recorder};
-use cohort_agents::sim::ClosedLoop;
+use cohort_scenario::Scenario;
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::recorder::{Both, Recorder};
+use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_agents::unicycle::{LawSpec, TrackingLaw, UnicycleCommand};
 use cohort_agents::wmm::cooperative::PointReference;
 use cohort_agents::wmm::motion::{computed_torque, reachable_target, resolve_arm, saturate, wheel_rates, MotionGains, MotionInputs, MotionLaw};
@@ -205,7 +205,7 @@ fn scenario(name: &str) -> Scenario {
 
 /// Runs a scenario lock-step with its metrics and a 1-in-10 record; asserts no refusal and
 /// every criterion; returns the record.
-fn assert_passes(name: &str) -> cohort_agents::sim::record::Record {
+fn assert_passes(name: &str) -> cohort_scenario::recorder::Record {
     let s = scenario(name);
     let mut sim = ClosedLoop::new(&s).unwrap();
     let mut m = Metrics::new(&s);
@@ -224,7 +224,7 @@ fn assert_passes(name: &str) -> cohort_agents::sim::record::Record {
 }
 
 /// The recorded torque history of every agent: finite, within the guard, and not idle.
-fn check_torques(record: &cohort_agents::sim::record::Record, agents: usize) {
+fn check_torques(record: &cohort_scenario::recorder::Record, agents: usize) {
     for i in 0..agents {
         let peaks: Vec<f64> = (0..4)
             .map(|k| record.column(&format!("agent{i}.command[{k}]")).expect("torque column").iter().fold(0.0_f64, |m, v| m.max(v.abs())))
@@ -238,9 +238,9 @@ fn check_torques(record: &cohort_agents::sim::record::Record, agents: usize) {
 fn steady_state_ticks_allocate_nothing() {
     let s = scenario("s08_two_wmm_formation.toml");
     let mut sim = ClosedLoop::new(&s).unwrap();
-    sim.run(10, &mut cohort_agents::sim::Quiet).unwrap();
+    sim.run(10, &mut cohort_scenario::closed_loop::Quiet).unwrap();
     let before = ALLOCATIONS.with(|c| c.get());
-    sim.run(2000, &mut cohort_agents::sim::Quiet).unwrap();
+    sim.run(2000, &mut cohort_scenario::closed_loop::Quiet).unwrap();
     assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
     let before = ALLOCATIONS.with(|c| c.get());
     drop(scenario("s08_two_wmm_formation.toml"));

@@ -12,11 +12,8 @@
 //! A killed agent computes and publishes nothing more: its held command is the safe one and
 //! its neighbours keep seeing its last publication, growing stale.
 
-pub mod metrics;
-pub mod record;
-
-use crate::interface::{Agent, Observation, Publication, TickOutcome};
-use crate::scenario::{FaultKind, Scenario, ScenarioError, Setup};
+use cohort_agents::interface::{Agent, Observation, Publication, TickOutcome};
+use crate::{FaultKind, Scenario, ScenarioError, Setup};
 use cohort_plant::collective::PlantFault;
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_plant::sensors::Sensors;

@@ -1,10 +1,11 @@
 //! The pass criteria of SCENARIOS.md, measured on the plant's true state (never on what the
 //! controllers believe) against the references the scenario defines.
 
-use super::{Observer, TickView};
-use crate::payload::GraspMatrix;
-use crate::reference::{PointPath, PosePath};
-use crate::scenario::{CriteriaSpec, ObstacleZone, Scenario};
+use crate::closed_loop::{Observer, TickView};
+use cohort_agents::controllers::ControllerSpec;
+use cohort_agents::payload::GraspMatrix;
+use cohort_agents::reference::{PointPath, PosePath};
+use crate::{CriteriaSpec, ObstacleZone, Scenario};
 use cohort_plant::geometry::rotation;
 use cohort_plant::hosted::PlantModel;
 use cohort_plant::wmm::positions;
@@ -103,7 +104,7 @@ impl Metrics {
     pub fn new(scenario: &Scenario) -> Self {
         let s = &scenario.spec;
         let n = s.agents.len();
-        let refs: Vec<References> = s.agents.iter().map(|a| a.controller.references()).collect();
+        let refs: Vec<References> = s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect();
         let grasp = s.plant.payload.as_ref().and_then(|p| p.params(n).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok());
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
         let mut kills: Vec<(u64, usize)> = s.faults.iter().map(|f| ((f.at / s.period).round() as u64, f.agent)).collect();
@@ -329,7 +330,7 @@ impl Metrics {
         };
         let s = &self.spec;
         // Not reached: reported as NaN, which passes no bound.
-        let reached = |b: crate::scenario::Bound, v: f64| if self.last_t >= b.after { v } else { f64::NAN };
+        let reached = |b: crate::Bound, v: f64| if self.last_t >= b.after { v } else { f64::NAN };
         if let Some(b) = s.payload_error {
             upper("payload_error", reached(b, self.payload_error), b.max, "m");
         }
@@ -392,5 +393,30 @@ impl Observer for Metrics {
         self.mobile(v, t);
         self.arm(v, t);
         self.faults(v);
+    }
+}
+
+/// The references a controller was given, for the scenario's pass criteria (the controller
+/// itself knows nothing of criteria).
+pub fn references(spec: &ControllerSpec) -> References {
+    match spec {
+        ControllerSpec::Cooperative(s) => References {
+            payload: s.payload_reference.pose("payload_reference").ok(),
+            base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Shoulder)),
+            internal_force: Some(s.internal_force),
+            ..References::default()
+        },
+        ControllerSpec::HybridImpedance(c) => References { contact_force: Some(c.f_d), ..References::default() },
+        ControllerSpec::UnicycleTracking(c) => References { tracking: c.reference.point("reference").ok(), ..References::default() },
+        ControllerSpec::Formation(c) => References {
+            formation: c.leader.map(|l| (l, nalgebra::Vector2::from(c.offset))),
+            ..References::default()
+        },
+        ControllerSpec::WmmMotion(s) => References {
+            tracking: s.base_reference.point("base_reference").ok(),
+            base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Axle)),
+            ee: s.ee_reference.point("ee_reference").ok(),
+            ..References::default()
+        },
     }
 }

@@ -2,8 +2,9 @@
 //! controller), injected faults and the pass criteria of SCENARIOS.md. Data only.
 
 use super::io_spec::{AgentIoSpec, IoSpec};
-use crate::controllers::ControllerSpec;
+use cohort_agents::controllers::ControllerSpec;
 use cohort_plant::hosted::{PlantSpec, RobotSpec};
+pub use cohort_plant::obstacle::ObstacleZone;
 use serde::Deserialize;
 
 /// A whole scenario file.
@@ -36,17 +37,6 @@ pub struct ScenarioSpec {
 
 fn default_period() -> f64 {
     1e-3
-}
-
-/// `[[obstacles]]`: a static obstacle and the two radii of the avoidance law about it.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObstacleZone {
-    pub centre: [f64; 2],
-    /// Detection radius `R`: avoidance acts inside it, m.
-    pub detection: f64,
-    /// Avoidance radius `r < R`: never to be entered, m.
-    pub avoidance: f64,
 }
 
 /// `[[agents]]`: one robot and the controller that drives it.

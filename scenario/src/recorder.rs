@@ -1,45 +1,15 @@
-//! A run's time series, one named column per signal: the true state, the references, the
-//! commands applied and the forces of every tick. Kept in memory for plots, exports and equivalence
-//! checks (the runtime writes the same columns to MCAP).
+//! Builds a run's [`Record`] tick by tick from the closed loop's view: the true state, the
+//! references, the commands applied and the forces (the plant process writes the same columns).
 
-use super::metrics::{BasePoint, References};
-use super::{Observer, TickView};
-use crate::payload::GraspMatrix;
-use crate::scenario::Scenario;
+use crate::closed_loop::{Observer, TickView};
+use crate::criteria::{BasePoint, References};
+use crate::Scenario;
+use cohort_agents::payload::GraspMatrix;
+pub use cohort_record::Record;
 use cohort_plant::geometry::rotation;
 use cohort_plant::hosted::PlantModel;
 use cohort_plant::wmm::positions;
 use nalgebra::Vector2;
-
-/// Named columns of equal length, one row per tick.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Record {
-    pub names: Vec<String>,
-    pub columns: Vec<Vec<f64>>,
-}
-
-impl Record {
-    /// The column called `name`, if recorded.
-    pub fn column(&self, name: &str) -> Option<&[f64]> {
-        self.names.iter().position(|n| n == name).map(|i| self.columns[i].as_slice())
-    }
-
-    pub fn rows(&self) -> usize {
-        self.columns.first().map_or(0, Vec::len)
-    }
-
-    /// Rows as CSV with a header line (full `f64` precision).
-    pub fn to_csv(&self) -> String {
-        let mut s = self.names.join(",");
-        s.push('\n');
-        for r in 0..self.rows() {
-            let row: Vec<String> = self.columns.iter().map(|c| format!("{:?}", c[r])).collect();
-            s.push_str(&row.join(","));
-            s.push('\n');
-        }
-        s
-    }
-}
 
 /// Records every tick of a closed loop into a [`Record`].
 pub struct Recorder {
@@ -63,7 +33,7 @@ impl Recorder {
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
         Recorder {
             record: Record::default(),
-            refs: s.agents.iter().map(|a| a.controller.references()).collect(),
+            refs: s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect(),
             grasp,
             internal: vec![0.0; links],
             applied: vec![Vector2::zeros(); n],

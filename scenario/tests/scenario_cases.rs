@@ -1,9 +1,9 @@
 //! Closed loop, in-process and lock-step: every shipped scenario meets every criterion of
 //! its file (SCENARIOS.md), measured on the plant's true state.
 
-use cohort_agents::scenario::Scenario;
-use cohort_agents::sim::metrics::Metrics;
-use cohort_agents::sim::ClosedLoop;
+use cohort_scenario::Scenario;
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::closed_loop::ClosedLoop;
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {

@@ -9,8 +9,8 @@ pub use io_spec::*;
 pub use locate::locate;
 pub use spec::*;
 
-use crate::controllers::BuildContext;
-use crate::interface::Agent;
+use cohort_agents::controllers::BuildContext;
+use cohort_agents::interface::Agent;
 use cohort_plant::hosted::{PlantKind, PlantModel};
 use cohort_plant::params::{check_positive, ParamError};
 use cohort_plant::sensors::Sensors;

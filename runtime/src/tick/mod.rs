@@ -1,0 +1,11 @@
+//! The tick protocol, in one place: the scheduler's [`TickLedger`] (what a tick applies, who
+//! is late, held or faulted) and a role's [`Intake`] (which answers it uses), over
+//! [`AgentSet`]s. Pure types, unit-tested rule by rule; the loops only wire them to IPC.
+
+mod agent_set;
+mod intake;
+mod ledger;
+
+pub use agent_set::AgentSet;
+pub use intake::Intake;
+pub use ledger::{DeadlineReport, Fault, FaultCause, TickLedger, TooManyAgents, Verdict};

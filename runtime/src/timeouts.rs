@@ -1,0 +1,35 @@
+//! Every time limit of the runtime, in one place, with the reason for its value.
+
+use std::time::Duration;
+
+/// Real time starts after this many ticks run in lock-step: the first ticks of every process
+/// are slow (cold caches, first page faults, first samples), and a control loop would be
+/// started in a safe state anyway.
+pub const WARMUP_TICKS: u64 = 100;
+/// Real time: misses are counted from the warm-up on, but fault nobody for this many more ticks.
+pub const FAULT_GRACE_TICKS: u64 = 100;
+/// Lock-step: an agent that answers nothing for this long is faulted (stopped or hung).
+pub const LOCKSTEP_SILENCE: Duration = Duration::from_secs(2);
+/// Lock-step: how long a role waits for a sample the scheduler has already seen. As long as
+/// the scheduler waits for an agent, so that a stall can never change what a tick applies.
+pub const LOCKSTEP_SEEN_SAMPLE_WAIT: Duration = LOCKSTEP_SILENCE;
+/// Real time: how long a role waits for a sample the scheduler has already seen before going
+/// on without it (delivery to subscribers is one after another).
+pub const REALTIME_SEEN_SAMPLE_WAIT: Duration = Duration::from_millis(5);
+/// How often the scheduler looks after its children (a `wait4` per child per look).
+pub const CHILD_LOOK_INTERVAL: Duration = Duration::from_millis(10);
+/// Lock-step: the longest the scheduler sleeps on an event before looking after its children.
+pub const LOCKSTEP_WAKE_LIMIT: Duration = Duration::from_millis(50);
+/// A scheduler wake-up this late shifts the schedule instead of bursting to catch up: during
+/// the warm-up, and afterwards.
+pub const WARMUP_OVERRUN: Duration = Duration::from_millis(50);
+pub const OVERRUN: Duration = Duration::from_millis(5);
+/// Lock-step: a process killed by the scenario is reaped for at most this long before the
+/// next tick is released, so it cannot answer it.
+pub const KILL_REAP_WAIT: Duration = Duration::from_secs(1);
+/// How long the plant or IO process may take to write its record after the run stops.
+pub const CORE_FINISH_WAIT: Duration = Duration::from_secs(10);
+/// How long an agent may take to exit after the run stops.
+pub const AGENT_FINISH_WAIT: Duration = Duration::from_secs(2);
+/// How long a role may take to start and say it is ready (plus the devices' start-up time).
+pub const READY_WAIT: Duration = Duration::from_secs(20);

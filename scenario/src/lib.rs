@@ -1,0 +1,10 @@
+//! Scenarios: the file schema and its validation (`file:line: field` errors), the build of a
+//! plant and its agents, the in-process closed loop, the pass criteria and the recorder.
+//! Pure: no processes, clocks or IPC.
+
+pub mod closed_loop;
+pub mod criteria;
+pub mod recorder;
+mod schema;
+
+pub use schema::*;
