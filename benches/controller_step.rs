@@ -5,9 +5,9 @@
 //! `cargo bench --bench controller_step` (under `cargo test` it runs a short smoke pass).
 
 use cohort_agents::interface::{Agent, Observation, Publication};
-use cohort_scenario::Scenario;
-use cohort_scenario::closed_loop::{ClosedLoop, Quiet};
 use cohort_plant::hosted::Sensing;
+use cohort_scenario::closed_loop::{ClosedLoop, Quiet};
+use cohort_scenario::Scenario;
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -51,7 +51,10 @@ fn bench(file: &str, agent: usize, warm_ticks: u64, samples: usize) {
         black_box(out);
     }
     let (p50, p99, p999, max) = percentiles(ns);
-    println!("{:<34} agent {agent}: p50 {p50:>6} ns  p99 {p99:>6} ns  p99.9 {p999:>6} ns  max {max:>7} ns  ({samples} ticks)", s.spec.id.clone() + " " + &s.spec.title[..s.spec.title.len().min(24)]);
+    println!(
+        "{:<34} agent {agent}: p50 {p50:>6} ns  p99 {p99:>6} ns  p99.9 {p999:>6} ns  max {max:>7} ns  ({samples} ticks)",
+        s.spec.id.clone() + " " + &s.spec.title[..s.spec.title.len().min(24)]
+    );
 }
 
 fn main() {

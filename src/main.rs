@@ -3,9 +3,9 @@
 mod alloc_count;
 mod bench;
 mod cli;
+mod figures;
 mod launch;
 mod roles;
-mod figures;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -7,7 +7,8 @@ mod common;
 use common::leftovers_with_prefix as leftovers;
 use std::process::Command;
 
-const VARIANTS: [&str; 6] = ["ours blocking", "raw iceoryx2 blocking", "udp loopback blocking", "ours spinning", "raw iceoryx2 spinning", "udp loopback spinning"];
+const VARIANTS: [&str; 6] =
+    ["ours blocking", "raw iceoryx2 blocking", "udp loopback blocking", "ours spinning", "raw iceoryx2 spinning", "udp loopback spinning"];
 
 #[test]
 fn every_variant_measures_and_nothing_is_left_behind() {
@@ -23,7 +24,10 @@ fn every_variant_measures_and_nothing_is_left_behind() {
 
     // One row per variant: name, hop count, then p50 p90 p99 p99.9 max rtt/2 allocs as numbers.
     for name in VARIANTS {
-        let row = text.lines().find(|l| l.starts_with(name) && l[name.len()..].starts_with(' ')).unwrap_or_else(|| panic!("no row {name}: {text}"));
+        let row = text
+            .lines()
+            .find(|l| l.starts_with(name) && l[name.len()..].starts_with(' '))
+            .unwrap_or_else(|| panic!("no row {name}: {text}"));
         let nums: Vec<f64> = row[name.len()..].split_whitespace().map(|x| x.parse().unwrap_or_else(|_| panic!("{row}"))).collect();
         assert_eq!(nums.len(), 8, "{row}");
         assert_eq!(nums[0], 80.0, "two one-way hops per recorded round trip: {row}");
@@ -33,7 +37,8 @@ fn every_variant_measures_and_nothing_is_left_behind() {
         assert!(nums[5] >= nums[4] * 0.99, "{row}");
     }
     for wait in ["blocking", "spinning"] {
-        let row = text.lines().find(|l| l.starts_with(&format!("ratio ours/raw {wait}"))).unwrap_or_else(|| panic!("no ratio {wait}: {text}"));
+        let row =
+            text.lines().find(|l| l.starts_with(&format!("ratio ours/raw {wait}"))).unwrap_or_else(|| panic!("no ratio {wait}: {text}"));
         let v: Vec<f64> = row.split_whitespace().filter_map(|x| x.parse().ok()).collect();
         assert!(v.len() == 2 && v.iter().all(|r| r.is_finite() && *r > 0.0), "{row}");
     }

@@ -22,7 +22,6 @@ fn tmp(name: &str) -> std::path::PathBuf {
     common::tmp("io", name)
 }
 
-
 /// Column `name` of a record CSV, as numbers.
 fn column(csv: &str, name: &str) -> Vec<f64> {
     let mut lines = csv.lines();
@@ -196,7 +195,8 @@ fn hardware_mode_drives_separate_device_processes() {
     let (m, d, s) = (master.to_string(), drives.to_string(), sensor.to_string());
     let drive_proc = device(&["drives", "--bind", &d, "--peer", &m, "--nodes", "1,2"]);
     let sensor_proc = device(&["netft", "--bind", &s, "--rate", "1000", "--wrench=-5,0,0,0,0,0"]);
-    let text12 = std::fs::read_to_string(scenario("s12_force_control_hil.toml")).unwrap()
+    let text12 = std::fs::read_to_string(scenario("s12_force_control_hil.toml"))
+        .unwrap()
         .replace("mode = \"hil\"", "mode = \"hardware\"")
         .replace("transport = \"cannelloni\"", &format!("transport = \"cannelloni\"\nlocal = \"{m}\"\nremote = \"{d}\""))
         .replace("calibration = \"tcp\"", &format!("calibration = \"given\"\naddress = \"{s}\""))
@@ -250,7 +250,8 @@ fn bad_device_keys_are_named_by_file_line_and_field() {
         let out = text(&o);
         assert_eq!(o.status.code(), Some(2), "{to}: {out}");
         assert!(out.contains(&format!("{}:", path.display())) && out.contains(field), "{to}: {out}");
-        let line = out.split(&format!("{}:", path.display())).nth(1).and_then(|r| r.split(':').next()).and_then(|l| l.parse::<usize>().ok());
+        let line =
+            out.split(&format!("{}:", path.display())).nth(1).and_then(|r| r.split(':').next()).and_then(|l| l.parse::<usize>().ok());
         assert!(line.is_some(), "{to}: no line in {out}");
     }
 }
@@ -261,7 +262,16 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     let dir = tmp("realtime");
     let run = dir.join("run");
     let child = Command::new(bin())
-        .args(["launch", &scenario("s12_force_control_hil.toml"), "--mode", "realtime", "--duration", "1", "--record", run.to_str().unwrap()])
+        .args([
+            "launch",
+            &scenario("s12_force_control_hil.toml"),
+            "--mode",
+            "realtime",
+            "--duration",
+            "1",
+            "--record",
+            run.to_str().unwrap(),
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -288,7 +298,7 @@ fn io_pid(run: &Path) -> Option<i32> {
         let pid: i32 = e.file_name().to_string_lossy().parse().ok()?;
         let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
         let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        (args.iter().any(|a| a == "io") && args.iter().any(|a| a == "role") && args.iter().any(|a| *a == want)).then_some(pid)
+        (args.iter().any(|a| a == "io") && args.iter().any(|a| a == "role") && args.contains(&want)).then_some(pid)
     })
 }
 
@@ -300,7 +310,8 @@ fn drives_stop_themselves_when_the_io_process_dies() {
     let (m, d) = (master.to_string(), drives.to_string());
     let drive_proc = device(&["drives", "--bind", &d, "--peer", &m, "--nodes", "1,2"]);
     // Hardware mode without a force sensor: the drives alone, commanded by the arm's law.
-    let text12 = std::fs::read_to_string(scenario("s12_force_control_hil.toml")).unwrap()
+    let text12 = std::fs::read_to_string(scenario("s12_force_control_hil.toml"))
+        .unwrap()
         .replace("mode = \"hil\"", "mode = \"hardware\"")
         .replace("transport = \"cannelloni\"", &format!("transport = \"cannelloni\"\nlocal = \"{m}\"\nremote = \"{d}\""))
         .replace("offset = [0.0, 0.0]", "offset = [1.1162026186146694, -1.4301694697300469]");
@@ -310,7 +321,18 @@ fn drives_stop_themselves_when_the_io_process_dies() {
     std::thread::sleep(std::time::Duration::from_millis(200));
     let run = dir.join("run");
     let launch = Command::new(bin())
-        .args(["launch", file.to_str().unwrap(), "--mode", "realtime", "--duration", "30", "--fault-after", "1000000", "--record", run.to_str().unwrap()])
+        .args([
+            "launch",
+            file.to_str().unwrap(),
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+            "--fault-after",
+            "1000000",
+            "--record",
+            run.to_str().unwrap(),
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -20,7 +20,6 @@ fn tmp(name: &str) -> std::path::PathBuf {
     common::tmp("launch", name)
 }
 
-
 #[test]
 fn lockstep_run_is_bit_identical_to_the_in_process_loop() {
     let _serial = serial();
@@ -46,7 +45,10 @@ fn lockstep_run_is_bit_identical_to_the_in_process_loop() {
             let names: Vec<String> = rows[0].split(',').map(String::from).collect();
             let mut m = std::collections::BTreeMap::new();
             for (i, n) in names.iter().enumerate() {
-                m.insert(n.clone(), rows[1..].iter().map(|r| r.split(',').nth(i).unwrap().parse::<f64>().unwrap().to_bits()).collect::<Vec<_>>());
+                m.insert(
+                    n.clone(),
+                    rows[1..].iter().map(|r| r.split(',').nth(i).unwrap().parse::<f64>().unwrap().to_bits()).collect::<Vec<_>>(),
+                );
             }
             m
         };
@@ -87,7 +89,16 @@ fn sigint_and_sigterm_stop_the_run_cleanly() {
     let _serial = serial();
     for sig in [libc::SIGINT, libc::SIGTERM] {
         let dir = tmp(&format!("sig{sig}"));
-        let mut child = start(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "60", "--fault-after", "1000000", "--record", dir.to_str().unwrap()]);
+        let mut child = start(&[
+            "launch",
+            &scenario("s05_two_wmm_bar.toml"),
+            "--duration",
+            "60",
+            "--fault-after",
+            "1000000",
+            "--record",
+            dir.to_str().unwrap(),
+        ]);
         let pid = child.id();
         wait_running(pid);
         assert!(!leftovers(pid).is_empty(), "the run should be using shared memory");
@@ -116,14 +127,32 @@ fn sigint_and_sigterm_stop_the_run_cleanly() {
 fn after_sigkill_of_everything_the_next_launch_works_and_cleans_up() {
     let _serial = serial();
     let dir = tmp("sigkill");
-    let mut child = start(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "60", "--fault-after", "1000000", "--record", dir.join("a").to_str().unwrap()]);
+    let mut child = start(&[
+        "launch",
+        &scenario("s05_two_wmm_bar.toml"),
+        "--duration",
+        "60",
+        "--fault-after",
+        "1000000",
+        "--record",
+        dir.join("a").to_str().unwrap(),
+    ]);
     let pid = child.id();
     wait_running(pid);
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     child.wait().unwrap();
     std::thread::sleep(Duration::from_millis(300)); // the children die of PR_SET_PDEATHSIG
     assert!(!leftovers(pid).is_empty(), "a SIGKILLed run leaves its files (nothing could remove them)");
-    let o = cohort(&["launch", &scenario("s03_unicycles_head_on.toml"), "--mode", "lockstep", "--duration", "1", "--record", dir.join("b").to_str().unwrap()]);
+    let o = cohort(&[
+        "launch",
+        &scenario("s03_unicycles_head_on.toml"),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1",
+        "--record",
+        dir.join("b").to_str().unwrap(),
+    ]);
     let out = text(&o);
     assert!(dir.join("b/record.csv").exists(), "{out}");
     assert!(out.contains("removed shared memory left by"), "{out}");
@@ -135,8 +164,26 @@ fn after_sigkill_of_everything_the_next_launch_works_and_cleans_up() {
 fn two_runs_in_parallel_never_meet() {
     let _serial = serial();
     let dir = tmp("parallel");
-    let a = start(&["launch", &scenario("s03_unicycles_head_on.toml"), "--mode", "lockstep", "--duration", "4", "--record", dir.join("a").to_str().unwrap()]);
-    let b = start(&["launch", &scenario("s03_unicycles_head_on.toml"), "--mode", "lockstep", "--duration", "4", "--record", dir.join("b").to_str().unwrap()]);
+    let a = start(&[
+        "launch",
+        &scenario("s03_unicycles_head_on.toml"),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "4",
+        "--record",
+        dir.join("a").to_str().unwrap(),
+    ]);
+    let b = start(&[
+        "launch",
+        &scenario("s03_unicycles_head_on.toml"),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "4",
+        "--record",
+        dir.join("b").to_str().unwrap(),
+    ]);
     let (oa, ob) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     let ra = std::fs::read(dir.join("a/record.csv")).unwrap_or_default();
     let rb = std::fs::read(dir.join("b/record.csv")).unwrap_or_default();
@@ -155,7 +202,11 @@ fn bad_scenario_files_name_file_line_and_field() {
         ("wrong-type.toml", good.replacen("kp = [100.0, 100.0, 100.0]", "kp = \"stiff\"", 1), "kp"),
         ("negative-mass.toml", good.replace("mass = 2.0", "mass = -2.0"), "field `plant.payload.mass`"),
         ("nan-gain.toml", good.replacen("ee_damping = 40.0", "ee_damping = nan", 1), "field `agents[0].controller.ee_damping`"),
-        ("zero-radius.toml", good.replacen("[agents.robot]\n", "[agents.robot]\nparams = { r = 0.0 }\n", 1), "field `agents[0].robot.params.r`"),
+        (
+            "zero-radius.toml",
+            good.replacen("[agents.robot]\n", "[agents.robot]\nparams = { r = 0.0 }\n", 1),
+            "field `agents[0].robot.params.r`",
+        ),
     ];
     for (name, body, needle) in cases {
         let path = dir.join(name);
@@ -177,7 +228,16 @@ fn bad_scenario_files_name_file_line_and_field() {
 fn realtime_run_accounts_for_every_command() {
     let _serial = serial();
     let dir = tmp("rt");
-    let o = cohort(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "2", "--fault-after", "1000000", "--record", dir.to_str().unwrap()]);
+    let o = cohort(&[
+        "launch",
+        &scenario("s05_two_wmm_bar.toml"),
+        "--duration",
+        "2",
+        "--fault-after",
+        "1000000",
+        "--record",
+        dir.to_str().unwrap(),
+    ]);
     let out = text(&o);
     let t = json(&dir.join("timing.json"));
     assert_eq!(t["ticks"].as_u64(), Some(2000), "{out}");
@@ -205,7 +265,16 @@ fn frozen_and_killed_agents_are_faulted_within_three_periods() {
         let file = dir.join("s.toml");
         let body = good.replace("[criteria]", &format!("[[faults]]\nagent = 1\nat = 1.0\nkind = \"{kind}\"\n\n[criteria]"));
         std::fs::write(&file, body).unwrap();
-        let o = cohort(&["launch", file.to_str().unwrap(), "--duration", "1.5", "--fault-after", "3", "--record", dir.join("run").to_str().unwrap()]);
+        let o = cohort(&[
+            "launch",
+            file.to_str().unwrap(),
+            "--duration",
+            "1.5",
+            "--fault-after",
+            "3",
+            "--record",
+            dir.join("run").to_str().unwrap(),
+        ]);
         let out = text(&o);
         let t = json(&dir.join("run/timing.json"));
         assert_eq!(t["ticks"].as_u64(), Some(1500), "the run must go on to its end: {out}");
@@ -225,7 +294,16 @@ fn frozen_and_killed_agents_are_faulted_within_three_periods() {
 fn replay_reproduces_a_lockstep_run_and_catches_a_changed_controller() {
     let _serial = serial();
     let dir = tmp("replay");
-    let o = cohort(&["launch", &scenario("s11_agent_failure.toml"), "--mode", "lockstep", "--duration", "6", "--record", dir.to_str().unwrap()]);
+    let o = cohort(&[
+        "launch",
+        &scenario("s11_agent_failure.toml"),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "6",
+        "--record",
+        dir.to_str().unwrap(),
+    ]);
     assert!(dir.join("record.mcap").exists(), "{}", text(&o));
     let r = cohort(&["replay", dir.to_str().unwrap()]);
     assert!(r.status.success(), "{}", text(&r));

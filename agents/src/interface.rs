@@ -8,9 +8,18 @@ use std::fmt;
 /// Why a command was refused; the refusal is reported and the actuator goes to its safe state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Refusal {
-    NotFinite { index: usize },
-    OverLimit { index: usize, value: f64, limit: f64 },
-    WrongKind { expected: CommandKind, got: CommandKind },
+    NotFinite {
+        index: usize,
+    },
+    OverLimit {
+        index: usize,
+        value: f64,
+        limit: f64,
+    },
+    WrongKind {
+        expected: CommandKind,
+        got: CommandKind,
+    },
     /// The controller could not compute a command (e.g. a singular configuration).
     NoCommand,
 }

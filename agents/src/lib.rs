@@ -7,5 +7,5 @@ pub mod force;
 pub mod interface;
 pub mod payload;
 pub mod reference;
-pub mod wmm;
 pub mod unicycle;
+pub mod wmm;

@@ -167,7 +167,8 @@ mod tests {
 
     #[test]
     fn paths_parse_and_validate() {
-        let spec: PathSpec = toml::from_str("x = { offset = 0.5, rate = 0.1 }\ny = { waves = [{ amp = 0.25, freq = 0.6283185307179586 }] }").unwrap();
+        let spec: PathSpec =
+            toml::from_str("x = { offset = 0.5, rate = 0.1 }\ny = { waves = [{ amp = 0.25, freq = 0.6283185307179586 }] }").unwrap();
         let p = spec.pose("payload.reference").unwrap();
         let s = p.at(2.5);
         assert!((s.position.x - 0.75).abs() < 1e-15);

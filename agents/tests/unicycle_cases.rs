@@ -6,8 +6,7 @@
 use cohort_agents::reference::{Path, PointPath, Signal};
 use cohort_agents::unicycle::formation::slot;
 use cohort_agents::unicycle::{
-    Avoidance, FormationConfig, FormationController, LawSpec, StaticObstacle, TrackingController, TrackingLaw,
-    UnicycleCommand,
+    Avoidance, FormationConfig, FormationController, LawSpec, StaticObstacle, TrackingController, TrackingLaw, UnicycleCommand,
 };
 use cohort_plant::unicycle::{Unicycle, UnicycleLimits, UnicyclePose, UnicycleStep};
 use nalgebra::{Vector2, Vector3};
@@ -28,10 +27,7 @@ fn vec3(p: UnicyclePose) -> Vector3<f64> {
 
 /// `centre + radius (cos(rate t + phase), sin(rate t + phase))`.
 fn circle(cx: f64, cy: f64, radius: f64, rate: f64, phase: f64) -> PointPath {
-    Path([
-        Signal::constant(cx).with_wave(radius, rate, phase + PI / 2.0),
-        Signal::constant(cy).with_wave(radius, rate, phase),
-    ])
+    Path([Signal::constant(cx).with_wave(radius, rate, phase + PI / 2.0), Signal::constant(cy).with_wave(radius, rate, phase)])
 }
 
 /// One robot's controller as the loop sees it: time, own pose, the others' published positions
@@ -87,8 +83,7 @@ fn s1_law() -> LawSpec {
 
 #[test]
 fn s1_circle_tracking() {
-    let mut controller =
-        TrackingController::from_parts(s1_path(), TrackingLaw::new(s1_law(), vec![], None).unwrap()).unwrap();
+    let mut controller = TrackingController::from_parts(s1_path(), TrackingLaw::new(s1_law(), vec![], None).unwrap()).unwrap();
     let path = s1_path();
     let mut robots = [robot(0.0, 0.0, PI / 3.0)];
     let mut agents: Vec<Agent> = vec![Box::new(|t, pose, n, _| controller.step(t, pose, n))];
@@ -182,16 +177,12 @@ fn s3_head_on_robots() {
     let region = Avoidance::new(2.0, 1.0, 1.0, 1.0).unwrap();
     let mut controllers: Vec<TrackingController> = paths
         .iter()
-        .map(|p| {
-            TrackingController::from_parts(p.clone(), TrackingLaw::new(s1_law(), vec![], Some(region)).unwrap())
-                .unwrap()
-        })
+        .map(|p| TrackingController::from_parts(p.clone(), TrackingLaw::new(s1_law(), vec![], Some(region)).unwrap()).unwrap())
         .collect();
     // Each starts on its own circle, facing along it.
     let mut robots = [robot(0.0, 15.0, -PI / 2.0), robot(20.0, 15.0, PI / 2.0)];
     let (c0, c1) = controllers.split_at_mut(1);
-    let mut agents: Vec<Agent> =
-        vec![Box::new(|t, pose, n, _| c0[0].step(t, pose, n)), Box::new(|t, pose, n, _| c1[0].step(t, pose, n))];
+    let mut agents: Vec<Agent> = vec![Box::new(|t, pose, n, _| c0[0].step(t, pose, n)), Box::new(|t, pose, n, _| c1[0].step(t, pose, n))];
     let (mut min_gap, mut worst_late, mut worst_meet) = (f64::INFINITY, [0.0f64; 2], [0.0f64; 2]);
     let mut outside_limits = 0usize;
     simulate(&mut robots, &mut agents, 70_000, |_, t, states, _, applied| {
@@ -229,17 +220,14 @@ fn s4_leader_follower_line() {
     let region = Avoidance::new(1.0, 0.5, 1.0, 1.0).unwrap();
     // The leader drives along the x axis at 0.5 m/s.
     let line = Path([Signal::line(0.0, 0.5), Signal::constant(0.0)]);
-    let mut leader =
-        TrackingController::from_parts(line, TrackingLaw::new(s1_law(), vec![], Some(region)).unwrap()).unwrap();
+    let mut leader = TrackingController::from_parts(line, TrackingLaw::new(s1_law(), vec![], Some(region)).unwrap()).unwrap();
     let config: FormationConfig = toml::from_str(S4_FOLLOWER).unwrap();
     let mut follower = FormationController::new(&config).unwrap();
     let offset = follower.offset();
     // The follower starts ahead of the leader, facing it: it must turn, pass it and fall in.
     let mut robots = [robot(-1.0, -1.0, 0.5), robot(2.0, 0.3, 3.0)];
-    let mut agents: Vec<Agent> = vec![
-        Box::new(|t, pose, n, _| leader.step(t, pose, n)),
-        Box::new(|t, pose, n, others| follower.step(t, pose, n, Some(others[0]))),
-    ];
+    let mut agents: Vec<Agent> =
+        vec![Box::new(|t, pose, n, _| leader.step(t, pose, n)), Box::new(|t, pose, n, others| follower.step(t, pose, n, Some(others[0])))];
     let (mut worst_after_20, mut min_gap, mut outside_limits) = (0.0f64, f64::INFINITY, 0usize);
     let mut converged_at = f64::NAN;
     simulate(&mut robots, &mut agents, 40_000, |_, t, states, _, applied| {
@@ -269,8 +257,7 @@ fn obstacle_dead_ahead(deadlock_turn: f64) -> (f64, f64, f64) {
     spec.deadlock_turn = deadlock_turn;
     let obstacle = StaticObstacle { centre: Vector2::zeros(), region: Avoidance::new(2.0, 1.0, 1.0, 1.0).unwrap() };
     let path = Path([Signal::line(-5.0, 0.5), Signal::constant(0.0)]);
-    let mut controller =
-        TrackingController::from_parts(path.clone(), TrackingLaw::new(spec, vec![obstacle], None).unwrap()).unwrap();
+    let mut controller = TrackingController::from_parts(path.clone(), TrackingLaw::new(spec, vec![obstacle], None).unwrap()).unwrap();
     let mut robots = [robot(-5.0, 0.0, 0.0)];
     let mut agents: Vec<Agent> = vec![Box::new(|t, pose, n, _| controller.step(t, pose, n))];
     let (mut min_distance, mut final_x, mut worst_late) = (f64::INFINITY, 0.0, 0.0f64);
@@ -301,8 +288,7 @@ fn assumption_2_traps_s2() {
     let obstacle = s2_obstacle();
     let mut spec = s1_law();
     spec.freeze_in_detection = true;
-    let mut controller =
-        TrackingController::from_parts(s1_path(), TrackingLaw::new(spec, vec![obstacle], None).unwrap()).unwrap();
+    let mut controller = TrackingController::from_parts(s1_path(), TrackingLaw::new(spec, vec![obstacle], None).unwrap()).unwrap();
     let mut robots = [robot(0.0, 0.0, PI / 3.0)];
     let mut agents: Vec<Agent> = vec![Box::new(|t, pose, n, _| controller.step(t, pose, n))];
     let (mut at_20, mut travel_after_20, mut last) = (None, 0.0f64, Vector2::zeros());

@@ -6,8 +6,7 @@ use cohort_agents::reference::{Path, PointPath, Signal};
 use cohort_agents::unicycle::formation::slot;
 use cohort_agents::unicycle::law::{deadlock_weight, singular_shift};
 use cohort_agents::unicycle::{
-    Avoidance, FormationConfig, FormationController, LawSpec, StaticObstacle, TrackingConfig, TrackingController,
-    TrackingLaw,
+    Avoidance, FormationConfig, FormationController, LawSpec, StaticObstacle, TrackingConfig, TrackingController, TrackingLaw,
 };
 use nalgebra::{Vector2, Vector3};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -124,8 +123,7 @@ fn value_is_the_shaped_distance_function_of_5_5_and_5_6() {
 fn barrier_grows_without_bound_towards_the_avoidance_radius() {
     let a = Avoidance::new(4.0, 2.0, 1.0, 1.0).unwrap();
     let o = Vector2::zeros();
-    let values: Vec<f64> =
-        [3.99, 3.5, 3.0, 2.5, 2.1, 2.01, 2.001].iter().map(|d| a.value(Vector2::new(*d, 0.0), o)).collect();
+    let values: Vec<f64> = [3.99, 3.5, 3.0, 2.5, 2.1, 2.01, 2.001].iter().map(|d| a.value(Vector2::new(*d, 0.0), o)).collect();
     assert!(values.windows(2).all(|w| w[1] > w[0]), "{values:?}");
     assert!(values[values.len() - 1] > 1e5);
     assert!(Avoidance::new(2.0, 2.0, 1.0, 1.0).is_err());
@@ -217,14 +215,11 @@ fn theta_d_rate_estimate_matches_the_derivative_of_theta_d() {
     spec.deadlock_turn = 0.0;
     spec.singular_band = 0.0;
     spec.theta_d_dot_max = 1e9;
-    let obstacle =
-        StaticObstacle { centre: Vector2::new(0.8, 1.8), region: Avoidance::new(2.0, 0.6, 1.2, 0.9).unwrap() };
+    let obstacle = StaticObstacle { centre: Vector2::new(0.8, 1.8), region: Avoidance::new(2.0, 0.6, 1.2, 0.9).unwrap() };
     let neighbour_region = Avoidance::new(2.0, 0.5, 1.0, 1.0).unwrap();
     let mut law = TrackingLaw::new(spec, vec![obstacle], Some(neighbour_region)).unwrap();
-    let path: PointPath = Path([
-        Signal::constant(2.0).with_wave(1.5, 0.8, 0.3 + FRAC_PI_2),
-        Signal::constant(1.0).with_wave(1.5, 0.8, 0.3),
-    ]);
+    let path: PointPath =
+        Path([Signal::constant(2.0).with_wave(1.5, 0.8, 0.3 + FRAC_PI_2), Signal::constant(1.0).with_wave(1.5, 0.8, 0.3)]);
     let h = 1e-5;
     let (mut thetas, mut rates, mut near_obstacle, mut near_neighbour) = (vec![], vec![], 0, 0);
     for k in 0..200_000 {
@@ -238,10 +233,7 @@ fn theta_d_rate_estimate_matches_the_derivative_of_theta_d() {
         near_obstacle += obstacle.region.detects(p, obstacle.centre) as usize;
         near_neighbour += neighbour_region.detects(p, n) as usize;
     }
-    assert!(
-        near_obstacle > 30_000 && near_neighbour > 30_000,
-        "both regions must be crossed: {near_obstacle}, {near_neighbour}"
-    );
+    assert!(near_obstacle > 30_000 && near_neighbour > 30_000, "both regions must be crossed: {near_obstacle}, {near_neighbour}");
     for k in (1..thetas.len() - 1).step_by(97) {
         let fd = (thetas[k + 1] - thetas[k - 1]).sin() / (2.0 * h);
         assert!((rates[k] - fd).abs() < 1e-4 * (1.0 + fd.abs()), "tick {k}: estimate {}, derivative {fd}", rates[k]);
@@ -257,8 +249,7 @@ fn head_on_tie_break_only_when_pull_and_push_oppose() {
     assert!((deadlock_weight(e, Vector2::new(a.cos(), a.sin()), 0.3) - 0.5).abs() < 1e-9);
     assert_eq!(deadlock_weight(e, Vector2::zeros(), 0.3), 0.0);
     // With the obstacle straight ahead and the reference behind it, the robot swerves left.
-    let obstacle =
-        StaticObstacle { centre: Vector2::new(0.0, 0.0), region: Avoidance::new(2.0, 1.0, 1.0, 1.0).unwrap() };
+    let obstacle = StaticObstacle { centre: Vector2::new(0.0, 0.0), region: Avoidance::new(2.0, 1.0, 1.0, 1.0).unwrap() };
     let mut law = TrackingLaw::new(LawSpec::with_gains(2.0, 3.0), vec![obstacle], None).unwrap();
     law.command(0.0, Vector3::new(-1.5, 0.0, 0.0), Vector2::new(3.0, 0.0), Vector2::zeros(), &[]);
     assert!(law.trace().deadlock_weight > 0.99 && -law.trace().big_e.y > 0.0);
@@ -266,8 +257,7 @@ fn head_on_tie_break_only_when_pull_and_push_oppose() {
 
 #[test]
 fn assumption_2_freezes_the_reference_inside_detection_only() {
-    let obstacle =
-        StaticObstacle { centre: Vector2::new(0.0, 0.0), region: Avoidance::new(2.0, 1.0, 1.0, 1.0).unwrap() };
+    let obstacle = StaticObstacle { centre: Vector2::new(0.0, 0.0), region: Avoidance::new(2.0, 1.0, 1.0, 1.0).unwrap() };
     let mut spec = LawSpec::with_gains(2.0, 3.0);
     spec.freeze_in_detection = true;
     let mut law = TrackingLaw::new(spec, vec![obstacle], None).unwrap();
@@ -319,21 +309,16 @@ fn configs_reject_unknown_keys_and_name_bad_fields() {
     assert_eq!(c.law().obstacles().len(), 1);
     assert!(toml::from_str::<TrackingConfig>(&format!("{S2_CONFIG}\nspeed = 1.0")).is_err());
     assert!(toml::from_str::<TrackingConfig>(&S2_CONFIG.replace("k_theta", "k_theta_typo")).is_err());
-    let field =
-        |text: &str| TrackingController::new(&toml::from_str::<TrackingConfig>(text).unwrap()).unwrap_err().field;
+    let field = |text: &str| TrackingController::new(&toml::from_str::<TrackingConfig>(text).unwrap()).unwrap_err().field;
     assert_eq!(field(&S2_CONFIG.replace("k = 20.0", "k = -1.0")), "law.k");
-    assert_eq!(
-        field(&S2_CONFIG.replace("avoidance_radius = 2.0", "avoidance_radius = 5.0")),
-        "obstacles[0].detection_radius"
-    );
+    assert_eq!(field(&S2_CONFIG.replace("avoidance_radius = 2.0", "avoidance_radius = 5.0")), "obstacles[0].detection_radius");
     assert_eq!(
         field(&format!("{S2_CONFIG}\nneighbours = {{ detection_radius = 2.0, avoidance_radius = 1.0, alpha = 0.0 }}")),
         "neighbours.alpha"
     );
     assert_eq!(field(&S2_CONFIG.replace("offset = 6.0, waves", "offset = nan, waves")), "reference.x.offset");
 
-    let leader: FormationConfig =
-        toml::from_str("anchor = \"leader\"\noffset = [0.0, 2.0]\nlaw = { k = 20.0, k_theta = 10.0 }").unwrap();
+    let leader: FormationConfig = toml::from_str("anchor = \"leader\"\noffset = [0.0, 2.0]\nlaw = { k = 20.0, k_theta = 10.0 }").unwrap();
     assert!(FormationController::new(&leader).is_ok());
     let tangent = "anchor = { path = { reference = { x = { rate = 0.5 } }, tangent_heading = true } }\noffset = [-1.0, 0.5]\nlaw = { k = 20.0, k_theta = 10.0 }";
     let config: FormationConfig = toml::from_str(tangent).unwrap();
@@ -425,8 +410,7 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn ticks_do_not_allocate() {
     let config: TrackingConfig =
-        toml::from_str(&format!("{S2_CONFIG}\nneighbours = {{ detection_radius = 2.0, avoidance_radius = 1.0 }}"))
-            .unwrap();
+        toml::from_str(&format!("{S2_CONFIG}\nneighbours = {{ detection_radius = 2.0, avoidance_radius = 1.0 }}")).unwrap();
     let mut tracking = TrackingController::new(&config).unwrap();
     let leader = "anchor = \"leader\"\noffset = [0.0, 2.0]\nlaw = { k = 20.0, k_theta = 10.0 }\nneighbours = { detection_radius = 1.0, avoidance_radius = 0.5 }";
     let mut follower = FormationController::new(&toml::from_str::<FormationConfig>(leader).unwrap()).unwrap();

@@ -31,8 +31,7 @@ impl Gen {
             4 => CanFrame::new_error(self.below(0x2000_0000) as u32, &self.bytes(8)).unwrap(),
             _ => {
                 let len = FD_LENS[self.below(16) as usize];
-                CanFrame::new_fd(self.below(0x800) as u32, self.below(2) == 1, &self.bytes(len), self.below(4) as u8)
-                    .unwrap()
+                CanFrame::new_fd(self.below(0x800) as u32, self.below(2) == 1, &self.bytes(len), self.below(4) as u8).unwrap()
             }
         }
     }
@@ -115,8 +114,7 @@ fn cannelloni_round_trip_generated() {
 fn cannelloni_malformed_rejected() {
     let good = {
         let mut b = Vec::new();
-        encode_packet(1, &[CanFrame::new(0x123, &[0x11, 0x22]).unwrap(), CanFrame::new(0x7FF, &[]).unwrap()], &mut b)
-            .unwrap();
+        encode_packet(1, &[CanFrame::new(0x123, &[0x11, 0x22]).unwrap(), CanFrame::new(0x7FF, &[]).unwrap()], &mut b).unwrap();
         b
     };
     let sentinel = CanFrame::new(0x1, &[9]).unwrap();
@@ -166,10 +164,7 @@ fn cannelloni_malformed_rejected() {
             CannelloniError::TrailingBytes(5),
         ),
         // Classic length 9.
-        (
-            vec![2, 0, 0, 0, 1, 0, 0, 1, 0x23, 9, 0, 0, 0, 0, 0, 0, 0, 0, 0],
-            CannelloniError::BadLength { frame: 0, len: 9 },
-        ),
+        (vec![2, 0, 0, 0, 1, 0, 0, 1, 0x23, 9, 0, 0, 0, 0, 0, 0, 0, 0, 0], CannelloniError::BadLength { frame: 0, len: 9 }),
         // FD length 13 (no DLC encodes it), FD length 65.
         (
             {
@@ -188,25 +183,13 @@ fn cannelloni_malformed_rejected() {
             CannelloniError::BadLength { frame: 0, len: 0xC1 },
         ),
         // Standard id over 0x7FF.
-        (
-            vec![2, 0, 0, 0, 1, 0, 0, 0x08, 0x00, 0],
-            CannelloniError::BadFrame { frame: 0, error: FrameError::IdOutOfRange(0x800) },
-        ),
+        (vec![2, 0, 0, 0, 1, 0, 0, 0x08, 0x00, 0], CannelloniError::BadFrame { frame: 0, error: FrameError::IdOutOfRange(0x800) }),
         // RTR + ERR.
-        (
-            vec![2, 0, 0, 0, 1, 0x60, 0, 0, 1, 0],
-            CannelloniError::BadFrame { frame: 0, error: FrameError::ConflictingFlags },
-        ),
+        (vec![2, 0, 0, 0, 1, 0x60, 0, 0, 1, 0], CannelloniError::BadFrame { frame: 0, error: FrameError::ConflictingFlags }),
         // FD with RTR.
-        (
-            vec![2, 0, 0, 0, 1, 0x40, 0, 0, 1, 0x80, 0],
-            CannelloniError::BadFrame { frame: 0, error: FrameError::InvalidRemote },
-        ),
+        (vec![2, 0, 0, 0, 1, 0x40, 0, 0, 1, 0x80, 0], CannelloniError::BadFrame { frame: 0, error: FrameError::InvalidRemote }),
         // Unknown FD flag bit.
-        (
-            vec![2, 0, 0, 0, 1, 0, 0, 0, 1, 0x80, 0x10],
-            CannelloniError::BadFrame { frame: 0, error: FrameError::InvalidFdFlags(0x10) },
-        ),
+        (vec![2, 0, 0, 0, 1, 0, 0, 0, 1, 0x80, 0x10], CannelloniError::BadFrame { frame: 0, error: FrameError::InvalidFdFlags(0x10) }),
     ];
     for (bytes, want) in cases {
         let mut out = vec![sentinel];

@@ -10,9 +10,7 @@ use cohort_io::cia402::cob::{self, emcy_code, parse_emcy};
 use cohort_io::cia402::master_types::DEFAULT_MASTER_NODE_ID;
 use cohort_io::cia402::od;
 use cohort_io::cia402::sim_bus::Direction;
-use cohort_io::cia402::{
-    ConfigError, Master, MasterConfig, MasterEvent, PowerState, SimBus, SimDrive, SimDriveConfig,
-};
+use cohort_io::cia402::{ConfigError, Master, MasterConfig, MasterEvent, PowerState, SimBus, SimDrive, SimDriveConfig};
 use std::time::Duration;
 
 const PERIOD: Duration = Duration::from_millis(1);
@@ -76,8 +74,7 @@ fn startup_writes_consumer_heartbeat_and_abort_option() {
         assert_eq!(d.counters().consumer_timeouts, 0);
     }
     // Byte-exact, and both before the node's NMT start.
-    let to_drives: Vec<&CanFrame> =
-        b.log().iter().filter(|(_, d, _)| *d == Direction::ToDrives).map(|(_, _, f)| f).collect();
+    let to_drives: Vec<&CanFrame> = b.log().iter().filter(|(_, d, _)| *d == Direction::ToDrives).map(|(_, _, f)| f).collect();
     let at = |id: u16, data: &[u8]| to_drives.iter().position(|f| f.std_id() == Some(id) && f.data() == data);
     let start_5 = at(0x000, &[0x01, 0x05]).expect("NMT start");
     let abort_5 = at(0x605, &[0x2B, 0x07, 0x60, 0x00, 0x03, 0x00, 0, 0]).expect("0x6007 = 3");

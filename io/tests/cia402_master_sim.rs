@@ -32,10 +32,7 @@ fn start(b: &mut SimBus) -> usize {
 
 /// The RPDO1 the master sent to `node` in the last period.
 fn rpdo(b: &SimBus, node: u8) -> Option<Rpdo1> {
-    b.last_master_frames()
-        .iter()
-        .find(|f| f.std_id() == Some(0x200 + node as u16))
-        .map(|f| Rpdo1::decode(f.data()).unwrap())
+    b.last_master_frames().iter().find(|f| f.std_id() == Some(0x200 + node as u16)).map(|f| Rpdo1::decode(f.data()).unwrap())
 }
 
 fn events(b: &mut SimBus) -> Vec<MasterEvent> {
@@ -51,8 +48,7 @@ fn startup_reaches_operation_enabled() {
     assert!(periods < 100, "{periods}");
 
     let log = b.log();
-    let to_drives: Vec<&CanFrame> =
-        log.iter().filter(|(_, d, _)| *d == Direction::ToDrives).map(|(_, _, f)| f).collect();
+    let to_drives: Vec<&CanFrame> = log.iter().filter(|(_, d, _)| *d == Direction::ToDrives).map(|(_, _, f)| f).collect();
     // First period: NMT pre-operational to each node, then the first SDO (device type).
     assert_eq!(to_drives[0].data(), [0x80, 0x01]);
     assert_eq!((to_drives[1].std_id(), to_drives[1].data()), (Some(0x601), &[0x40, 0x00, 0x10, 0, 0, 0, 0, 0][..]));
@@ -221,13 +217,8 @@ fn heartbeat_loss_detected_within_timeout() {
             _ => None,
         })
         .unwrap();
-    let last_hb = b
-        .log()
-        .iter()
-        .filter(|(_, d, f)| *d == Direction::ToMaster && f.std_id() == Some(0x704))
-        .map(|(t, _, _)| *t)
-        .next_back()
-        .unwrap();
+    let last_hb =
+        b.log().iter().filter(|(_, d, f)| *d == Direction::ToMaster && f.std_id() == Some(0x704)).map(|(t, _, _)| *t).next_back().unwrap();
     let timeout = Duration::from_millis(30);
     let gap = lost_at - last_hb;
     println!("heartbeat: last seen {last_hb:?}, loss declared {lost_at:?} (gap {gap:?}, timeout {timeout:?})");
@@ -333,11 +324,7 @@ fn silent_node_fails_configuration_by_sdo_timeout() {
     let failed = b.master.node(1).unwrap().phase;
     assert_eq!(failed, NodePhase::Failed(NodeFailure::Sdo { index: 0x1000, sub: 0, outcome: SdoOutcome::TimedOut }));
     // 3 tries × 50 ms, then an abort 0x05040000 to the node.
-    let abort = b
-        .log()
-        .iter()
-        .find(|(_, d, f)| *d == Direction::ToDrives && f.std_id() == Some(0x602) && f.data()[0] == 0x80)
-        .unwrap();
+    let abort = b.log().iter().find(|(_, d, f)| *d == Direction::ToDrives && f.std_id() == Some(0x602) && f.data()[0] == 0x80).unwrap();
     assert_eq!(abort.0, Duration::from_millis(150));
     assert_eq!(abort.2.data(), [0x80, 0x00, 0x10, 0x00, 0x00, 0x00, 0x04, 0x05]);
     // The healthy drive started but is held in quick stop: the robot is not complete.

@@ -89,21 +89,11 @@ fn sdo_expedited_bytes() {
         SdoResponse::Abort { index: 0x6076, sub: 0, code: abort::NO_OBJECT }
     );
     // Segmented upload answer: understood as unsupported, not malformed.
-    assert_eq!(
-        SdoResponse::parse(&[0x41, 0x08, 0x10, 0, 20, 0, 0, 0]),
-        Err(SdoParseError::Unsupported { index: 0x1008, sub: 0 })
-    );
+    assert_eq!(SdoResponse::parse(&[0x41, 0x08, 0x10, 0, 20, 0, 0, 0]), Err(SdoParseError::Unsupported { index: 0x1008, sub: 0 }));
     assert_eq!(SdoResponse::parse(&[0x60, 0x17]), Err(SdoParseError::Malformed));
     assert_eq!(SdoRequest::parse(&[0x2F, 0x60, 0x60, 0x00]), Err(SdoParseError::Malformed), "1 data byte missing");
-    assert_eq!(
-        SdoRequest::parse(&[0x40, 0x41, 0x60, 0x00]),
-        Ok(SdoRequest::Upload { index: 0x6041, sub: 0 }),
-        "short upload accepted"
-    );
-    assert_eq!(
-        SdoRequest::parse(&[0x21, 0x00, 0x20, 0, 9, 0, 0, 0]),
-        Err(SdoParseError::Unsupported { index: 0x2000, sub: 0 })
-    );
+    assert_eq!(SdoRequest::parse(&[0x40, 0x41, 0x60, 0x00]), Ok(SdoRequest::Upload { index: 0x6041, sub: 0 }), "short upload accepted");
+    assert_eq!(SdoRequest::parse(&[0x21, 0x00, 0x20, 0, 9, 0, 0, 0]), Err(SdoParseError::Unsupported { index: 0x2000, sub: 0 }));
 }
 
 #[test]
@@ -206,9 +196,7 @@ fn device_state_machine_transitions() {
     d.apply(0x06);
     assert_eq!(d.state(), NotReadyToSwitchOn, "no command before initialisation");
     d.power_up();
-    for (word, want) in
-        [(0x0F, SwitchOnDisabled), (0x06, ReadyToSwitchOn), (0x07, SwitchedOn), (0x0F, OperationEnabled)]
-    {
+    for (word, want) in [(0x0F, SwitchOnDisabled), (0x06, ReadyToSwitchOn), (0x07, SwitchedOn), (0x0F, OperationEnabled)] {
         d.apply(word);
         assert_eq!(d.state(), want);
     }

@@ -1,12 +1,9 @@
 //! Counts per unit: unit conversion, the tolerant netftapi2.xml reader, READCALINFO bytes, and
 //! both endpoints fetched from the simulated sensor on loopback.
 
-use cohort_io::netft::calibration::{
-    fetch_calinfo, fetch_netftapi2, parse_netftapi2, readcalinfo_request, xml_tag, CALINFO_REPLY_LEN,
-};
+use cohort_io::netft::calibration::{fetch_calinfo, fetch_netftapi2, parse_netftapi2, readcalinfo_request, xml_tag, CALINFO_REPLY_LEN};
 use cohort_io::netft::{
-    calinfo_reply, netftapi2_xml, CalInfo, CalibrationError, CalibrationSource, CountsPerUnit, ForceUnit, SimConfig,
-    SimNetFt, TorqueUnit,
+    calinfo_reply, netftapi2_xml, CalInfo, CalibrationError, CalibrationSource, CountsPerUnit, ForceUnit, SimConfig, SimNetFt, TorqueUnit,
 };
 use std::io::{Read, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener};
@@ -95,10 +92,7 @@ fn netftapi2_fields() {
         CalibrationError::UnknownUnit { field: "scfgfu", .. }
     ));
     assert!(matches!(err("<cfgcpf>1</cfgcpf><cfgcpt>1</cfgcpt><scfgfu>N</scfgfu>"), CalibrationError::MissingField("scfgtu")));
-    assert!(matches!(
-        err("<cfgcpf>0</cfgcpf><cfgcpt>1</cfgcpt><scfgfu>N</scfgfu><scfgtu>Nm</scfgtu>"),
-        CalibrationError::Invalid(_)
-    ));
+    assert!(matches!(err("<cfgcpf>0</cfgcpf><cfgcpt>1</cfgcpt><scfgfu>N</scfgfu><scfgtu>Nm</scfgtu>"), CalibrationError::Invalid(_)));
 }
 
 #[test]
@@ -116,10 +110,7 @@ fn readcalinfo_bytes() {
     };
     let b = info.encode();
     assert_eq!(b.len(), CALINFO_REPLY_LEN);
-    assert_eq!(
-        b,
-        [0x12, 0x34, 2, 3, 0x00, 0x0f, 0x42, 0x40, 1, 2, 3, 4, 0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0xab, 0xcd]
-    );
+    assert_eq!(b, [0x12, 0x34, 2, 3, 0x00, 0x0f, 0x42, 0x40, 1, 2, 3, 4, 0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0xab, 0xcd]);
     assert_eq!(CalInfo::decode(&b).unwrap(), info);
     let c = info.counts_per_unit().unwrap();
     assert_eq!((c.force_unit(), c.torque_unit()), (ForceUnit::Newton, TorqueUnit::NewtonMetre));

@@ -4,19 +4,15 @@
 
 mod common;
 
-use common::{cal, client_with, pump, sim_with, MS};
 use cohort_io::netft::rdt::Record;
 use cohort_io::netft::{
-    CalibrationSource, CountsPerUnit, FaultReason, Faults, ForceUnit, Health, NetFtClient, NetFtConfig, SimConfig,
-    SimNetFt, StreamMode, TorqueUnit,
+    CalibrationSource, CountsPerUnit, FaultReason, Faults, ForceUnit, Health, NetFtClient, NetFtConfig, SimConfig, SimNetFt, StreamMode,
+    TorqueUnit,
 };
+use common::{cal, client_with, pump, sim_with, MS};
 use std::net::{Ipv4Addr, UdpSocket};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
-
-
-
-
 
 fn wait(limit: Duration, mut done: impl FnMut() -> bool) -> bool {
     let begin = Instant::now();
@@ -310,8 +306,7 @@ fn restart_on_silence_can_be_switched_off() {
         c.restart_on_silence = false;
     });
     c.wait_for_data(Duration::from_secs(1)).unwrap();
-    assert!(pump(&mut c, Duration::from_secs(1), |c| sim.stats().silence_started_at.is_some()
-        && c.health(Instant::now()).is_fault()));
+    assert!(pump(&mut c, Duration::from_secs(1), |c| sim.stats().silence_started_at.is_some() && c.health(Instant::now()).is_fault()));
     pump(&mut c, 60 * MS, |_| false);
     assert_eq!(c.counters().starts_sent, 1, "no restart while silent");
     assert!(matches!(c.health(Instant::now()), Health::Fault(FaultReason::Silent { .. })));

@@ -6,9 +6,9 @@
 
 mod common;
 
-use common::{cal, client_with, pump, sim_with, MS};
 use cohort_io::netft::rdt::seq_delta;
 use cohort_io::netft::{FaultReason, Faults, Health, NetFtClient, SimConfig, SimNetFt, SimStats};
+use common::{cal, client_with, pump, sim_with, MS};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
@@ -24,7 +24,6 @@ fn sim(faults: Faults) -> SimNetFt {
 fn client(sim: &SimNetFt) -> NetFtClient {
     client_with(sim, |_| {})
 }
-
 
 /// Stream until `records` arrived, stop, wait for the simulator to stop, drain.
 fn run(c: &mut NetFtClient, sim: &SimNetFt, records: u64) -> SimStats {
@@ -125,14 +124,7 @@ fn everything_at_once_at_7_khz() {
     config.rate_hz = 7000;
     config.http_bind = None;
     config.calinfo_bind = None;
-    config.faults = Faults {
-        loss_rate: 0.05,
-        seed: 5,
-        reorder_every: 11,
-        duplicate_every: 13,
-        malformed_every: 17,
-        ..Faults::default()
-    };
+    config.faults = Faults { loss_rate: 0.05, seed: 5, reorder_every: 11, duplicate_every: 13, malformed_every: 17, ..Faults::default() };
     let sim = SimNetFt::start(config).unwrap();
     let mut c = client(&sim);
     let s = run(&mut c, &sim, 1400);

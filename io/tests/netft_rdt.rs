@@ -2,14 +2,11 @@
 //! sequence arithmetic and the sequence tracker, round trips over generated records, and the
 //! fuzz entry points on generated garbage.
 
-use cohort_io::netft::rdt::{
-    classify_seq, decode_datagram, seq_delta, SeqOrder, RECORD_LEN, STATUS_LATCHED_MONITOR, STATUS_SATURATION,
-};
+use cohort_io::netft::rdt::{classify_seq, decode_datagram, seq_delta, SeqOrder, RECORD_LEN, STATUS_LATCHED_MONITOR, STATUS_SATURATION};
 use cohort_io::netft::sequence::{SeqCounts, RESYNC_AFTER, SEQ_WINDOW};
 use cohort_io::netft::sim::SplitMix64;
 use cohort_io::netft::{
-    fuzz_parse_calibration, fuzz_parse_record, Command, Record, RecordError, Request, RequestError, SeqEvent,
-    SequenceTracker, Status,
+    fuzz_parse_calibration, fuzz_parse_record, Command, Record, RecordError, Request, RequestError, SeqEvent, SequenceTracker, Status,
 };
 
 #[test]
@@ -129,8 +126,7 @@ fn tracker_classifies_gaps_duplicates_and_reordering() {
     use SeqEvent::*;
     assert_eq!(
         ev,
-        [First, InOrder, Gap { lost: 1 }, Late { refilled: true }, Duplicate, InOrder, Duplicate, Gap { lost: 2 },
-         Late { refilled: true }]
+        [First, InOrder, Gap { lost: 1 }, Late { refilled: true }, Duplicate, InOrder, Duplicate, Gap { lost: 2 }, Late { refilled: true }]
     );
     // 11 never came: one lost; 7 and 10 came late; 7 and 9 twice.
     assert_eq!(t.counts(), SeqCounts { lost: 1, duplicate: 2, out_of_order: 2, resyncs: 0 });

@@ -2,9 +2,7 @@
 //! injected silence start), recovery after the silence, and the output rate. A binary of its
 //! own so that other tests' threads do not compete with these measurements.
 
-use cohort_io::netft::{
-    CountsPerUnit, FaultReason, Faults, Health, NetFtClient, NetFtConfig, Silence, SimConfig, SimNetFt,
-};
+use cohort_io::netft::{CountsPerUnit, FaultReason, Faults, Health, NetFtClient, NetFtConfig, Silence, SimConfig, SimNetFt};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 

@@ -36,7 +36,14 @@ fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
     sensor.clock = SimClock::External;
     let mount = SensorMount { angle: 0.3 };
     let drives = [1u8, 2].map(|n| SimDriveConfig { rated_torque_mnm: RATED_MNM, counts_per_rev: CPR, ..SimDriveConfig::new(n) }).to_vec();
-    let devices = SimArmDevices::start(&SimArmConfig { drives, joints: joints(), can_local: drives_addr, can_peer: master_addr, force: Some((sensor, mount)) }).unwrap();
+    let devices = SimArmDevices::start(&SimArmConfig {
+        drives,
+        joints: joints(),
+        can_local: drives_addr,
+        can_peer: master_addr,
+        force: Some((sensor, mount)),
+    })
+    .unwrap();
     let mut master = MasterConfig::new(&[1, 2]);
     for d in &mut master.drives {
         d.counts_per_rev = CPR;
@@ -47,7 +54,11 @@ fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
     let mut client = NetFtConfig::new(devices.netft_addr().unwrap(), cal);
     client.silence_timeout = Duration::from_millis(500);
     let cfg = ArmStationConfig {
-        drives: DrivesConfig { transport: TransportConfig::Cannelloni { local: master_addr, remote: drives_addr }, master, joints: joints() },
+        drives: DrivesConfig {
+            transport: TransportConfig::Cannelloni { local: master_addr, remote: drives_addr },
+            master,
+            joints: joints(),
+        },
         force: Some(ForceSensorConfig { client, mount, tare }),
         answer_timeout: Duration::from_millis(200),
     };

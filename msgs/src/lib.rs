@@ -25,8 +25,8 @@ pub struct TickMsg {
     pub _pad: u32,
 }
 
-/// What a plant knows about one agent at one tick: its sensing (noisy, what the agent gets)
-/// and the truth (for the record).
+/// What an agent senses at one tick: its robot's readings only, never the ground truth
+/// (the plant keeps that for the record).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("cohort::Sensor")]
 #[repr(C)]
@@ -38,7 +38,6 @@ pub struct SensorMsg {
     /// [`SENSE_WMM`], [`SENSE_ARM`] or [`SENSE_UNICYCLE`].
     pub kind: u32,
     pub sensed: [f64; 16],
-    pub truth: [f64; 16],
     /// The tick's `apply_mask`: whose publications of tick `tick − 1` the agent must use.
     pub fresh_mask: u64,
     /// 1: the run is over.
@@ -175,7 +174,11 @@ mod tests {
             pin_force_world: Vector2::new(5.5, -6.25),
             pin_force_link2: Vector2::new(0.125, 9.0),
         };
-        for s in [Sensing::Wmm(o), Sensing::Unicycle(Vector3::new(1.0, 2.0, -3.0)), Sensing::Arm(ArmObservation { q: Vector2::new(1.0, 2.0), qd: Vector2::new(3.0, 4.0), contact_force: Vector2::new(-5.0, 0.0) })] {
+        for s in [
+            Sensing::Wmm(o),
+            Sensing::Unicycle(Vector3::new(1.0, 2.0, -3.0)),
+            Sensing::Arm(ArmObservation { q: Vector2::new(1.0, 2.0), qd: Vector2::new(3.0, 4.0), contact_force: Vector2::new(-5.0, 0.0) }),
+        ] {
             let (k, v) = pack_sensing(&s);
             assert_eq!(unpack_sensing(k, &v), Some(s));
         }

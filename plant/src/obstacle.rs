@@ -89,13 +89,7 @@ impl ObstacleSpec {
 
 /// Resolves a list, naming a bad field with its position, e.g. `obstacles[2].radius`.
 pub fn resolve_all(specs: &[ObstacleSpec]) -> Result<Vec<Obstacle>, ParamError> {
-    specs
-        .iter()
-        .enumerate()
-        .map(|(k, s)| {
-            s.resolve().map_err(|e| e.under(&format!("obstacles[{k}]")))
-        })
-        .collect()
+    specs.iter().enumerate().map(|(k, s)| s.resolve().map_err(|e| e.under(&format!("obstacles[{k}]")))).collect()
 }
 
 /// `[[obstacles]]`: a static obstacle and the two radii of the avoidance law about it.

@@ -69,16 +69,7 @@ pub struct LinkParams {
 
 impl Default for LinkParams {
     fn default() -> Self {
-        LinkParams {
-            m_1: 2.56,
-            m_2: 1.07,
-            i_1: 0.148,
-            i_2: 0.0228,
-            l_1: 0.514,
-            l_2: 0.362,
-            l_c1: 0.514 / 2.0,
-            l_c2: 0.362 / 2.0,
-        }
+        LinkParams { m_1: 2.56, m_2: 1.07, i_1: 0.148, i_2: 0.0228, l_1: 0.514, l_2: 0.362, l_c1: 0.514 / 2.0, l_c2: 0.362 / 2.0 }
     }
 }
 

@@ -23,6 +23,7 @@ fn dense_solve(c: &Collective, torques: &[Vector4<f64>]) -> (Vec<Vector4<f64>>, 
     k[(c0, c0)] = pl.mass;
     k[(c0 + 1, c0 + 1)] = pl.mass;
     k[(c0 + 2, c0 + 2)] = pl.inertia;
+    #[allow(clippy::needless_range_loop)] // i indexes four parallel tables and the matrix blocks
     for i in 0..n {
         let p = &cfg.agents[i];
         let a = &st.agents[i];

@@ -54,14 +54,10 @@ fn validation_names_the_field() {
     struct File {
         obstacles: Vec<ObstacleSpec>,
     }
-    let f: File =
-        toml::from_str("[[obstacles]]\ncentre = [5.0, 10.0]\n[[obstacles]]\ncentre = [1.0, 2.0]\nradius = 0.3")
-            .unwrap();
+    let f: File = toml::from_str("[[obstacles]]\ncentre = [5.0, 10.0]\n[[obstacles]]\ncentre = [1.0, 2.0]\nradius = 0.3").unwrap();
     let all = resolve_all(&f.obstacles).unwrap();
     assert_eq!(all, vec![disc(5.0, 10.0, 0.0), disc(1.0, 2.0, 0.3)]);
-    let f: File =
-        toml::from_str("[[obstacles]]\ncentre = [5.0, 10.0]\n[[obstacles]]\ncentre = [1.0, 2.0]\nradius = -1.0")
-            .unwrap();
+    let f: File = toml::from_str("[[obstacles]]\ncentre = [5.0, 10.0]\n[[obstacles]]\ncentre = [1.0, 2.0]\nradius = -1.0").unwrap();
     assert_eq!(resolve_all(&f.obstacles).unwrap_err().field, "obstacles[1].radius");
     assert!(toml::from_str::<File>("[[obstacles]]\ncentre = [0.0, 0.0]\nradios = 1.0").is_err(), "unknown key");
 }

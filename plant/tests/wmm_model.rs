@@ -132,6 +132,7 @@ fn random_state(rng: &mut Rng) -> (Coords, Vector4<f64>) {
 }
 
 /// A robot that differs from the default in every parameter, so swapped symbols show up.
+#[allow(clippy::field_reassign_with_default)] // one line per parameter reads as the table it is
 fn odd_params() -> WmmParams {
     let mut p = WmmParams::default();
     p.m_w = 0.31;

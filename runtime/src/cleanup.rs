@@ -54,11 +54,7 @@ fn walk(dir: &Path, prefix: &str, depth: usize) -> usize {
                     let _ = std::fs::remove_dir(&p);
                 }
             }
-            Ok(_) if ours => {
-                if std::fs::remove_file(&p).is_ok() {
-                    n += 1;
-                }
-            }
+            Ok(_) if ours && std::fs::remove_file(&p).is_ok() => n += 1,
             _ => {}
         }
     }

@@ -25,7 +25,10 @@ pub enum WaitStrategy {
 pub fn wait_until(deadline_ns: u64, strategy: WaitStrategy) -> u64 {
     match strategy {
         WaitStrategy::Blocking => {
-            let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t, tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long };
+            let ts = libc::timespec {
+                tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+                tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+            };
             loop {
                 // SAFETY: plain syscall with a valid timespec; EINTR is retried to the same deadline.
                 let rc = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };

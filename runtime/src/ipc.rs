@@ -175,6 +175,29 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
         Ok(n)
     }
 
+    /// Drains samples into `each` until `done(state)` or `budget` has passed, yielding the
+    /// CPU between looks: a sample reaches its subscribers one after another, and the
+    /// publisher may share this core. `true`: done.
+    pub fn drain_until<S>(
+        &self,
+        state: &mut S,
+        budget: Duration,
+        mut each: impl FnMut(&mut S, &T),
+        done: impl Fn(&S) -> bool,
+    ) -> Result<bool, String> {
+        let deadline = crate::clock::now_ns() + budget.as_nanos() as u64;
+        loop {
+            self.drain(|m| each(state, m))?;
+            if done(state) {
+                return Ok(true);
+            }
+            if crate::clock::now_ns() > deadline {
+                return Ok(false);
+            }
+            std::thread::yield_now();
+        }
+    }
+
     /// The oldest waiting sample, copied out; `None` when there is none. Never blocks.
     pub fn next(&self) -> Result<Option<T>, String> {
         Ok(self.subscriber.receive().map_err(|e| err("receive", e))?.map(|s| *s.payload()))

@@ -5,6 +5,8 @@ pub mod cleanup;
 pub mod clock;
 pub mod ipc;
 pub mod realtime;
+pub mod scheduler;
 pub mod stats;
+pub mod supervise;
 pub mod tick;
 pub mod timeouts;

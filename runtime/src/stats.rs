@@ -76,14 +76,19 @@ impl Latency {
         let mut total = 0;
         if !self.hist.is_empty() {
             for v in self.hist.iter_quantiles(5) {
-                total = v.count_since_last_iteration() + total;
+                total += v.count_since_last_iteration();
                 let p = v.quantile_iterated_to();
                 let inv = if p < 1.0 { format!("{:14.2}", 1.0 / (1.0 - p)) } else { String::new() };
                 let _ = writeln!(s, "{:12.3} {:2.12} {:10} {inv}", v.value_iterated_to() as f64 / 1000.0, p, total);
             }
         }
         let m = self.summary();
-        let _ = writeln!(s, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", m.mean / 1000.0, if self.hist.is_empty() { 0.0 } else { self.hist.stdev() / 1000.0 });
+        let _ = writeln!(
+            s,
+            "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]",
+            m.mean / 1000.0,
+            if self.hist.is_empty() { 0.0 } else { self.hist.stdev() / 1000.0 }
+        );
         let _ = writeln!(s, "#[Max     = {:12.3}, Total count    = {:12}]", m.max as f64 / 1000.0, m.count);
         let _ = writeln!(s, "#[Buckets = {:12}, SubBuckets     = {:12}]", self.hist.buckets(), self.hist.distinct_values());
         s

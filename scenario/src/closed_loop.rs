@@ -9,11 +9,12 @@
 //! 3. the plant advances state `k → k+1` holding the commands of tick `k−1` (tick 0: safe),
 //!    one period of command delay as on real drives;
 //! 4. commands `k` become the held commands, publications `k` what neighbours see next.
+//!
 //! A killed agent computes and publishes nothing more: its held command is the safe one and
 //! its neighbours keep seeing its last publication, growing stale.
 
-use cohort_agents::interface::{Agent, Observation, Publication, TickOutcome};
 use crate::{FaultKind, Scenario, ScenarioError, Setup};
+use cohort_agents::interface::{Agent, Observation, Publication, TickOutcome};
 use cohort_plant::collective::PlantFault;
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_plant::sensors::Sensors;

@@ -2,10 +2,10 @@
 //! controllers believe) against the references the scenario defines.
 
 use crate::closed_loop::{Observer, TickView};
+use crate::{CriteriaSpec, ObstacleZone, Scenario};
 use cohort_agents::controllers::ControllerSpec;
 use cohort_agents::payload::GraspMatrix;
 use cohort_agents::reference::{PointPath, PosePath};
-use crate::{CriteriaSpec, ObstacleZone, Scenario};
 use cohort_plant::geometry::rotation;
 use cohort_plant::hosted::PlantModel;
 use cohort_plant::wmm::positions;
@@ -186,7 +186,8 @@ impl Metrics {
                             continue;
                         }
                         let ee = positions(&cfg.agents[i], &a.q).ee;
-                        let target = Vector2::new(r.x, r.y) + rotation(r.z) * cfg.payload.as_ref().map_or(Vector2::zeros(), |pl| pl.grasp[i]);
+                        let target =
+                            Vector2::new(r.x, r.y) + rotation(r.z) * cfg.payload.as_ref().map_or(Vector2::zeros(), |pl| pl.grasp[i]);
                         self.ee_error = self.ee_error.max((ee - target).norm());
                     }
                 }
@@ -249,7 +250,9 @@ impl Metrics {
                     }
                 }
             }
-            if let (PlantModel::Unicycles { robots, .. }, Some((leader, offset)), Some(b)) = (v.plant, self.refs[i].formation, self.spec.formation_error) {
+            if let (PlantModel::Unicycles { robots, .. }, Some((leader, offset)), Some(b)) =
+                (v.plant, self.refs[i].formation, self.spec.formation_error)
+            {
                 let l = robots[leader].pose();
                 let slot = l.position() + rotation(l.phi) * offset;
                 if t >= b.after {
@@ -371,10 +374,24 @@ impl Metrics {
             upper("payload_error_recovered", recovered, fc.recovery.max, "m");
         }
         if let Some(d) = s.obstacle_distance {
-            out.push(CriterionResult { name: "obstacle_distance", measured: self.obstacle_distance, bound: d, upper: false, passed: self.obstacle_distance >= d, unit: "m" });
+            out.push(CriterionResult {
+                name: "obstacle_distance",
+                measured: self.obstacle_distance,
+                bound: d,
+                upper: false,
+                passed: self.obstacle_distance >= d,
+                unit: "m",
+            });
         }
         if let Some(d) = s.robot_distance {
-            out.push(CriterionResult { name: "robot_distance", measured: self.robot_distance, bound: d, upper: false, passed: self.robot_distance >= d, unit: "m" });
+            out.push(CriterionResult {
+                name: "robot_distance",
+                measured: self.robot_distance,
+                bound: d,
+                upper: false,
+                passed: self.robot_distance >= d,
+                unit: "m",
+            });
         }
         out
     }
@@ -408,10 +425,9 @@ pub fn references(spec: &ControllerSpec) -> References {
         },
         ControllerSpec::HybridImpedance(c) => References { contact_force: Some(c.f_d), ..References::default() },
         ControllerSpec::UnicycleTracking(c) => References { tracking: c.reference.point("reference").ok(), ..References::default() },
-        ControllerSpec::Formation(c) => References {
-            formation: c.leader.map(|l| (l, nalgebra::Vector2::from(c.offset))),
-            ..References::default()
-        },
+        ControllerSpec::Formation(c) => {
+            References { formation: c.leader.map(|l| (l, nalgebra::Vector2::from(c.offset))), ..References::default() }
+        }
         ControllerSpec::WmmMotion(s) => References {
             tracking: s.base_reference.point("base_reference").ok(),
             base: s.base_reference.point("base_reference").ok().map(|p| (p, BasePoint::Axle)),

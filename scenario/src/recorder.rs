@@ -5,10 +5,10 @@ use crate::closed_loop::{Observer, TickView};
 use crate::criteria::{BasePoint, References};
 use crate::Scenario;
 use cohort_agents::payload::GraspMatrix;
-pub use cohort_record::Record;
 use cohort_plant::geometry::rotation;
 use cohort_plant::hosted::PlantModel;
 use cohort_plant::wmm::positions;
+pub use cohort_record::Record;
 use nalgebra::Vector2;
 
 /// Records every tick of a closed loop into a [`Record`].
@@ -126,7 +126,16 @@ impl Recorder {
                 let qd = arm.qd();
                 let ee = arm.points().ee;
                 let f = arm.contact_force();
-                for (name, val) in [("q1", q.x), ("q2", q.y), ("qd1", qd.x), ("qd2", qd.y), ("ee.x", ee.x), ("ee.y", ee.y), ("contact.x", f.x), ("contact.y", f.y)] {
+                for (name, val) in [
+                    ("q1", q.x),
+                    ("q2", q.y),
+                    ("qd1", qd.x),
+                    ("qd2", qd.y),
+                    ("ee.x", ee.x),
+                    ("ee.y", ee.y),
+                    ("contact.x", f.x),
+                    ("contact.y", f.y),
+                ] {
                     self.push(first, || format!("agent0.{name}"), val);
                 }
             }
@@ -139,7 +148,19 @@ impl Recorder {
             }
             let p = v.seen[i];
             let pv = p.map_or([f64::NAN; 11], |p| {
-                [p.tick as f64, p.pose[0], p.pose[1], p.pose[2], p.velocity[0], p.velocity[1], p.ee[0], p.ee[1], p.ee_velocity[0], p.ee_velocity[1], f64::from(u8::from(p.healthy))]
+                [
+                    p.tick as f64,
+                    p.pose[0],
+                    p.pose[1],
+                    p.pose[2],
+                    p.velocity[0],
+                    p.velocity[1],
+                    p.ee[0],
+                    p.ee[1],
+                    p.ee_velocity[0],
+                    p.ee_velocity[1],
+                    f64::from(u8::from(p.healthy)),
+                ]
             });
             for (k, &val) in pv.iter().enumerate() {
                 self.push(first, || format!("agent{i}.published[{k}]"), val);

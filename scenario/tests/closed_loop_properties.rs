@@ -1,10 +1,10 @@
 //! Properties of the in-process closed loop: bit-for-bit determinism (with and without seeded
 //! noise), the one-period command delay, and S6's larger internal-force excursion than S5's.
 
-use cohort_scenario::Scenario;
+use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_scenario::criteria::Metrics;
 use cohort_scenario::recorder::{Record, Recorder};
-use cohort_scenario::closed_loop::ClosedLoop;
+use cohort_scenario::Scenario;
 use std::path::PathBuf;
 
 fn text(file: &str) -> String {

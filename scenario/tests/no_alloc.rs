@@ -1,8 +1,8 @@
 //! Steady-state ticks of the closed loop (sensing, every controller, guards, the plant)
 //! never touch the heap: a counting global allocator proves it.
 
-use cohort_scenario::Scenario;
 use cohort_scenario::closed_loop::{ClosedLoop, Quiet};
+use cohort_scenario::Scenario;
 
 #[path = "../../plant/tests/support/counting_alloc.rs"]
 mod counting_alloc;
@@ -13,7 +13,10 @@ fn steady_state_allocations(file: &str, noise: bool) -> usize {
     let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(file);
     let mut text = std::fs::read_to_string(&path).unwrap();
     if noise {
-        text = text.replace("[plant.payload]", "[plant.noise]\nposition = 1e-4\nangle = 1e-4\nvelocity = 1e-3\nforce = 0.05\nseed = 7\n\n[plant.payload]");
+        text = text.replace(
+            "[plant.payload]",
+            "[plant.noise]\nposition = 1e-4\nangle = 1e-4\nvelocity = 1e-3\nforce = 0.05\nseed = 7\n\n[plant.payload]",
+        );
     }
     let s = Scenario::parse(&text, file).unwrap();
     let mut sim = ClosedLoop::new(&s).unwrap();

@@ -1,9 +1,9 @@
 //! Closed loop, in-process and lock-step: every shipped scenario meets every criterion of
 //! its file (SCENARIOS.md), measured on the plant's true state.
 
-use cohort_scenario::Scenario;
-use cohort_scenario::criteria::Metrics;
 use cohort_scenario::closed_loop::ClosedLoop;
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::Scenario;
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {

@@ -4,17 +4,19 @@
 
 use cohort_agents::controllers::{BuildContext, ControllerSpec};
 use cohort_agents::interface::{Observation, Sensing};
-use cohort_scenario::Scenario;
-use cohort_scenario::criteria::Metrics;
-use cohort_scenario::recorder::{Both, Recorder};
-use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_agents::unicycle::{LawSpec, TrackingLaw, UnicycleCommand};
 use cohort_agents::wmm::cooperative::PointReference;
-use cohort_agents::wmm::motion::{computed_torque, reachable_target, resolve_arm, saturate, wheel_rates, MotionGains, MotionInputs, MotionLaw};
+use cohort_agents::wmm::motion::{
+    computed_torque, reachable_target, resolve_arm, saturate, wheel_rates, MotionGains, MotionInputs, MotionLaw,
+};
 use cohort_plant::collective::{Collective, CollectiveConfig, CollectiveState};
 use cohort_plant::sensors::WmmObservation;
 use cohort_plant::wmm::{dynamics, friction_torque, motion, Coords, WmmState};
 use cohort_plant::WmmParams;
+use cohort_scenario::closed_loop::ClosedLoop;
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::recorder::{Both, Recorder};
+use cohort_scenario::Scenario;
 use nalgebra::{Vector2, Vector4};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
@@ -174,7 +176,15 @@ gains = { ee = 5.0, velocity = 40.0 }
 
 fn build(spec: &str) -> Result<Box<dyn cohort_agents::interface::Controller>, cohort_plant::ParamError> {
     let spec: ControllerSpec = toml::from_str(spec).unwrap();
-    spec.build(&BuildContext { index: 0, agents: 1, period: 1e-3, payload: None, obstacles: &[], at: "agents[0].controller", limits: [40.0; 4] })
+    spec.build(&BuildContext {
+        index: 0,
+        agents: 1,
+        period: 1e-3,
+        payload: None,
+        obstacles: &[],
+        at: "agents[0].controller",
+        limits: [40.0; 4],
+    })
 }
 
 #[test]

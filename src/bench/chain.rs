@@ -20,7 +20,8 @@ pub struct ChainArgs {
 }
 
 fn scenario(n: usize) -> String {
-    let mut s = format!("id = \"chain-{n}\"\ntitle = \"{n} unicycles on their own circles\"\nduration = 60.0\n\n[plant]\nkind = \"unicycles\"\n");
+    let mut s =
+        format!("id = \"chain-{n}\"\ntitle = \"{n} unicycles on their own circles\"\nduration = 60.0\n\n[plant]\nkind = \"unicycles\"\n");
     for i in 0..n {
         let a = std::f64::consts::TAU * i as f64 / n as f64;
         let (cx, cy) = (20.0 * a.cos(), 20.0 * a.sin());
@@ -46,7 +47,10 @@ pub fn run(args: &ChainArgs) -> ExitCode {
     };
     let root = std::env::temp_dir().join(format!("cohort-bench-chain-{}", std::process::id()));
     let mut rows = Vec::new();
-    println!("{:>4} {:>12} {:>12} {:>12} {:>12} {:>10} {:>10} {:>14}", "N", "e2e p50 µs", "e2e p99 µs", "e2e p99.9 µs", "e2e max µs", "misses", "overruns", "lock-step ×RT");
+    println!(
+        "{:>4} {:>12} {:>12} {:>12} {:>12} {:>10} {:>10} {:>14}",
+        "N", "e2e p50 µs", "e2e p99 µs", "e2e p99.9 µs", "e2e max µs", "misses", "overruns", "lock-step ×RT"
+    );
     for &n in &args.agents {
         let dir = root.join(format!("n{n}"));
         let _ = std::fs::create_dir_all(&dir);
@@ -57,7 +61,17 @@ pub fn run(args: &ChainArgs) -> ExitCode {
         let secs = args.seconds.to_string();
         let run = |mode: &str, out: &str| {
             Command::new(&exe)
-                .args(["launch", file.to_str().unwrap_or_default(), "--mode", mode, "--duration", &secs, "--fault-after", "1000000000", "--record"])
+                .args([
+                    "launch",
+                    file.to_str().unwrap_or_default(),
+                    "--mode",
+                    mode,
+                    "--duration",
+                    &secs,
+                    "--fault-after",
+                    "1000000000",
+                    "--record",
+                ])
                 .arg(dir.join(out))
                 .output()
         };
@@ -84,7 +98,8 @@ pub fn run(args: &ChainArgs) -> ExitCode {
             let _ = std::fs::create_dir_all(out);
             let _ = std::fs::copy(dir.join("rt").join("end_to_end.hgrm"), out.join(format!("chain-n{n}-end_to_end.hgrm")));
         }
-        let compute_p99 = rt["agents"].as_array().map_or(0, |a| a.iter().filter_map(|x| x["compute_ns"]["p99"].as_u64()).max().unwrap_or(0));
+        let compute_p99 =
+            rt["agents"].as_array().map_or(0, |a| a.iter().filter_map(|x| x["compute_ns"]["p99"].as_u64()).max().unwrap_or(0));
         rows.push(serde_json::json!({
             "agents": n, "processes": n + 2, "end_to_end_ns": rt["end_to_end_ns"], "wake_up_ns": rt["wake_up_ns"],
             "agent_compute_p99_ns": compute_p99, "misses": misses, "ticks": rt["ticks"], "overruns": rt["overruns"],
@@ -93,7 +108,8 @@ pub fn run(args: &ChainArgs) -> ExitCode {
     }
     let _ = std::fs::remove_dir_all(&root);
     if let Some(out) = &args.out {
-        let v = serde_json::json!({"seconds": args.seconds, "scenario": "N unicycles on their own circles (unicycle_tracking)", "rows": rows});
+        let v =
+            serde_json::json!({"seconds": args.seconds, "scenario": "N unicycles on their own circles (unicycle_tracking)", "rows": rows});
         if let Err(e) = std::fs::write(out.join("chain.json"), serde_json::to_string_pretty(&v).unwrap_or_default()) {
             eprintln!("cohort bench chain: {}: {e}", out.display());
             return ExitCode::from(1);

@@ -118,7 +118,10 @@ pub fn run(args: &JitterArgs) -> ExitCode {
     let mut a = Latency::new("cohort scheduler wake-up");
     let mut b = Latency::new("cyclictest");
     let mut have_cyclictest = true;
-    println!("{} blocks of {per_block} periods of {} µs each side, priority {}, cpu {:?}", args.blocks, args.period_us, args.priority, args.cpu);
+    println!(
+        "{} blocks of {per_block} periods of {} µs each side, priority {}, cpu {:?}",
+        args.blocks, args.period_us, args.priority, args.cpu
+    );
     let mut refused = Vec::new();
     for _ in 0..args.blocks {
         refused = ours(args, per_block, &mut a);

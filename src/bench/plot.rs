@@ -100,13 +100,27 @@ pub fn draw(title: &str, series: &[(String, Vec<(f64, f64)>)], marks: &[(String,
             .map_err(err)?;
         for (label, us) in marks {
             let style = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1);
-            chart.draw_series(DashedLineSeries::new([(0.0, *us), (x_max, *us)], 6, 4, style)).map_err(err)?.label(label.clone()).legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+            chart
+                .draw_series(DashedLineSeries::new([(0.0, *us), (x_max, *us)], 6, 4, style))
+                .map_err(err)?
+                .label(label.clone())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
         }
         for (i, (label, points)) in series.iter().enumerate() {
             let c = colour(i);
-            chart.draw_series(LineSeries::new(points.iter().copied(), c.stroke_width(2))).map_err(err)?.label(label.clone()).legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+            chart
+                .draw_series(LineSeries::new(points.iter().copied(), c.stroke_width(2)))
+                .map_err(err)?
+                .label(label.clone())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.9)).border_style(BLACK).draw().map_err(err)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
         root.present().map_err(err)?;
     }
     Ok(svg)
@@ -123,7 +137,11 @@ pub fn run(args: &PlotArgs) -> ExitCode {
             let (label, file) = split(s)?;
             series.push((label, read_hgrm(Path::new(&file))?));
         }
-        let marks = args.marks.iter().map(|m| split(m).and_then(|(l, v)| Ok((l, v.parse::<f64>().map_err(|e| format!("{m}: {e}"))?)))).collect::<Result<Vec<_>, _>>()?;
+        let marks = args
+            .marks
+            .iter()
+            .map(|m| split(m).and_then(|(l, v)| Ok((l, v.parse::<f64>().map_err(|e| format!("{m}: {e}"))?))))
+            .collect::<Result<Vec<_>, _>>()?;
         let svg = draw(&args.title, &series, &marks)?;
         std::fs::write(&args.out, svg).map_err(|e| format!("{}: {e}", args.out.display()))
     };
@@ -133,39 +151,6 @@ pub fn run(args: &PlotArgs) -> ExitCode {
             eprintln!("cohort bench plot: {e}");
             ExitCode::from(1)
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use cohort_runtime::stats::Latency;
-
-    #[test]
-    fn nines_are_labelled_as_percentiles() {
-        assert_eq!(nines_label(0.0), "0 %");
-        assert_eq!(nines_label(1.0), "90 %");
-        assert_eq!(nines_label(2.0), "99 %");
-        assert_eq!(nines_label(3.0), "99.9 %");
-        assert_eq!(nines_label(4.0), "99.99 %");
-    }
-
-    #[test]
-    fn a_histogram_file_reads_back_and_draws() {
-        let mut l = Latency::new("t");
-        for v in 1..=10_000u64 {
-            l.record(v * 1000);
-        }
-        let path = std::env::temp_dir().join(format!("cohort-plot-{}.hgrm", std::process::id()));
-        std::fs::write(&path, l.percentile_distribution()).unwrap();
-        let p = read_hgrm(&path).unwrap();
-        let _ = std::fs::remove_file(&path);
-        // Monotone in both axes; the median near 5 ms.
-        assert!(p.windows(2).all(|w| w[0].0 <= w[1].0 && w[0].1 <= w[1].1));
-        let median = p.iter().find(|q| q.0 >= -(0.5f64).log10()).unwrap();
-        assert!((median.1 - 5000.0).abs() < 10.0, "{median:?}");
-        let svg = draw("test", &[("a".into(), p)], &[("1 ms".into(), 1000.0)]).unwrap();
-        assert!(svg.starts_with("<svg") && svg.contains("99.9 %") && svg.contains("1 ms"));
     }
 }
 
@@ -222,10 +207,53 @@ pub fn bars(title: &str, x_desc: &str, rows: &[(String, Vec<(String, f64)>)]) ->
                     rects.push(Rectangle::new([(start, y - 0.3), (start + s.1.max(0.0), y + 0.3)], c.filled()));
                 }
             }
-            chart.draw_series(rects).map_err(err)?.label(part.clone()).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()));
+            chart
+                .draw_series(rects)
+                .map_err(err)?
+                .label(part.clone())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()));
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.9)).border_style(BLACK).draw().map_err(err)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
         root.present().map_err(err)?;
     }
     Ok(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cohort_runtime::stats::Latency;
+
+    #[test]
+    fn nines_are_labelled_as_percentiles() {
+        assert_eq!(nines_label(0.0), "0 %");
+        assert_eq!(nines_label(1.0), "90 %");
+        assert_eq!(nines_label(2.0), "99 %");
+        assert_eq!(nines_label(3.0), "99.9 %");
+        assert_eq!(nines_label(4.0), "99.99 %");
+    }
+
+    #[test]
+    fn a_histogram_file_reads_back_and_draws() {
+        let mut l = Latency::new("t");
+        for v in 1..=10_000u64 {
+            l.record(v * 1000);
+        }
+        let path = std::env::temp_dir().join(format!("cohort-plot-{}.hgrm", std::process::id()));
+        std::fs::write(&path, l.percentile_distribution()).unwrap();
+        let p = read_hgrm(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        // Monotone in both axes; the median near 5 ms.
+        assert!(p.windows(2).all(|w| w[0].0 <= w[1].0 && w[0].1 <= w[1].1));
+        let median = p.iter().find(|q| q.0 >= -(0.5f64).log10()).unwrap();
+        assert!((median.1 - 5000.0).abs() < 10.0, "{median:?}");
+        let svg = draw("test", &[("a".into(), p)], &[("1 ms".into(), 1000.0)]).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("99.9 %") && svg.contains("1 ms"));
+    }
 }

@@ -168,7 +168,12 @@ fn netft(a: &NetFtArgs) -> Result<(), String> {
     let sim = SimNetFt::start(c).map_err(|e| format!("{}: {e}", a.bind))?;
     let w: [f64; 6] = a.wrench.as_slice().try_into().map_err(|_| format!("--wrench needs 6 values, got {}", a.wrench.len()))?;
     sim.set_force(w);
-    eprintln!("simulated Net F/T: RDT on {}{}{}", sim.rdt_addr(), sim.http_addr().map(|h| format!(", web on {h}")).unwrap_or_default(), sim.calinfo_addr().map(|h| format!(", READCALINFO on {h}")).unwrap_or_default());
+    eprintln!(
+        "simulated Net F/T: RDT on {}{}{}",
+        sim.rdt_addr(),
+        sim.http_addr().map(|h| format!(", web on {h}")).unwrap_or_default(),
+        sim.calinfo_addr().map(|h| format!(", READCALINFO on {h}")).unwrap_or_default()
+    );
     let begin = Instant::now();
     while !done(begin, a.duration) {
         std::thread::sleep(Duration::from_millis(5));
@@ -185,7 +190,8 @@ fn netft(a: &NetFtArgs) -> Result<(), String> {
 }
 
 fn drives(a: &DrivesArgs) -> Result<(), String> {
-    if !(a.inertia > 0.0) || !(a.damping >= 0.0) || !(a.rated_torque > 0.0 && a.rated_torque <= 1e6) || a.counts_per_rev == 0 {
+    let valid = a.inertia > 0.0 && a.damping >= 0.0 && a.rated_torque > 0.0 && a.rated_torque <= 1e6 && a.counts_per_rev > 0;
+    if !valid {
         return Err("--inertia, --rated-torque (≤ 1e6) and --counts-per-rev must be positive, --damping not negative".into());
     }
     for (k, &n) in a.nodes.iter().enumerate() {
@@ -199,7 +205,11 @@ fn drives(a: &DrivesArgs) -> Result<(), String> {
     let cfgs: Vec<SimDriveConfig> = a
         .nodes
         .iter()
-        .map(|&n| SimDriveConfig { rated_torque_mnm: (a.rated_torque * 1e3).round() as u32, counts_per_rev: a.counts_per_rev, ..SimDriveConfig::new(n) })
+        .map(|&n| SimDriveConfig {
+            rated_torque_mnm: (a.rated_torque * 1e3).round() as u32,
+            counts_per_rev: a.counts_per_rev,
+            ..SimDriveConfig::new(n)
+        })
         .collect();
     let host = DriveHost::start(&cfgs, a.bind, a.peer).map_err(|e| format!("{}: {e}", a.bind))?;
     eprintln!("simulated CiA 402 drives {:?} on {} (master at {})", a.nodes, host.local_addr(), a.peer);
@@ -241,6 +251,9 @@ fn drives(a: &DrivesArgs) -> Result<(), String> {
         .iter()
         .map(|c| serde_json::json!({"syncs": c.syncs, "rpdos_applied": c.rpdos_applied, "tpdos_sent": c.tpdos_sent, "heartbeats_sent": c.heartbeats_sent, "emcys_sent": c.emcys_sent, "sdo_requests": c.sdo_requests, "malformed": c.malformed}))
         .collect();
-    println!("{}", serde_json::json!({"device": "drives", "drives": drives, "positions_rad": positions, "enabled": enabled, "torque_nm": torques, "can_malformed": report.1.malformed, "can_frames_received": report.1.frames_received}));
+    println!(
+        "{}",
+        serde_json::json!({"device": "drives", "drives": drives, "positions_rad": positions, "enabled": enabled, "torque_nm": torques, "can_malformed": report.1.malformed, "can_frames_received": report.1.frames_received})
+    );
     Ok(())
 }

@@ -96,11 +96,12 @@ fn load_params(path: &Path) -> Result<WmmParams, String> {
 /// The 1-based line where `key = …` is set, for error messages (arrays: `friction[2]` → `friction`).
 fn line_of_key(text: &str, field: &str) -> Option<usize> {
     let key = field.split('[').next().unwrap_or(field);
-    text.lines().position(|l| {
-        let l = l.trim_start();
-        l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
-    })
-    .map(|i| i + 1)
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map(|i| i + 1)
 }
 
 fn one_line(s: &str) -> String {

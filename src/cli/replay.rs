@@ -5,9 +5,9 @@
 
 use clap::Args;
 use cohort_agents::interface::{Observation, Publication};
-use cohort_scenario::Scenario;
 use cohort_plant::hosted::{PlantKind, Sensing};
 use cohort_plant::sensors::{ArmObservation, WmmObservation};
+use cohort_scenario::Scenario;
 use nalgebra::{SVector, Vector2, Vector3, Vector4};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -26,7 +26,11 @@ fn sensing(kind: PlantKind, v: &[f64]) -> Sensing {
             pin_force_world: Vector2::new(v[11], v[12]),
             pin_force_link2: Vector2::new(v[13], v[14]),
         }),
-        PlantKind::Arm => Sensing::Arm(ArmObservation { q: Vector2::new(v[0], v[1]), qd: Vector2::new(v[2], v[3]), contact_force: Vector2::new(v[4], v[5]) }),
+        PlantKind::Arm => Sensing::Arm(ArmObservation {
+            q: Vector2::new(v[0], v[1]),
+            qd: Vector2::new(v[2], v[3]),
+            contact_force: Vector2::new(v[4], v[5]),
+        }),
         PlantKind::Unicycles => Sensing::Unicycle(Vector3::new(v[0], v[1], v[2])),
     }
 }

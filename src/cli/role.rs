@@ -1,8 +1,8 @@
 //! `cohort role …`: the child processes `cohort launch` starts (not for people to run).
 
 use clap::{Args, Subcommand};
-use cohort_scenario::IoMode;
 use cohort_runtime::realtime::RealtimeRequest;
+use cohort_scenario::IoMode;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

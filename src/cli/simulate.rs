@@ -3,10 +3,10 @@
 //! `cohort check SCENARIO` validates a file without running it.
 
 use clap::Args;
-use cohort_scenario::Scenario;
+use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_scenario::criteria::Metrics;
 use cohort_scenario::recorder::{Both, Recorder};
-use cohort_scenario::closed_loop::ClosedLoop;
+use cohort_scenario::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -81,7 +81,14 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     let mut sim = ClosedLoop::new(scenario).map_err(|e| e.to_string())?;
     let mut metrics = Metrics::new(scenario);
     let mut recorder = Recorder::new(scenario, args.record_every);
-    println!("{} — {}: {} agents, {} ticks of {} ms (lock-step, in-process)", spec.id, spec.title, spec.agents.len(), ticks, spec.period * 1e3);
+    println!(
+        "{} — {}: {} agents, {} ticks of {} ms (lock-step, in-process)",
+        spec.id,
+        spec.title,
+        spec.agents.len(),
+        ticks,
+        spec.period * 1e3
+    );
     let started = Instant::now();
     let fault = sim.run(ticks, &mut Both(&mut metrics, &mut recorder)).err();
     let wall = started.elapsed().as_secs_f64();

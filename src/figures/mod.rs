@@ -27,8 +27,8 @@ mod tests;
 
 use clearances::distance_panels;
 use cohort_agents::controllers::ControllerSpec;
-use cohort_scenario::{Bound, FaultKind, ScenarioSpec};
 use cohort_scenario::recorder::Record;
+use cohort_scenario::{Bound, FaultKind, ScenarioSpec};
 use plot::{Dash, Event, Line, Panel, Zone};
 use std::path::{Path, PathBuf};
 

@@ -2,10 +2,10 @@
 //! titled SVG; missing or ragged columns draw less and never panic.
 
 use super::write_figures;
-use cohort_scenario::{FaultKind, FaultSpec, ObstacleZone, Scenario, ScenarioSpec};
-use cohort_scenario::recorder::{Both, Record, Recorder};
 use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_scenario::criteria::Metrics;
+use cohort_scenario::recorder::{Both, Record, Recorder};
+use cohort_scenario::{FaultKind, FaultSpec, ObstacleZone, Scenario, ScenarioSpec};
 use std::path::{Path, PathBuf};
 
 fn scenario(file: &str) -> Scenario {

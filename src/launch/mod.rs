@@ -3,20 +3,19 @@
 //! histograms that each period met its budget. The summary compares the run against the
 //! scenario's criteria; the exit code is 0 only when it completed cleanly and they held.
 
-mod children;
-mod scheduler;
-mod signals;
 mod summary;
 
 use crate::roles;
-use children::ChildProc;
 use clap::{Args, ValueEnum};
-use cohort_scenario::{FaultKind, IoMode};
-use roles::devices::DevicePlan;
+use cohort_msgs::{CommandMsg, TickMsg};
 use cohort_runtime::clock::WaitStrategy;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_msgs::{CommandMsg, TickMsg};
-use scheduler::{LoopConfig, Mode, Ports, Progress};
+use cohort_runtime::scheduler::ports::MonotonicClock;
+use cohort_runtime::scheduler::{self, LoopConfig, Mode, Progress};
+use cohort_runtime::supervise::{signals, ChildProc, RunProcesses, SchedulerPorts};
+use cohort_runtime::timeouts::{AGENT_FINISH_WAIT, CORE_FINISH_WAIT, READY_WAIT};
+use cohort_scenario::{FaultKind, IoMode};
+use roles::devices::DevicePlan;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -106,10 +105,24 @@ fn io_name(m: IoMode) -> &'static str {
 }
 
 /// Arguments a child needs to join this run.
-fn child_args(args: &LaunchArgs, prefix: &str, out: &std::path::Path, role: &[String], prio: Option<i32>, cpu: Option<usize>) -> Vec<String> {
+fn child_args(
+    args: &LaunchArgs,
+    prefix: &str,
+    out: &std::path::Path,
+    role: &[String],
+    prio: Option<i32>,
+    cpu: Option<usize>,
+) -> Vec<String> {
     let mut a = vec!["role".to_string()];
     a.extend_from_slice(role);
-    a.extend(["--scenario".into(), args.scenario.display().to_string(), "--prefix".into(), prefix.into(), "--out".into(), out.display().to_string()]);
+    a.extend([
+        "--scenario".into(),
+        args.scenario.display().to_string(),
+        "--prefix".into(),
+        prefix.into(),
+        "--out".into(),
+        out.display().to_string(),
+    ]);
     if let Some(p) = args.period {
         a.extend(["--period".into(), p.to_string()]);
     }
@@ -168,7 +181,13 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     result
 }
 
-fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &str, out: &std::path::Path, ticks: u64) -> Result<bool, String> {
+fn supervise(
+    args: &LaunchArgs,
+    scenario: &cohort_scenario::Scenario,
+    prefix: &str,
+    out: &std::path::Path,
+    ticks: u64,
+) -> Result<bool, String> {
     let spec = &scenario.spec;
     let n = spec.agents.len();
     let ipc = RunIpc::new(prefix, n)?;
@@ -203,18 +222,22 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &s
         if io == IoMode::Hil {
             // The plant hosts the simulated devices: they must be up before the IO process
             // configures them.
-            await_ready(&ready, &mut ready_count, 1, Duration::from_secs(20), &tick_out, &mut core, &mut agents)?;
+            await_ready(&ready, &mut ready_count, 1, READY_WAIT, &tick_out, &mut core, &mut agents)?;
         }
         core.push(ChildProc::spawn("io", &role_args(&["io".into()], prio(10), cpu(1)))?);
     }
     for i in 0..n {
-        agents.push(ChildProc::spawn(&format!("agent {i}"), &role_args(&["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)))?);
+        agents.push(ChildProc::spawn(
+            &format!("agent {i}"),
+            &role_args(&["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)),
+        )?);
     }
     let want = core.len() + n;
     // Devices come up one robot after another, each within its start-up timeout.
     let devices: f64 = scenario.io_plan(io).iter().flatten().map(|d| d.startup_timeout).sum();
-    await_ready(&ready, &mut ready_count, want, Duration::from_secs_f64(20.0 + devices), &tick_out, &mut core, &mut agents)?;
-    let rt = cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
+    await_ready(&ready, &mut ready_count, want, READY_WAIT + Duration::from_secs_f64(devices), &tick_out, &mut core, &mut agents)?;
+    let rt =
+        cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
     let mut refusals = rt.refusals();
     // Held for the whole run: keeps the CPUs out of deep idle states (PM QoS).
     let _qos = match cohort_runtime::realtime::hold_low_wake_latency() {
@@ -235,6 +258,7 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &s
         .collect();
     let cfg = LoopConfig {
         mode,
+        agents: n,
         ticks,
         period: Duration::from_secs_f64(spec.period),
         wait: match args.wait {
@@ -248,7 +272,16 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &s
     let progress = Arc::new(Progress::default());
     let show = summary::progress_thread(progress.clone(), ticks, spec.period);
     let io_note = if plan.is_some() { format!(", devices through the IO process ({})", io_name(io)) } else { String::new() };
-    println!("{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes{io_note}", spec.id, spec.title, n, ticks, spec.period * 1e3, mode, core.len() + n + 1);
+    println!(
+        "{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes{io_note}",
+        spec.id,
+        spec.title,
+        n,
+        ticks,
+        spec.period * 1e3,
+        mode,
+        core.len() + n + 1
+    );
     for r in &refusals {
         println!("real-time set-up: {r}; running at normal priority");
     }
@@ -257,11 +290,12 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &s
         println!("warning: --wait spinning with {} busy-polling processes on {cores} CPUs: they will take turns (ms each) or, under SCHED_FIFO, starve each other; spinning is for one isolated core per process", n + 2);
     }
     let started = std::time::Instant::now();
-    let result = scheduler::run(&cfg, &Ports { ticks: &tick_out, commands: &commands }, &mut core, &mut agents, &progress);
+    let ports = SchedulerPorts { ticks: &tick_out, commands: &commands };
+    let result = scheduler::run(&cfg, &ports, &mut RunProcesses { core: &mut core, agents: &mut agents }, &MonotonicClock, &progress);
     let wall = started.elapsed();
     show.store(false, Ordering::Relaxed);
     stop_all(&tick_out, &mut core, &mut agents);
-    let result = result?;
+    let result = result.map_err(|e| e.to_string())?;
     // Processes that died (faults, injected kills) leave nodes iceoryx2 knows are dead.
     let dead = ipc.cleanup_dead_nodes();
     if dead > 0 {
@@ -269,7 +303,8 @@ fn supervise(args: &LaunchArgs, scenario: &cohort_scenario::Scenario, prefix: &s
     }
     let ok = summary::report(scenario, out, &result, wall, mode, io != IoMode::Hardware)?;
     if io != IoMode::Hardware {
-        match cohort_record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures"))) {
+        match cohort_record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures")))
+        {
             Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
             Err(e) => println!("figures: none ({e})"),
         }
@@ -285,21 +320,32 @@ fn core_affinity_count() -> usize {
 fn stop_all(tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [ChildProc]) {
     let _ = tick_out.send_with(|t| t.stop = 1);
     for c in core.iter_mut() {
-        c.finish(Duration::from_secs(10));
+        c.finish(CORE_FINISH_WAIT);
     }
     for a in agents.iter_mut() {
         a.signal(libc::SIGCONT);
-        a.finish(Duration::from_secs(2));
+        a.finish(AGENT_FINISH_WAIT);
     }
 }
 
 /// Waits until `want` children in all have said their ports exist; one that dies first is
 /// reported with its last words, and everything started is stopped.
-fn await_ready(ready: &cohort_runtime::ipc::EventListener, count: &mut usize, want: usize, limit: Duration, tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [ChildProc]) -> Result<(), String> {
+fn await_ready(
+    ready: &cohort_runtime::ipc::EventListener,
+    count: &mut usize,
+    want: usize,
+    limit: Duration,
+    tick_out: &Outlet<TickMsg>,
+    core: &mut [ChildProc],
+    agents: &mut [ChildProc],
+) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     while *count < want {
         ready.timed_wait(|a| *count += a.count.max(1) as usize, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
-        let failed = core.iter_mut().chain(agents.iter_mut()).find_map(|c| (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words())));
+        let failed = core
+            .iter_mut()
+            .chain(agents.iter_mut())
+            .find_map(|c| (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words())));
         if let Some(why) = failed {
             // Give the stderr forwarder a moment to catch the child's last words.
             std::thread::sleep(Duration::from_millis(50));

@@ -2,9 +2,9 @@
 //! judged, where the record and histograms went, and the verdict. A progress line while it
 //! runs, only when stdout is a terminal.
 
-use super::scheduler::{LoopResult, Mode, Progress};
-use cohort_scenario::Scenario;
+use cohort_runtime::scheduler::{LoopResult, Mode, Progress};
 use cohort_runtime::stats::{table_header, table_row, Latency};
+use cohort_scenario::Scenario;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,7 +43,13 @@ fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
 pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, mode: Mode, with_model: bool) -> Result<bool, String> {
     let spec = &scenario.spec;
     let simulated = r.ticks_done as f64 * spec.period;
-    println!("\nran {} ticks ({simulated:.3} s simulated) in {:.3} s wall ({:.1}× real time){}", r.ticks_done, wall.as_secs_f64(), simulated / wall.as_secs_f64().max(1e-9), if r.interrupted { ", interrupted" } else { "" });
+    println!(
+        "\nran {} ticks ({simulated:.3} s simulated) in {:.3} s wall ({:.1}× real time){}",
+        r.ticks_done,
+        wall.as_secs_f64(),
+        simulated / wall.as_secs_f64().max(1e-9),
+        if r.interrupted { ", interrupted" } else { "" }
+    );
     println!("\n{}", table_header());
     if mode == Mode::Realtime {
         println!("{}", table_row("scheduler wake-up", &r.wake.summary(), None));
@@ -52,13 +58,28 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     println!("{}", table_row("end-to-end tick", &r.end_to_end.summary(), (mode == Mode::Realtime).then_some(total_misses)));
     for i in 0..r.compute.len() {
         println!("{}", table_row(&format!("agent {i} compute"), &r.compute[i].summary(), None));
-        println!("{}", table_row(&format!("agent {i} state→command"), &r.state_to_command[i].summary(), (mode == Mode::Realtime).then_some(r.misses[i])));
+        println!(
+            "{}",
+            table_row(
+                &format!("agent {i} state→command"),
+                &r.state_to_command[i].summary(),
+                (mode == Mode::Realtime).then_some(r.misses[i])
+            )
+        );
     }
     if mode == Mode::Realtime {
-        println!("scheduler overruns (woke > 1 period late, schedule shifted): {} ({:.1} ms in all)", r.overruns, r.shifted_ns as f64 / 1e6);
+        println!(
+            "scheduler overruns (woke > 1 period late, schedule shifted): {} ({:.1} ms in all)",
+            r.overruns,
+            r.shifted_ns as f64 / 1e6
+        );
     }
     let budget_ok = r.end_to_end.summary().max < (spec.period * 1e9) as u64;
-    println!("control budget {:.1} ms: {}", spec.period * 1e3, if budget_ok { "every measured tick's end-to-end latency was below it" } else { "exceeded (see max)" });
+    println!(
+        "control budget {:.1} ms: {}",
+        spec.period * 1e3,
+        if budget_ok { "every measured tick's end-to-end latency was below it" } else { "exceeded (see max)" }
+    );
 
     // Histograms and a JSON summary beside the record.
     write_histogram(out, "end_to_end.hgrm", &r.end_to_end)?;
@@ -78,7 +99,11 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         .collect();
     for (i, f) in r.faults.iter().enumerate() {
         if let Some((k, why)) = f {
-            println!("fault: agent {i} at tick {k} (t = {:.3} s): {why}; its actuators held safe{}", *k as f64 * spec.period, if planned.contains(&i) { " (injected by the scenario)" } else { "" });
+            println!(
+                "fault: agent {i} at tick {k} (t = {:.3} s): {why}; its actuators held safe{}",
+                *k as f64 * spec.period,
+                if planned.contains(&i) { " (injected by the scenario)" } else { "" }
+            );
         }
     }
     if let Some(p) = &r.plant_died {
@@ -96,11 +121,15 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         "overruns": r.overruns,
         "shifted_ns": r.shifted_ns,
     });
-    std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default()).map_err(|e| format!("timing.json: {e}"))?;
+    std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
+        .map_err(|e| format!("timing.json: {e}"))?;
 
     io_summary(out);
     if !with_model {
-        println!("\ncriteria: not judged (hardware mode: no model holds the true state); the devices' readings: {}/io_agent*.csv", out.display());
+        println!(
+            "\ncriteria: not judged (hardware mode: no model holds the true state); the devices' readings: {}/io_agent*.csv",
+            out.display()
+        );
         let ok = !r.interrupted && r.plant_died.is_none() && r.ticks_done > 0 && unexpected.is_empty();
         println!("{}", if ok { "COMPLETED" } else { "FAIL" });
         return Ok(ok);
@@ -134,10 +163,14 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
 
 /// One line per robot the IO process served (from its `io.json`), if it ran.
 fn io_summary(out: &Path) {
-    let Some(io) = std::fs::read_to_string(out.join("io.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) else { return };
+    let Some(io) = std::fs::read_to_string(out.join("io.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    else {
+        return;
+    };
     println!();
     for a in io["agents"].as_array().cloned().unwrap_or_default() {
-        let faults: Vec<String> = a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();
+        let faults: Vec<String> =
+            a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();
         println!(
             "io agent {}: {} periods, {} with late drive answers, {} without a new force record; CAN malformed {}, Net F/T lost {} malformed {}; device faults: {}",
             a["agent"],

@@ -4,9 +4,10 @@
 
 use super::load;
 use cohort_agents::interface::{Observation, Publication};
+use cohort_msgs::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_msgs::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
+use cohort_runtime::tick::{AgentSet, Intake};
 
 pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
@@ -41,6 +42,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
     let role = format!("agent{me}");
+    let everyone = AgentSet::first(n);
     loop {
         if args.spin {
             std::hint::spin_loop();
@@ -62,25 +64,29 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
         }
         let k = msg.tick;
         window.tick(k, 1);
-        // Wait (briefly) for every neighbour publication of tick k−1 the scheduler has seen:
-        // a sample reaches its subscribers one after another.
-        let want = msg.fresh_mask & !(1u64 << me.min(63));
-        let deadline = now_ns() + args.seen_sample_wait_ns();
-        loop {
-            neighbours.drain(|c| {
+        // Wait (briefly) for every neighbour publication of tick k−1 the scheduler has
+        // declared in: a sample reaches its subscribers one after another.
+        let mut intake = Intake::new(k, AgentSet::from_bits(msg.fresh_mask).minus(AgentSet::only(me)), AgentSet::EMPTY);
+        let newer_than_previous_tick = |p: &Option<Publication>| p.is_some_and(|p| p.tick + 1 >= k);
+        for j in (0..n).filter(|&j| newer_than_previous_tick(&latest[j])) {
+            intake.arrived(j);
+        }
+        let mut state = (&mut intake, &mut latest, &mut previous);
+        neighbours.drain_until(
+            &mut state,
+            args.seen_sample_wait(),
+            |(intake, latest, previous), c| {
                 let j = c.agent as usize;
                 if j < n && j != me && latest[j].is_none_or(|p| p.tick < c.tick) {
                     previous[j] = latest[j];
                     latest[j] = Some(super::publication::from_msg(&c.publication));
+                    if newer_than_previous_tick(&latest[j]) {
+                        intake.arrived(j);
+                    }
                 }
-            })?;
-            let have = (0..n).filter(|&j| latest[j].is_some_and(|p| p.tick + 1 >= k)).fold(0u64, |m, j| m | (1 << j.min(63)));
-            if have & want == want || now_ns() > deadline {
-                break;
-            }
-            // The publisher is between two deliveries: let it run (this machine may have one core for both).
-            std::thread::yield_now();
-        }
+            },
+            |(intake, _, _)| intake.complete(everyone),
+        )?;
         for j in 0..n {
             seen[j] = match latest[j] {
                 Some(p) if p.tick < k => Some(p),

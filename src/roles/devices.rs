@@ -3,10 +3,10 @@
 //! hardware), written to `devices.json` in the run directory for the plant and the IO
 //! process; and the io crate's configurations built from the scenario's `[agents.io]`.
 
-use cohort_scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
 use cohort_io::cia402::{MasterConfig, SimDriveConfig};
 use cohort_io::netft::{CalibrationSource, CountsPerUnit, NetFtConfig, SimClock, SimConfig};
 use cohort_io::station::{ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig};
+use cohort_scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
 use serde::{Deserialize, Serialize};
 use std::net::{SocketAddr, TcpListener, UdpSocket};
 use std::path::Path;
@@ -56,7 +56,9 @@ impl DevicePlan {
             let Some(spec) = spec else { continue };
             let e = if hardware {
                 let (master, drives) = match spec.drives.transport {
-                    CanTransportKind::Cannelloni => spec.drives.cannelloni(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
+                    CanTransportKind::Cannelloni => {
+                        spec.drives.cannelloni(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?
+                    }
                     CanTransportKind::Socketcan => (None, None),
                 };
                 let netft = match &spec.netft {
@@ -65,11 +67,25 @@ impl DevicePlan {
                 };
                 // A real sensor serves calibration on its own address: web port 80, TCP 49151.
                 let with_port = |p: u16| netft.map(|a| SocketAddr::new(a.ip(), p));
-                Endpoints { agent, master, drives, netft, netft_http: with_port(80), netft_calinfo: with_port(cohort_io::netft::calibration::CALINFO_PORT) }
+                Endpoints {
+                    agent,
+                    master,
+                    drives,
+                    netft,
+                    netft_http: with_port(80),
+                    netft_calinfo: with_port(cohort_io::netft::calibration::CALINFO_PORT),
+                }
             } else {
                 let netft = spec.netft.as_ref().map(|_| free_udp()).transpose()?;
                 let tcp = |k: CalibrationKind| spec.netft.as_ref().filter(|n| n.calibration == k).map(|_| free_tcp()).transpose();
-                Endpoints { agent, master: Some(free_udp()?), drives: Some(free_udp()?), netft, netft_http: tcp(CalibrationKind::Http)?, netft_calinfo: tcp(CalibrationKind::Tcp)? }
+                Endpoints {
+                    agent,
+                    master: Some(free_udp()?),
+                    drives: Some(free_udp()?),
+                    netft,
+                    netft_http: tcp(CalibrationKind::Http)?,
+                    netft_calinfo: tcp(CalibrationKind::Tcp)?,
+                }
             };
             agents.push(e);
         }
@@ -108,7 +124,11 @@ pub const LOCKSTEP_SUPERVISION: Duration = Duration::from_secs(2);
 pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Result<ArmStationConfig, String> {
     let floor = |t: f64| {
         let t = Duration::from_secs_f64(t);
-        if lockstep { t.max(LOCKSTEP_SUPERVISION) } else { t }
+        if lockstep {
+            t.max(LOCKSTEP_SUPERVISION)
+        } else {
+            t
+        }
     };
     let d = &spec.drives;
     let transport = match d.transport {
@@ -158,7 +178,11 @@ pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::S
     let drives = d
         .nodes
         .iter()
-        .map(|&n| SimDriveConfig { rated_torque_mnm: (d.rated_torque * 1e3).round() as u32, counts_per_rev: d.counts_per_rev, ..SimDriveConfig::new(n) })
+        .map(|&n| SimDriveConfig {
+            rated_torque_mnm: (d.rated_torque * 1e3).round() as u32,
+            counts_per_rev: d.counts_per_rev,
+            ..SimDriveConfig::new(n)
+        })
         .collect();
     let force = match &spec.netft {
         None => None,

@@ -7,18 +7,20 @@
 
 use super::devices::{station_config, DevicePlan};
 use super::load;
-use cohort_scenario::IoMode;
 use cohort_io::cia402::MasterEvent;
 use cohort_io::station::{fault_names, ArmSample, ArmStation};
+use cohort_msgs::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
 use cohort_plant::hosted::CommandKind;
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_msgs::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
+use cohort_runtime::tick::{AgentSet, Intake};
+use cohort_scenario::IoMode;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
 /// Lock-step waits for devices and the plant are bounded by this, not by the period.
-const LOCKSTEP_WAIT: Duration = Duration::from_secs(2);
+/// Lock-step: device answers are waited for as long as the scheduler waits for an agent.
+const LOCKSTEP_WAIT: Duration = cohort_runtime::timeouts::LOCKSTEP_SILENCE;
 
 /// One served robot.
 struct Served {
@@ -117,7 +119,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                         plant_late += 1;
                     }
                 }
-                take_commands(&commands, &t, &mut served, args.seen_sample_wait_ns())?;
+                take_commands(&commands, &t, &mut served, args.seen_sample_wait())?;
                 let now = Instant::now();
                 for s in served.iter_mut() {
                     s.station.send(now, s.held, s.safe);
@@ -136,7 +138,6 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                         m.kind = SENSE_ARM;
                         let v = [sample.q[0], sample.q[1], sample.qd[0], sample.qd[1], sample.force[0], sample.force[1]];
                         m.sensed[..6].copy_from_slice(&v);
-                        m.truth[..6].copy_from_slice(&v);
                         m.fresh_mask = t.apply_mask;
                         m.faults = sample.faults;
                     })?;
@@ -187,37 +188,35 @@ fn await_plant(p: &Inlet<PlantMsg>, k: u64, seen: &mut Option<u64>, deadline: In
     }
 }
 
-/// The commands of tick k−1 the scheduler has seen (a sample reaches its subscribers one after
-/// another: wait briefly for each), held per robot; a robot the scheduler faulted is stopped.
-fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served], wait_ns: u64) -> Result<(), String> {
-    let k = t.tick;
-    let bit = |i: usize| 1u64 << i.min(63);
+/// The commands of tick k−1 the scheduler has declared in (a sample reaches its subscribers
+/// one after another: wait briefly for each), held per robot; a robot held safe is stopped.
+fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served], wait: Duration) -> Result<(), String> {
+    let mut intake = Intake::new(t.tick, AgentSet::from_bits(t.apply_mask), AgentSet::from_bits(t.safe_mask));
+    let mine: AgentSet = served.iter().map(|s| s.agent).collect();
     for s in served.iter_mut() {
         s.fresh = None;
     }
-    let deadline = now_ns() + wait_ns;
-    loop {
-        commands.drain(|c| {
-            if c.tick + 1 == k {
-                if let Some(s) = served.iter_mut().find(|s| s.agent == c.agent as usize) {
+    let mut state = (&mut intake, &mut *served);
+    commands.drain_until(
+        &mut state,
+        wait,
+        |(intake, served), c| {
+            if let Some(s) = served.iter_mut().find(|s| s.agent == c.agent as usize) {
+                if intake.offer(s.agent, c.tick) {
                     s.fresh = Some(*c);
                 }
             }
-        })?;
-        let all = served.iter().all(|s| t.apply_mask & bit(s.agent) == 0 || s.fresh.is_some());
-        if all || now_ns() > deadline {
-            break;
-        }
-        std::thread::yield_now();
-    }
+        },
+        |(intake, _)| intake.complete(mine),
+    )?;
     for s in served.iter_mut() {
-        if t.apply_mask & bit(s.agent) != 0 {
+        if intake.applies(s.agent) {
             if let Some(c) = &s.fresh {
                 // A refused or malformed command holds zero torque (the drives stay enabled).
                 s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]);
             }
         }
-        if t.safe_mask & bit(s.agent) != 0 {
+        if intake.safe(s.agent) {
             s.safe = false;
             s.held = None;
         }
@@ -233,7 +232,21 @@ fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> R
         let mut f = std::io::BufWriter::new(std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
         let _ = writeln!(f, "tick,q1,q2,qd1,qd2,fx,fy,tau1,tau2,drives_fresh,force_fresh,faults");
         for (k, x, tau) in &s.record {
-            let _ = writeln!(f, "{k},{},{},{},{},{},{},{},{},{},{},{}", x.q[0], x.q[1], x.qd[0], x.qd[1], x.force[0], x.force[1], tau[0], tau[1], u8::from(x.drives_fresh), u8::from(x.force_fresh), x.faults);
+            let _ = writeln!(
+                f,
+                "{k},{},{},{},{},{},{},{},{},{},{},{}",
+                x.q[0],
+                x.q[1],
+                x.qd[0],
+                x.qd[1],
+                x.force[0],
+                x.force[1],
+                tau[0],
+                tau[1],
+                u8::from(x.drives_fresh),
+                u8::from(x.force_fresh),
+                x.faults
+            );
         }
         for (k, e) in &s.events {
             eprintln!("io: agent {}: tick {k}: {e:?}", s.agent);
@@ -245,7 +258,12 @@ fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> R
             eprintln!("io: agent {}: io_agent{}.csv keeps the first {MAX_RECORD_TICKS} ticks only", s.agent, s.agent);
         }
         if s.faults_seen != 0 {
-            eprintln!("io: agent {}: device faults {:?} (first at tick {:?}); its drives were quick-stopped", s.agent, fault_names(s.faults_seen), s.first_fault.map(|f| f.0));
+            eprintln!(
+                "io: agent {}: device faults {:?} (first at tick {:?}); its drives were quick-stopped",
+                s.agent,
+                fault_names(s.faults_seen),
+                s.first_fault.map(|f| f.0)
+            );
         }
         agents.push(serde_json::json!({
             "agent": s.agent,

@@ -8,8 +8,8 @@ pub mod plant;
 mod plant_hil;
 pub mod publication;
 
-use cohort_scenario::{IoMode, Scenario, ScenarioError};
 use cohort_runtime::realtime::RealtimeRequest;
+use cohort_scenario::{IoMode, Scenario, ScenarioError};
 use std::path::{Path, PathBuf};
 
 /// What every process of a run is told by the supervisor.
@@ -54,14 +54,20 @@ pub fn load(path: &Path, period: Option<f64>) -> Result<Scenario, ScenarioError>
 
 impl RoleArgs {
     /// How long to wait for a sample the scheduler has already seen to reach this process
-    /// (delivery to subscribers is one after another). Real time: a few milliseconds, then go
-    /// on without it. Lock-step: as long as the scheduler waits for an agent, so that a stall
-    /// of the machine can never change what a tick applies (reproducibility).
-    pub fn seen_sample_wait_ns(&self) -> u64 {
+    /// (delivery to subscribers is one after another): see [`cohort_runtime::timeouts`].
+    pub fn seen_sample_wait(&self) -> std::time::Duration {
         if self.lockstep {
-            2_000_000_000
+            cohort_runtime::timeouts::LOCKSTEP_SEEN_SAMPLE_WAIT
         } else {
-            5_000_000
+            cohort_runtime::timeouts::REALTIME_SEEN_SAMPLE_WAIT
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_scenario_cap_is_what_the_tick_can_name() {
+        assert_eq!(cohort_scenario::MAX_AGENTS, cohort_runtime::tick::AgentSet::CAPACITY);
     }
 }

@@ -5,38 +5,16 @@
 use super::devices::DevicePlan;
 use super::load;
 use super::plant_hil::Hil;
-use cohort_scenario::IoMode;
-use cohort_scenario::criteria::Metrics;
-use cohort_scenario::recorder::{Both, Recorder};
-use cohort_scenario::closed_loop::{Observer, TickView};
+use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
+use cohort_runtime::tick::{AgentSet, Intake};
+use cohort_scenario::closed_loop::{Observer, TickView};
+use cohort_scenario::criteria::Metrics;
+use cohort_scenario::recorder::{Both, Recorder};
+use cohort_scenario::IoMode;
 use std::path::Path;
-
-/// The true state the record keeps per agent.
-fn truth(plant: &PlantModel, i: usize) -> [f64; 16] {
-    let mut v = [0.0; 16];
-    match plant {
-        PlantModel::Collective { plant, .. } => {
-            let a = &plant.state().agents[i];
-            v[..7].copy_from_slice(a.q.as_slice());
-            v[7..11].copy_from_slice(a.zd.as_slice());
-            v[11..13].copy_from_slice(plant.report().pin_force_world[i].as_slice());
-        }
-        PlantModel::Unicycles { robots, .. } => {
-            let p = robots[i].pose();
-            v[..3].copy_from_slice(&[p.x, p.y, p.phi]);
-        }
-        PlantModel::Arm { arm, .. } => {
-            v[..2].copy_from_slice(arm.q().as_slice());
-            v[2..4].copy_from_slice(arm.qd().as_slice());
-            v[4..6].copy_from_slice(arm.contact_force().as_slice());
-        }
-    }
-    v
-}
 
 pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
@@ -58,7 +36,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     };
     let served = |i: usize| hil.as_ref().is_some_and(|h| h.serves(i));
     // The IO process publishes the readings of the robots it serves.
-    let sensor_out: Vec<Option<Outlet<SensorMsg>>> = (0..n).map(|i| (!served(i)).then(|| ipc.outlet(&node, &names::sensor(i))).transpose()).collect::<Result<_, _>>()?;
+    let sensor_out: Vec<Option<Outlet<SensorMsg>>> =
+        (0..n).map(|i| (!served(i)).then(|| ipc.outlet(&node, &names::sensor(i))).transpose()).collect::<Result<_, _>>()?;
     let plant_out: Outlet<PlantMsg> = ipc.outlet(&node, names::PLANT)?;
     let ready = ipc.notifier(&node, names::READY)?;
 
@@ -70,7 +49,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut lost = vec![0u64; n];
     let mut seen: Vec<Option<cohort_agents::interface::Publication>> = vec![None; n];
     let mut is_fresh = vec![false; n];
-    let mut sensing: Vec<Sensing> = (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
+    let mut sensing: Vec<Sensing> =
+        (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
     let report = cohort_runtime::realtime::apply(&args.realtime);
     for r in report.refusals() {
         eprintln!("plant: {r}; carrying on");
@@ -78,6 +58,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut fault: Option<String> = None;
     let mut ticks_done = 0u64;
+    let everyone = AgentSet::first(n);
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
     'run: loop {
@@ -95,38 +76,33 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             let k = t.tick;
             window.tick(k, sensor_out.iter().flatten().count() as u64 + 1);
             // Commands of tick k−1 become the held ones; a missing one holds the previous.
-            for f in fresh.iter_mut() {
-                *f = None;
-            }
-            // A sample reaches its subscribers one after another: wait (briefly) for every
-            // command the scheduler has already seen, so all processes apply the same set.
-            let want = t.apply_mask;
-            let deadline = now_ns() + args.seen_sample_wait_ns();
-            loop {
-                commands.drain(|c| {
-                    if (c.agent as usize) < n && c.tick + 1 == k {
-                        fresh[c.agent as usize] = Some(*c);
+            // Wait (briefly) for every command the scheduler has declared in, so that all
+            // processes apply the same set.
+            let mut intake = Intake::new(k, AgentSet::from_bits(t.apply_mask), AgentSet::from_bits(t.safe_mask));
+            fresh.iter_mut().for_each(|f| *f = None);
+            let mut state = (&mut intake, &mut fresh);
+            commands.drain_until(
+                &mut state,
+                args.seen_sample_wait(),
+                |(intake, fresh), c| {
+                    let i = c.agent as usize;
+                    if i < n && intake.offer(i, c.tick) {
+                        fresh[i] = Some(*c);
                     }
-                })?;
-                let have = fresh.iter().enumerate().filter(|(_, f)| f.is_some()).fold(0u64, |m, (i, _)| m | (1 << i.min(63)));
-                if have & want == want || now_ns() > deadline {
-                    break;
-                }
-                std::thread::yield_now();
-            }
-            for (i, f) in fresh.iter_mut().enumerate() {
-                if want & (1 << i.min(63)) == 0 {
-                    *f = None;
-                }
-            }
+                },
+                |(intake, _)| intake.complete(everyone),
+            )?;
             for i in 0..n {
-                is_fresh[i] = fresh[i].is_some() && t.safe_mask & (1 << i.min(63)) == 0;
+                if !intake.applies(i) {
+                    fresh[i] = None;
+                }
+                is_fresh[i] = fresh[i].is_some() && !intake.safe(i);
                 if let Some(c) = &fresh[i] {
                     held[i] = c.command();
                     lost[i] = c.lost_mask;
                     seen[i] = Some(super::publication::from_msg(&c.publication));
                 }
-                if t.safe_mask & (1 << i.min(63)) != 0 {
+                if intake.safe(i) {
                     held[i] = None;
                     safe[i] = true;
                 }
@@ -135,15 +111,13 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 let Some(out) = &sensor_out[i] else { continue };
                 sensing[i] = plant.sense(i, &mut sensors[i]);
                 let (kind, sensed) = pack_sensing(&sensing[i]);
-                let truth = truth(&plant, i);
                 out.send_with(|m| {
                     m.tick = k;
                     m.stamp_ns = now_ns();
                     m.agent = i as u32;
                     m.kind = kind;
                     m.sensed = sensed;
-                    m.truth = truth;
-                    m.fresh_mask = want;
+                    m.fresh_mask = t.apply_mask;
                 })?;
             }
             if let Some(h) = &hil {
@@ -218,6 +192,7 @@ fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, t
         .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit}))
         .collect();
     let verdict = serde_json::json!({"ticks": ticks, "fault": fault, "criteria": results});
-    std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default()).map_err(|e| format!("criteria.json: {e}"))?;
+    std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())
+        .map_err(|e| format!("criteria.json: {e}"))?;
     Ok(())
 }

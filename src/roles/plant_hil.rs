@@ -5,12 +5,12 @@
 //! with the torque the drives apply, and feeds the new state to the encoders.
 
 use super::devices::{sim_config, DevicePlan};
-use cohort_scenario::{AgentIoSpec, Scenario};
 use cohort_io::hil::{DriveCommand, SimArmDevices};
 use cohort_io::netft::Faults;
+use cohort_msgs::{unpack_sensing, SensorMsg};
 use cohort_plant::hosted::{Command, CommandKind, PlantModel, Sensing};
 use cohort_runtime::ipc::Inlet;
-use cohort_msgs::{unpack_sensing, SensorMsg};
+use cohort_scenario::{AgentIoSpec, Scenario};
 use std::time::{Duration, Instant};
 
 struct Robot {
@@ -58,7 +58,8 @@ impl Hil {
         let mut robots = Vec::new();
         for e in &plan.agents {
             let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
-            let devices = SimArmDevices::start(&sim_config(&spec, e)?).map_err(|err| format!("agent {}: simulated devices: {err}", e.agent))?;
+            let devices =
+                SimArmDevices::start(&sim_config(&spec, e)?).map_err(|err| format!("agent {}: simulated devices: {err}", e.agent))?;
             let netft = spec.netft.as_ref();
             robots.push(Robot {
                 agent: e.agent,

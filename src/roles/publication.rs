@@ -5,7 +5,15 @@ use cohort_agents::interface::Publication;
 use cohort_msgs::PublicationMsg;
 
 pub fn to_msg(p: &Publication) -> PublicationMsg {
-    PublicationMsg { tick: p.tick, pose: p.pose, velocity: p.velocity, ee: p.ee, ee_velocity: p.ee_velocity, healthy: u32::from(p.healthy), _pad: 0 }
+    PublicationMsg {
+        tick: p.tick,
+        pose: p.pose,
+        velocity: p.velocity,
+        ee: p.ee,
+        ee_velocity: p.ee_velocity,
+        healthy: u32::from(p.healthy),
+        _pad: 0,
+    }
 }
 
 pub fn from_msg(p: &PublicationMsg) -> Publication {
@@ -18,7 +26,8 @@ mod tests {
 
     #[test]
     fn publications_round_trip() {
-        let p = Publication { tick: 9, pose: [1.0, 2.0, 3.0], velocity: [4.0, 5.0], ee: [6.0, 7.0], ee_velocity: [8.0, 9.0], healthy: true };
+        let p =
+            Publication { tick: 9, pose: [1.0, 2.0, 3.0], velocity: [4.0, 5.0], ee: [6.0, 7.0], ee_velocity: [8.0, 9.0], healthy: true };
         assert_eq!(from_msg(&to_msg(&p)), p);
     }
 }

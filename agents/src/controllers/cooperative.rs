@@ -7,9 +7,9 @@ use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observatio
 use crate::payload::{estimate, AgentShare, GraspMatrix, PayloadLaw, PinMeasurement, PoseReference};
 use crate::reference::{PathSpec, PointPath, PosePath};
 use crate::wmm::cooperative::{CooperativeGains, CooperativeInputs, CooperativeLaw, CooperativeOutput, PointReference};
+use cohort_plant::geometry::rotation;
 use cohort_plant::params::{check_non_negative, check_positive, ParamError, WmmParamsSpec};
 use cohort_plant::wmm::dynamics;
-use cohort_plant::geometry::rotation;
 use nalgebra::{Matrix2x3, Vector2};
 use serde::Deserialize;
 
@@ -73,7 +73,8 @@ pub struct CooperativeController {
 impl CooperativeController {
     pub fn build(spec: &CooperativeSpec, ctx: &BuildContext<'_>) -> Result<Self, ParamError> {
         let f = |name: &str| format!("{}.{name}", ctx.at);
-        let payload = ctx.payload.ok_or_else(|| ParamError { field: f("kind"), message: "a cooperative controller needs a payload".into() })?;
+        let payload =
+            ctx.payload.ok_or_else(|| ParamError { field: f("kind"), message: "a cooperative controller needs a payload".into() })?;
         let mass = spec.mass_estimate.unwrap_or(payload.mass);
         let inertia = spec.inertia_estimate.unwrap_or(payload.inertia);
         check_positive(&f("mass_estimate"), mass)?;
@@ -228,7 +229,7 @@ impl Controller for CooperativeController {
     }
 
     fn lost_neighbours(&self) -> u64 {
-        self.alive.iter().enumerate().filter(|(_, &a)| !a).fold(0, |m, (j, _)| m | (1u64 << j.min(63)))
+        self.alive.iter().enumerate().filter(|(_, &a)| !a).fold(0, |m, (j, _)| m | (1u64 << j))
     }
 
     fn diagnostics(&self) -> Diagnostics {
@@ -242,4 +243,3 @@ impl Controller for CooperativeController {
         d
     }
 }
-

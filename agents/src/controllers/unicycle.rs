@@ -4,17 +4,39 @@
 
 use super::BuildContext;
 use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
-use cohort_plant::obstacle::ObstacleZone;
 use crate::unicycle::avoidance::StaticObstacleSpec;
 use crate::unicycle::law::MAX_NEIGHBOURS;
 use crate::unicycle::{FormationConfig, FormationController, TrackingConfig, TrackingController};
+use cohort_plant::obstacle::ObstacleZone;
 use cohort_plant::params::ParamError;
 use nalgebra::{Vector2, Vector3};
+
+/// The mobile laws see at most [`MAX_NEIGHBOURS`] others (fixed capacity, no allocation): a
+/// larger team is refused when it is built, never silently left unavoided.
+pub(super) fn check_team(ctx: &BuildContext<'_>) -> Result<(), ParamError> {
+    if ctx.agents > MAX_NEIGHBOURS + 1 {
+        return Err(ParamError {
+            field: ctx.at.to_string(),
+            message: format!(
+                "this controller avoids at most {MAX_NEIGHBOURS} neighbours; the scenario has {} agents (at most {})",
+                ctx.agents,
+                MAX_NEIGHBOURS + 1
+            ),
+        });
+    }
+    Ok(())
+}
 
 fn zones(obstacles: &[ObstacleZone]) -> Vec<StaticObstacleSpec> {
     obstacles
         .iter()
-        .map(|o| StaticObstacleSpec { centre: o.centre, detection_radius: o.detection, avoidance_radius: o.avoidance, alpha: 1.0, beta: 1.0 })
+        .map(|o| StaticObstacleSpec {
+            centre: o.centre,
+            detection_radius: o.detection,
+            avoidance_radius: o.avoidance,
+            alpha: 1.0,
+            beta: 1.0,
+        })
         .collect()
 }
 
@@ -66,12 +88,21 @@ pub struct UnicycleTracking {
 
 impl UnicycleTracking {
     pub fn build(config: &TrackingConfig, ctx: &BuildContext<'_>) -> Result<Self, ParamError> {
+        check_team(ctx)?;
         let mut config = config.clone();
         if config.obstacles.is_empty() {
             config.obstacles = zones(ctx.obstacles);
         }
         let law = TrackingController::new(&config).map_err(|e| e.under(ctx.at))?;
-        Ok(UnicycleTracking { index: ctx.index, period: ctx.period, law, neighbours: [Vector2::zeros(); MAX_NEIGHBOURS], publication: Publication::default(), last: [0.0; 2], limits: ctx.limits })
+        Ok(UnicycleTracking {
+            index: ctx.index,
+            period: ctx.period,
+            law,
+            neighbours: [Vector2::zeros(); MAX_NEIGHBOURS],
+            publication: Publication::default(),
+            last: [0.0; 2],
+            limits: ctx.limits,
+        })
     }
 }
 
@@ -117,6 +148,7 @@ pub struct UnicycleFormation {
 
 impl UnicycleFormation {
     pub fn build(config: &FormationConfig, ctx: &BuildContext<'_>) -> Result<Self, ParamError> {
+        check_team(ctx)?;
         let mut config = config.clone();
         if config.obstacles.is_empty() {
             config.obstacles = zones(ctx.obstacles);
@@ -125,7 +157,10 @@ impl UnicycleFormation {
         match (is_leader_anchor, config.leader) {
             (true, Some(l)) if l < ctx.agents && l != ctx.index => {}
             (true, _) => {
-                return Err(ParamError { field: format!("{}.leader", ctx.at), message: "a leader anchor needs another agent's index".into() })
+                return Err(ParamError {
+                    field: format!("{}.leader", ctx.at),
+                    message: "a leader anchor needs another agent's index".into(),
+                })
             }
             (false, Some(_)) => {
                 return Err(ParamError { field: format!("{}.leader", ctx.at), message: "only applies with anchor = \"leader\"".into() })
@@ -133,7 +168,15 @@ impl UnicycleFormation {
             (false, None) => {}
         }
         let law = FormationController::new(&config).map_err(|e| e.under(ctx.at))?;
-        Ok(UnicycleFormation { index: ctx.index, period: ctx.period, leader: config.leader, law, neighbours: [Vector2::zeros(); MAX_NEIGHBOURS], publication: Publication::default(), limits: ctx.limits })
+        Ok(UnicycleFormation {
+            index: ctx.index,
+            period: ctx.period,
+            leader: config.leader,
+            law,
+            neighbours: [Vector2::zeros(); MAX_NEIGHBOURS],
+            publication: Publication::default(),
+            limits: ctx.limits,
+        })
     }
 }
 
@@ -146,7 +189,11 @@ impl Controller for UnicycleFormation {
         let pose = own_pose(obs)?;
         let n = neighbour_positions(obs, self.index, &mut self.neighbours);
         // The leader's publication of the previous tick, only if it is fresh.
-        let leader = self.leader.and_then(|l| obs.neighbours.get(l).copied().flatten()).filter(|p| p.healthy && p.tick + 1 >= obs.tick).map(|p| Vector3::from(p.pose));
+        let leader = self
+            .leader
+            .and_then(|l| obs.neighbours.get(l).copied().flatten())
+            .filter(|p| p.healthy && p.tick + 1 >= obs.tick)
+            .map(|p| Vector3::from(p.pose));
         let c = self.law.step(obs.time, pose, &self.neighbours[..n], leader);
         self.publication = publish(obs.tick, pose, &self.publication, self.period);
         Some(saturated(c.v, c.omega, &self.limits))

@@ -5,12 +5,12 @@
 use super::BuildContext;
 use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
 use crate::reference::{PathSpec, PointPath};
-use cohort_plant::obstacle::ObstacleZone;
 use crate::unicycle::law::MAX_NEIGHBOURS;
 use crate::unicycle::{AvoidanceSpec, LawSpec, StaticObstacleSpec, TrackingLaw};
 use crate::wmm::cooperative::PointReference;
 use crate::wmm::motion::{MotionGains, MotionInputs, MotionLaw, MotionOutput};
 use cohort_plant::geometry::unit;
+use cohort_plant::obstacle::ObstacleZone;
 use cohort_plant::params::{ParamError, WmmParamsSpec};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -41,7 +41,13 @@ pub struct WmmMotionSpec {
 fn zones(obstacles: &[ObstacleZone]) -> Vec<StaticObstacleSpec> {
     obstacles
         .iter()
-        .map(|o| StaticObstacleSpec { centre: o.centre, detection_radius: o.detection, avoidance_radius: o.avoidance, alpha: 1.0, beta: 1.0 })
+        .map(|o| StaticObstacleSpec {
+            centre: o.centre,
+            detection_radius: o.detection,
+            avoidance_radius: o.avoidance,
+            alpha: 1.0,
+            beta: 1.0,
+        })
         .collect()
 }
 
@@ -58,6 +64,7 @@ pub struct WmmMotionController {
 
 impl WmmMotionController {
     pub fn build(spec: &WmmMotionSpec, ctx: &BuildContext<'_>) -> Result<Self, ParamError> {
+        super::unicycle::check_team(ctx)?;
         let at = |e: ParamError| e.under(ctx.at);
         let model = spec.model.resolve().map_err(|e| at(e.under("model")))?;
         let obstacles = if spec.obstacles.is_empty() { zones(ctx.obstacles) } else { spec.obstacles.clone() };

@@ -40,15 +40,7 @@ pub struct HybridGains {
 
 impl Default for HybridGains {
     fn default() -> Self {
-        HybridGains {
-            k_p: 400.0,
-            k_v: 40.0,
-            k_f: 0.2,
-            k_d: 60.0,
-            filter_cutoff_hz: 20.0,
-            approach_speed: 0.03,
-            contact_threshold: 1.0,
-        }
+        HybridGains { k_p: 400.0, k_v: 40.0, k_f: 0.2, k_d: 60.0, filter_cutoff_hz: 20.0, approach_speed: 0.03, contact_threshold: 1.0 }
     }
 }
 
@@ -181,8 +173,9 @@ impl HybridImpedanceConfig {
                 message: format!("must be below f_d = {} N, got {}", self.f_d, g.contact_threshold),
             });
         }
-        let filter = LowPass::new(g.filter_cutoff_hz, self.period)
-            .map_err(|e| if e.field == "cutoff_hz" { prefixed("gains.filter_", e) } else { e })?;
+        let filter =
+            LowPass::new(g.filter_cutoff_hz, self.period)
+                .map_err(|e| if e.field == "cutoff_hz" { prefixed("gains.filter_", e) } else { e })?;
         let model = self.model.resolve().map_err(|e| prefixed("model.", e))?;
         let normal = n / len;
         Ok(Resolved {

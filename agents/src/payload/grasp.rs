@@ -155,8 +155,8 @@ impl GraspMatrix {
         for v in internal.iter_mut() {
             *v = 0.0;
         }
-        for i in 0..n {
-            let f = rt * applied_world[i];
+        for (i, applied) in applied_world.iter().enumerate().take(n) {
+            let f = rt * applied;
             for r in 0..2 * n {
                 let contribution = self.forward[(r, 2 * i)] * f.x + self.forward[(r, 2 * i + 1)] * f.y;
                 if r < 3 {

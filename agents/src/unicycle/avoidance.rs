@@ -129,8 +129,7 @@ impl Avoidance {
             let g3 = g * g * g;
             let f = c * (q - self.big_r2) / g3;
             let f_prime = c * (3.0 * self.big_r2 - self.small_r2 - 2.0 * q) / (g3 * g);
-            Matrix2::from_diagonal(&Vector2::new(self.inv_alpha2, self.inv_beta2)) * f
-                + (w * w.transpose()) * (2.0 * f_prime)
+            Matrix2::from_diagonal(&Vector2::new(self.inv_alpha2, self.inv_beta2)) * f + (w * w.transpose()) * (2.0 * f_prime)
         } else {
             Matrix2::zeros()
         }
@@ -168,13 +167,7 @@ impl StaticObstacleSpec {
 
 /// Resolves a list, naming a bad key with its place, e.g. `obstacles[1].avoidance_radius`.
 pub fn resolve_obstacles(specs: &[StaticObstacleSpec]) -> Result<Vec<StaticObstacle>, ParamError> {
-    specs
-        .iter()
-        .enumerate()
-        .map(|(k, s)| {
-            s.resolve().map_err(|e| e.under(&format!("obstacles[{k}]")))
-        })
-        .collect()
+    specs.iter().enumerate().map(|(k, s)| s.resolve().map_err(|e| e.under(&format!("obstacles[{k}]")))).collect()
 }
 
 /// `Σ V_a` over the static obstacles and the neighbours (with the neighbours' region shape).

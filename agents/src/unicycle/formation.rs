@@ -85,25 +85,13 @@ impl FormationController {
         check_finite("offset[0]", config.offset[0])?;
         check_finite("offset[1]", config.offset[1])?;
         let law = TrackingLaw::from_specs(&config.law, &config.obstacles, config.neighbours.as_ref())?;
-        Ok(FormationController {
-            anchor,
-            offset: Vector2::new(config.offset[0], config.offset[1]),
-            law,
-            leader: None,
-            heading: 0.0,
-        })
+        Ok(FormationController { anchor, offset: Vector2::new(config.offset[0], config.offset[1]), law, leader: None, heading: 0.0 })
     }
 
     /// One tick: own pose `(x, y, θ)` at `t`, the other robots' published positions (fixed
     /// order), and, with a leader anchor, the leader's pose as published (`None` when not heard
     /// this tick: the last one is held, still; never heard: the robot stands still).
-    pub fn step(
-        &mut self,
-        t: f64,
-        pose: Vector3<f64>,
-        neighbours: &[Vector2<f64>],
-        leader: Option<Vector3<f64>>,
-    ) -> UnicycleCommand {
+    pub fn step(&mut self, t: f64, pose: Vector3<f64>, neighbours: &[Vector2<f64>], leader: Option<Vector3<f64>>) -> UnicycleCommand {
         let (anchor, anchor_velocity, heading, heading_rate) = match &self.anchor {
             Anchor::Leader => {
                 let heard = leader.filter(|l| l.iter().all(|v| v.is_finite()));

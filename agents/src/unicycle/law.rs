@@ -148,11 +148,7 @@ pub struct TrackingLaw {
 
 impl TrackingLaw {
     /// `neighbours: None` ignores the neighbours (no cooperative avoidance).
-    pub fn new(
-        spec: LawSpec,
-        obstacles: Vec<StaticObstacle>,
-        neighbours: Option<Avoidance>,
-    ) -> Result<Self, ParamError> {
+    pub fn new(spec: LawSpec, obstacles: Vec<StaticObstacle>, neighbours: Option<Avoidance>) -> Result<Self, ParamError> {
         spec.validate()?;
         Ok(TrackingLaw {
             spec,
@@ -167,11 +163,7 @@ impl TrackingLaw {
     }
 
     /// From configuration parts, naming bad keys as `law.k`, `obstacles[0].centre[1]`, `neighbours.alpha`.
-    pub fn from_specs(
-        spec: &LawSpec,
-        obstacles: &[StaticObstacleSpec],
-        neighbours: Option<&AvoidanceSpec>,
-    ) -> Result<Self, ParamError> {
+    pub fn from_specs(spec: &LawSpec, obstacles: &[StaticObstacleSpec], neighbours: Option<&AvoidanceSpec>) -> Result<Self, ParamError> {
         spec.validate().map_err(|e| e.under("law"))?;
         let obstacles = resolve_obstacles(obstacles)?;
         let region = neighbours.map(|n| n.resolve().map_err(|e| e.under("neighbours"))).transpose()?;
@@ -243,8 +235,7 @@ impl TrackingLaw {
 
         let e = p - p_d;
         let e_dot = own_velocity - v_d;
-        let (mut gradient, mut gradient_dot) =
-            self.repulsion(p, own_velocity, neighbours, same_neighbours.then_some(dt));
+        let (mut gradient, mut gradient_dot) = self.repulsion(p, own_velocity, neighbours, same_neighbours.then_some(dt));
         self.previous = Some((t, p));
         self.previous_count = neighbours.len();
         for (slot, n) in self.previous_neighbours.iter_mut().zip(neighbours) {
@@ -266,8 +257,7 @@ impl TrackingLaw {
         // θ_d and its estimate (5.11, 5.15); at E = 0 the direction is undefined: keep the last.
         let (mut theta_d, theta_d_dot) = if d > 0.0 && d.is_finite() {
             let rate = cross(big_e, big_e_dot) / (d * d);
-            let rate =
-                if rate.is_finite() { rate.clamp(-self.spec.theta_d_dot_max, self.spec.theta_d_dot_max) } else { 0.0 };
+            let rate = if rate.is_finite() { rate.clamp(-self.spec.theta_d_dot_max, self.spec.theta_d_dot_max) } else { 0.0 };
             ((-big_e.y).atan2(-big_e.x), rate)
         } else {
             (self.trace.theta_d, 0.0)

@@ -87,7 +87,10 @@ impl MotionGains {
         check_limit("gains.arm_rate_max", self.arm_rate_max)?;
         check_non_negative("gains.elbow_margin", self.elbow_margin)?;
         if self.elbow_margin >= std::f64::consts::FRAC_PI_2 {
-            return Err(ParamError { field: "gains.elbow_margin".into(), message: format!("must be below π/2, got {}", self.elbow_margin) });
+            return Err(ParamError {
+                field: "gains.elbow_margin".into(),
+                message: format!("must be below π/2, got {}", self.elbow_margin),
+            });
         }
         check_positive("gains.singular_band", self.singular_band)?;
         check_non_negative("gains.damping", self.damping)?;
@@ -195,7 +198,13 @@ pub fn smallest_singular_value(a: &Matrix2<f64>) -> f64 {
 /// Arm rates `θ̇_a` with `J_a θ̇_a = u − J_w ż_w` (`J_w`, `J_a`: the EE Jacobian's wheel and arm
 /// columns): `θ̇_a = J_aᵀ (J_a J_aᵀ + λ² I)⁻¹ (…)`, `λ = 0` (exact) while `σ_min ≥ band`.
 /// Returns the rates and `σ_min`; `None` only for a non-invertible damped system.
-pub fn resolve_arm(j: &Matrix2x4<f64>, wheels: Vector2<f64>, ee_velocity: Vector2<f64>, band: f64, damping: f64) -> Option<(Vector2<f64>, f64)> {
+pub fn resolve_arm(
+    j: &Matrix2x4<f64>,
+    wheels: Vector2<f64>,
+    ee_velocity: Vector2<f64>,
+    band: f64,
+    damping: f64,
+) -> Option<(Vector2<f64>, f64)> {
     let jw: Matrix2<f64> = j.fixed_view::<2, 2>(0, 0).into();
     let ja: Matrix2<f64> = j.fixed_view::<2, 2>(0, 2).into();
     let rhs = ee_velocity - jw * wheels;
@@ -250,7 +259,10 @@ impl MotionLaw {
     /// One tick; `None` on any non-finite input or result (the guard then reports a refusal).
     pub fn step(&mut self, x: &MotionInputs<'_>) -> Option<MotionOutput> {
         let refs = [x.base_reference.position, x.base_reference.velocity, x.ee_reference.position, x.ee_reference.velocity];
-        if !(x.t.is_finite() && x.q.iter().chain(x.zd.iter()).all(|v| v.is_finite()) && refs.iter().all(|r| r.iter().all(|v| v.is_finite()))) {
+        if !(x.t.is_finite()
+            && x.q.iter().chain(x.zd.iter()).all(|v| v.is_finite())
+            && refs.iter().all(|r| r.iter().all(|v| v.is_finite())))
+        {
             return None;
         }
         let g = &self.gains;

@@ -11,9 +11,7 @@
 //! `CANFD_FDF` bit (0x04) in the flags byte is accepted and dropped (it only restates FD).
 //! Sequence numbers are reported, never enforced (cannelloni's receiver ignores them too).
 
-use super::frame::{
-    CanFrame, FrameError, CANFD_MAX_DLEN, CAN_EFF_FLAG, CAN_EFF_MASK, CAN_ERR_FLAG, CAN_MAX_DLEN, CAN_RTR_FLAG,
-};
+use super::frame::{CanFrame, FrameError, CANFD_MAX_DLEN, CAN_EFF_FLAG, CAN_EFF_MASK, CAN_ERR_FLAG, CAN_MAX_DLEN, CAN_RTR_FLAG};
 use std::fmt;
 
 /// The only protocol version understood.
@@ -157,9 +155,7 @@ fn decode_inner(buf: &[u8], out: &mut Vec<CanFrame>) -> Result<PacketHeader, Can
             None => CanFrame::from_id_word(id_word, data),
         };
         let f = built.map_err(|error| match error {
-            FrameError::InvalidFdLength(_) | FrameError::TooLong(_) => {
-                CannelloniError::BadLength { frame, len: len_byte }
-            }
+            FrameError::InvalidFdLength(_) | FrameError::TooLong(_) => CannelloniError::BadLength { frame, len: len_byte },
             error => CannelloniError::BadFrame { frame, error },
         })?;
         out.push(f);

@@ -163,9 +163,7 @@ pub const MAX_DATAGRAMS_PER_RECV: usize = 64;
 impl CanTransport for CannelloniUdp {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError> {
         let len = encoded_frame_len(frame);
-        if !self.tx_frames.is_empty()
-            && (self.tx_bytes + len > self.max_payload || self.tx_frames.len() == u16::MAX as usize)
-        {
+        if !self.tx_frames.is_empty() && (self.tx_bytes + len > self.max_payload || self.tx_frames.len() == u16::MAX as usize) {
             self.flush()?;
         }
         self.tx_frames.push(*frame);

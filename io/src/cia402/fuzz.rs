@@ -40,11 +40,7 @@ pub fn fuzz_sdo(data: &[u8]) {
         [_, a, b, c, ..] => (u16::from_le_bytes([*a, *b]), *c),
         _ => (0x6041, 0),
     };
-    let job = if data.first().is_some_and(|b| b & 1 == 0) {
-        SdoJob::read(index, sub)
-    } else {
-        SdoJob::write_u16(index, sub, 7)
-    };
+    let job = if data.first().is_some_and(|b| b & 1 == 0) { SdoJob::read(index, sub) } else { SdoJob::write_u16(index, sub, 7) };
     client.push(job);
     let mut out = Vec::new();
     client.poll(Duration::ZERO, &mut out);

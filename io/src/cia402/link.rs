@@ -14,12 +14,7 @@ pub struct LinkBuffers {
 /// Drain `transport` into `bufs.rx`, call `step(now, rx, tx)`, send `tx` and flush. Returns
 /// the number of frames received. A send error stops the sends of this period (the
 /// transport counts what it dropped) and is returned.
-pub fn exchange<T, F>(
-    transport: &mut T,
-    now: Duration,
-    bufs: &mut LinkBuffers,
-    step: F,
-) -> Result<usize, TransportError>
+pub fn exchange<T, F>(transport: &mut T, now: Duration, bufs: &mut LinkBuffers, step: F) -> Result<usize, TransportError>
 where
     T: CanTransport + ?Sized,
     F: FnOnce(Duration, &[CanFrame], &mut Vec<CanFrame>),

@@ -229,9 +229,7 @@ impl Master {
 
     /// Every drive operational and in operation enabled.
     pub fn all_enabled(&self) -> bool {
-        self.nodes.iter().all(|n| {
-            n.status.phase == NodePhase::Operational && n.status.feedback.state == Some(PowerState::OperationEnabled)
-        })
+        self.nodes.iter().all(|n| n.status.phase == NodePhase::Operational && n.status.feedback.state == Some(PowerState::OperationEnabled))
     }
 
     /// Any drive being quick-stopped (or about to be).
@@ -322,11 +320,8 @@ impl Master {
                 && cw == controlword::ENABLE_OPERATION
                 && fb.state == Some(PowerState::OperationEnabled)
                 && fb.mode_display == od::MODE_CST;
-            let permille = if torque_ok {
-                to_permille(n.status.commanded_nm, n.status.rated_torque_mnm, self.cfg.torque_limit_permille)
-            } else {
-                0
-            };
+            let permille =
+                if torque_ok { to_permille(n.status.commanded_nm, n.status.rated_torque_mnm, self.cfg.torque_limit_permille) } else { 0 };
             out.push(Rpdo1 { controlword: cw, target_torque: permille }.to_frame(n.cfg.node_id));
             n.status.last_controlword = cw;
             n.status.last_target_permille = permille;

@@ -96,8 +96,7 @@ impl Master {
             fb.torque_nm = p.torque as f64 * n.status.rated_torque_mnm.unwrap_or(0) as f64 * 1e-6;
             fb.tpdo1_at = Some(now);
             let node = n.cfg.node_id;
-            let (was_fault, is_fault) =
-                (was.is_some_and(PowerState::is_fault), fb.state.is_some_and(PowerState::is_fault));
+            let (was_fault, is_fault) = (was.is_some_and(PowerState::is_fault), fb.state.is_some_and(PowerState::is_fault));
             let enabled = fb.state == Some(PowerState::OperationEnabled) && was != fb.state;
             let statusword = p.statusword;
             if n.status.phase == NodePhase::Starting {

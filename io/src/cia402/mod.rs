@@ -29,8 +29,7 @@ mod sim_sdo;
 pub use fuzz::{fuzz_pdo, fuzz_sdo};
 pub use master::{emcy_is_fault, to_permille, Master};
 pub use master_types::{
-    ConfigError, DriveConfig, Feedback, MasterConfig, MasterCounters, MasterEvent, NodeFailure, NodePhase, NodeStatus,
-    StopFlags,
+    ConfigError, DriveConfig, Feedback, MasterConfig, MasterCounters, MasterEvent, NodeFailure, NodePhase, NodeStatus, StopFlags,
 };
 pub use power::{PowerGoal, PowerState};
 pub use sim_bus::SimBus;

@@ -63,10 +63,7 @@ impl Rpdo1 {
     /// Decode a payload.
     pub fn decode(data: &[u8]) -> Result<Self, PdoLengthError> {
         need(data, Self::LEN)?;
-        Ok(Self {
-            controlword: u16::from_le_bytes([data[0], data[1]]),
-            target_torque: i16::from_le_bytes([data[2], data[3]]),
-        })
+        Ok(Self { controlword: u16::from_le_bytes([data[0], data[1]]), target_torque: i16::from_le_bytes([data[2], data[3]]) })
     }
 }
 

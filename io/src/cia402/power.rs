@@ -291,9 +291,7 @@ impl DevicePower {
             (OperationEnabled, Command::SwitchOn) => SwitchedOn,
             (OperationEnabled, Command::QuickStop) => QuickStopActive,
             (QuickStopActive, Command::EnableOperation) => OperationEnabled,
-            (ReadyToSwitchOn | SwitchedOn | OperationEnabled | QuickStopActive, Command::DisableVoltage) => {
-                SwitchOnDisabled
-            }
+            (ReadyToSwitchOn | SwitchedOn | OperationEnabled | QuickStopActive, Command::DisableVoltage) => SwitchOnDisabled,
             (ReadyToSwitchOn | SwitchedOn, Command::QuickStop) => SwitchOnDisabled,
             (s, _) => s,
         };

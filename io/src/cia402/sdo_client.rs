@@ -207,11 +207,7 @@ impl SdoClient {
     /// Handle a frame from the server (COB-ID 0x580 + node). Frames to send (an abort on a
     /// protocol error) go to `out`. Returns the finished job, if this frame finished one.
     /// `Err(SdoParseError::Malformed)` when the frame is malformed (also counted here).
-    pub fn on_response(
-        &mut self,
-        data: &[u8],
-        out: &mut Vec<CanFrame>,
-    ) -> Result<Option<SdoCompletion>, SdoParseError> {
+    pub fn on_response(&mut self, data: &[u8], out: &mut Vec<CanFrame>) -> Result<Option<SdoCompletion>, SdoParseError> {
         let parsed = SdoResponse::parse(data);
         let (index, sub) = match parsed {
             Ok(SdoResponse::DownloadAck { index, sub })

@@ -232,13 +232,8 @@ impl SimDrive {
     /// Live values into the dictionary: statusword, encoder, velocity, mode display.
     pub(super) fn refresh(&mut self) {
         let s = self.power.state();
-        let voltage = matches!(
-            s,
-            PowerState::ReadyToSwitchOn
-                | PowerState::SwitchedOn
-                | PowerState::OperationEnabled
-                | PowerState::QuickStopActive
-        );
+        let voltage =
+            matches!(s, PowerState::ReadyToSwitchOn | PowerState::SwitchedOn | PowerState::OperationEnabled | PowerState::QuickStopActive);
         let sw = s.statusword_bits() | if voltage { 0x0010 } else { 0 } | 0x0200;
         self.od.set(od::STATUSWORD, 0, sw as u32);
         let cpr = self.cfg.counts_per_rev as f64;

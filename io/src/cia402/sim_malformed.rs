@@ -34,9 +34,7 @@ impl SimDrive {
             Malformed::LongHeartbeat => cob::frame(cob::COB_HEARTBEAT + n, &[0x05, 0x00]),
             Malformed::ShortEmcy => cob::frame(cob::COB_EMCY + n, &[0x10]),
             Malformed::ShortSdo => cob::frame(cob::COB_SDO_TX + n, &[0x60, 0x17]),
-            Malformed::ExtendedTpdo1 => {
-                CanFrame::new_extended((cob::COB_TPDO[0] + n) as u32, &[0; 8]).expect("29-bit id")
-            }
+            Malformed::ExtendedTpdo1 => CanFrame::new_extended((cob::COB_TPDO[0] + n) as u32, &[0; 8]).expect("29-bit id"),
         }
     }
 }

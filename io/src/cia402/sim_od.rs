@@ -41,9 +41,7 @@ pub fn define_communication(od: &mut ObjectDictionary, id: &SimIdentity) {
     od.define(od::IDENTITY, 3, U32, Ro, false, 1);
     od.define(od::IDENTITY, 4, U32, Ro, false, 1000 + n);
     for k in 0..4u16 {
-        for (comm, map, cob) in
-            [(od::RPDO_COMM, od::RPDO_MAP, COB_RPDO[k as usize]), (od::TPDO_COMM, od::TPDO_MAP, COB_TPDO[k as usize])]
-        {
+        for (comm, map, cob) in [(od::RPDO_COMM, od::RPDO_MAP, COB_RPDO[k as usize]), (od::TPDO_COMM, od::TPDO_MAP, COB_TPDO[k as usize])] {
             // CiA 301 default: PDO 1..4 valid on the predefined connection set.
             od.define(comm + k, 0, U8, Ro, false, 2);
             od.define(comm + k, 1, U32, Rw, false, cob as u32 + n);

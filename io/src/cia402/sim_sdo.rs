@@ -21,9 +21,7 @@ impl SimDrive {
                 return;
             }
             Ok(SdoRequest::Abort { .. }) => return,
-            Err(SdoParseError::Unsupported { index, sub }) => {
-                SdoResponse::Abort { index, sub, code: abort::BAD_COMMAND }
-            }
+            Err(SdoParseError::Unsupported { index, sub }) => SdoResponse::Abort { index, sub, code: abort::BAD_COMMAND },
             Ok(SdoRequest::Upload { index, sub }) => {
                 self.refresh();
                 match self.od.read(index, sub) {

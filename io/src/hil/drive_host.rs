@@ -4,8 +4,8 @@
 
 use crate::can::{CanTransport, CannelloniUdp, TransportCounters};
 use crate::cia402::link::{exchange, LinkBuffers};
-use crate::cia402::{DriveIo, Malformed, SimDrive, SimDriveConfig};
 use crate::cia402::sim_drive::SimDriveCounters;
+use crate::cia402::{DriveIo, Malformed, SimDrive, SimDriveConfig};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Sender};
@@ -109,7 +109,10 @@ impl DriveHost {
 
 fn apply(sims: &mut [SimDrive], c: DriveCommand) {
     let index = match c {
-        DriveCommand::Fault { index, .. } | DriveCommand::Heartbeat { index, .. } | DriveCommand::Silent { index, .. } | DriveCommand::Malformed { index, .. } => index,
+        DriveCommand::Fault { index, .. }
+        | DriveCommand::Heartbeat { index, .. }
+        | DriveCommand::Silent { index, .. }
+        | DriveCommand::Malformed { index, .. } => index,
     };
     let Some(d) = sims.get_mut(index) else { return };
     match c {

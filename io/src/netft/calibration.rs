@@ -6,8 +6,8 @@
 //! leaf elements with numeric or short text content. Every network operation is bounded by a
 //! timeout.
 
-use super::units::{CountsPerUnit, ForceUnit, InvalidCounts, TorqueUnit};
 use super::rdt::HEADER;
+use super::units::{CountsPerUnit, ForceUnit, InvalidCounts, TorqueUnit};
 use std::fmt;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -33,9 +33,15 @@ pub enum CalibrationError {
     /// A required XML field is absent or empty.
     MissingField(&'static str),
     /// A field's text is not a number.
-    BadNumber { field: &'static str, text: String },
+    BadNumber {
+        field: &'static str,
+        text: String,
+    },
     /// A unit string or code we do not know; the sensor's values cannot be converted.
-    UnknownUnit { field: &'static str, text: String },
+    UnknownUnit {
+        field: &'static str,
+        text: String,
+    },
     /// The READCALINFO reply does not start with 0x1234.
     BadHeader(u16),
     /// The READCALINFO reply has the wrong length.
@@ -149,10 +155,7 @@ fn unit<U>(
         return parse(text).ok_or(CalibrationError::UnknownUnit { field: text_field, text: text.to_string() });
     }
     let text = xml_tag(doc, code_field).filter(|t| !t.is_empty()).ok_or(CalibrationError::MissingField(text_field))?;
-    text.parse::<u8>()
-        .ok()
-        .and_then(from_code)
-        .ok_or(CalibrationError::UnknownUnit { field: code_field, text: text.to_string() })
+    text.parse::<u8>().ok().and_then(from_code).ok_or(CalibrationError::UnknownUnit { field: code_field, text: text.to_string() })
 }
 
 /// The READCALINFO request: 20 bytes, byte 0 = 1.
@@ -212,14 +215,10 @@ impl CalInfo {
 
     /// The counts per unit this reply describes (units must be known codes, counts > 0).
     pub fn counts_per_unit(&self) -> Result<CountsPerUnit, CalibrationError> {
-        let fu = ForceUnit::from_code(self.force_units).ok_or(CalibrationError::UnknownUnit {
-            field: "force_units",
-            text: self.force_units.to_string(),
-        })?;
-        let tu = TorqueUnit::from_code(self.torque_units).ok_or(CalibrationError::UnknownUnit {
-            field: "torque_units",
-            text: self.torque_units.to_string(),
-        })?;
+        let fu = ForceUnit::from_code(self.force_units)
+            .ok_or(CalibrationError::UnknownUnit { field: "force_units", text: self.force_units.to_string() })?;
+        let tu = TorqueUnit::from_code(self.torque_units)
+            .ok_or(CalibrationError::UnknownUnit { field: "torque_units", text: self.torque_units.to_string() })?;
         Ok(CountsPerUnit::new(f64::from(self.counts_per_force), f64::from(self.counts_per_torque), fu, tu)?)
     }
 }
@@ -268,12 +267,7 @@ pub fn fetch_netftapi2(addr: SocketAddr, timeout: Duration) -> Result<CountsPerU
         }
     }
     let text = String::from_utf8_lossy(&response);
-    let status = text
-        .lines()
-        .next()
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|c| c.parse::<u16>().ok())
-        .unwrap_or(0);
+    let status = text.lines().next().and_then(|l| l.split_whitespace().nth(1)).and_then(|c| c.parse::<u16>().ok()).unwrap_or(0);
     if status != 200 {
         return Err(CalibrationError::Http(status));
     }

@@ -353,13 +353,7 @@ impl NetFtClient {
 
     pub fn counters(&self) -> Counters {
         let s = self.tracker.counts();
-        Counters {
-            lost: s.lost,
-            duplicate: s.duplicate,
-            out_of_order: s.out_of_order,
-            resyncs: s.resyncs,
-            ..self.counters
-        }
+        Counters { lost: s.lost, duplicate: s.duplicate, out_of_order: s.out_of_order, resyncs: s.resyncs, ..self.counters }
     }
 
     /// `rdt_sequence` of the record the sequence accounting started from (the first record
@@ -396,4 +390,3 @@ impl Drop for NetFtClient {
         }
     }
 }
-

@@ -41,14 +41,8 @@ pub enum Command {
 
 impl Command {
     /// Every command, for tests and fuzzing.
-    pub const ALL: [Command; 6] = [
-        Command::Stop,
-        Command::StartRealtime,
-        Command::StartBuffered,
-        Command::StartMultiUnit,
-        Command::ResetLatch,
-        Command::SetBias,
-    ];
+    pub const ALL: [Command; 6] =
+        [Command::Stop, Command::StartRealtime, Command::StartBuffered, Command::StartMultiUnit, Command::ResetLatch, Command::SetBias];
 
     /// The 16-bit code on the wire.
     pub const fn code(self) -> u16 {
@@ -130,8 +124,7 @@ impl Request {
 
     /// Strict decoding: exactly 8 bytes, header 0x1234, a known command.
     pub fn decode(data: &[u8]) -> Result<Request, RequestError> {
-        let b: &[u8; REQUEST_LEN] =
-            data.try_into().map_err(|_| RequestError::WrongLength(data.len()))?;
+        let b: &[u8; REQUEST_LEN] = data.try_into().map_err(|_| RequestError::WrongLength(data.len()))?;
         let header = u16::from_be_bytes([b[0], b[1]]);
         if header != HEADER {
             return Err(RequestError::BadHeader(header));
@@ -200,12 +193,7 @@ impl Record {
         for (i, c) in counts.iter_mut().enumerate() {
             *c = be_u32(data, 12 + 4 * i) as i32;
         }
-        Ok(Record {
-            rdt_sequence: be_u32(data, 0),
-            ft_sequence: be_u32(data, 4),
-            status: be_u32(data, 8),
-            counts,
-        })
+        Ok(Record { rdt_sequence: be_u32(data, 0), ft_sequence: be_u32(data, 4), status: be_u32(data, 8), counts })
     }
 
     /// The status word classified.

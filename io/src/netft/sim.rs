@@ -216,12 +216,7 @@ impl SimNetFt {
         let calinfo_addr = calinfo.as_ref().map(TcpListener::local_addr).transpose()?;
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
-            state: Mutex::new(State {
-                force: [0.0; 6],
-                faults: config.faults.clone(),
-                latched: false,
-                stats: SimStats::default(),
-            }),
+            state: Mutex::new(State { force: [0.0; 6], faults: config.faults.clone(), latched: false, stats: SimStats::default() }),
         });
         let mut threads = Vec::new();
         let streamer = Arc::new(Mutex::new(Streamer::new(socket, &config, shared.clone())));

@@ -38,21 +38,12 @@ pub enum TorqueUnit {
 /// Lower-case, with separators (`-`, `·`, `*`, `.`, space, `_`) removed: "N-m", "Nm", "N·m" and
 /// "n m" all become "nm".
 fn normalise(s: &str) -> String {
-    s.chars()
-        .filter(|c| !matches!(c, '-' | '·' | '*' | '.' | ' ' | '_' | '\t' | '\u{22c5}'))
-        .flat_map(char::to_lowercase)
-        .collect()
+    s.chars().filter(|c| !matches!(c, '-' | '·' | '*' | '.' | ' ' | '_' | '\t' | '\u{22c5}')).flat_map(char::to_lowercase).collect()
 }
 
 impl ForceUnit {
-    pub const ALL: [ForceUnit; 6] = [
-        ForceUnit::Lbf,
-        ForceUnit::Newton,
-        ForceUnit::Klbf,
-        ForceUnit::Kilonewton,
-        ForceUnit::Kgf,
-        ForceUnit::Gf,
-    ];
+    pub const ALL: [ForceUnit; 6] =
+        [ForceUnit::Lbf, ForceUnit::Newton, ForceUnit::Klbf, ForceUnit::Kilonewton, ForceUnit::Kgf, ForceUnit::Gf];
 
     /// Newtons per one of this unit.
     pub const fn newtons(self) -> f64 {

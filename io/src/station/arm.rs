@@ -74,8 +74,12 @@ impl ArmStation {
         }
         let master = Master::new(cfg.drives.master.clone()).map_err(|e| format!("drives: {e:?}"))?;
         let transport: Box<dyn CanTransport + Send> = match &cfg.drives.transport {
-            TransportConfig::SocketCan { interface } => Box::new(SocketCanTransport::open(interface).map_err(|e| format!("{interface}: {e}"))?),
-            TransportConfig::Cannelloni { local, remote } => Box::new(CannelloniUdp::bind(*local, *remote).map_err(|e| format!("cannelloni {local} → {remote}: {e}"))?),
+            TransportConfig::SocketCan { interface } => {
+                Box::new(SocketCanTransport::open(interface).map_err(|e| format!("{interface}: {e}"))?)
+            }
+            TransportConfig::Cannelloni { local, remote } => {
+                Box::new(CannelloniUdp::bind(*local, *remote).map_err(|e| format!("cannelloni {local} → {remote}: {e}"))?)
+            }
         };
         let force = match &cfg.force {
             Some(f) => Some((NetFtClient::new(f.client).map_err(|e| format!("Net F/T {}: {e}", f.client.sensor))?, f.mount)),
@@ -126,7 +130,8 @@ impl ArmStation {
                 return Err(format!("drive node {} failed during start-up: {:?}", n.node_id, n.phase));
             }
             if now.duration_since(begin) > timeout {
-                let states: Vec<String> = self.master.nodes().map(|n| format!("node {}: {:?}, {:?}", n.node_id, n.phase, n.feedback.state)).collect();
+                let states: Vec<String> =
+                    self.master.nodes().map(|n| format!("node {}: {:?}, {:?}", n.node_id, n.phase, n.feedback.state)).collect();
                 let force = if force_up { "force sensor streaming" } else { "no data from the force sensor" };
                 return Err(format!("devices not up within {:.1} s ({}; {force})", timeout.as_secs_f64(), states.join("; ")));
             }

@@ -52,7 +52,10 @@ pub enum BuildError {
     /// The initial state does not match the configuration.
     State(String),
     /// The initial pins are open by more than [`MAX_INITIAL_PIN_GAP`].
-    PinsOpen { agent: usize, gap: f64 },
+    PinsOpen {
+        agent: usize,
+        gap: f64,
+    },
     Fault(PlantFault),
 }
 
@@ -108,6 +111,9 @@ pub struct Collective {
     torques: Vec<Vector4<f64>>,
     report: StepReport,
 }
+
+/// Each robot's `z̈`, each pin's force and the payload's `ẍ_o` (see [`Collective::accelerations`]).
+pub type Accelerations = (Vec<Vector4<f64>>, Vec<Vector2<f64>>, Option<Vector3<f64>>);
 
 impl Collective {
     /// Validates the configuration and the initial state, then closes the pins exactly.
@@ -174,10 +180,7 @@ impl Collective {
 
     /// Accelerations and pin forces at the current state under `torques`, without stepping:
     /// for cross-checks against other solvers. Returns each robot's `z̈` and the payload's `ẍ_o`.
-    pub fn accelerations(
-        &mut self,
-        torques: &[Vector4<f64>],
-    ) -> Result<(Vec<Vector4<f64>>, Vec<Vector2<f64>>, Option<Vector3<f64>>), PlantFault> {
+    pub fn accelerations(&mut self, torques: &[Vector4<f64>]) -> Result<Accelerations, PlantFault> {
         let w = &mut self.work;
         let pr = evaluate::evaluate(
             &self.config,
@@ -222,8 +225,7 @@ impl Collective {
         if let Some(payload) = self.state.payload.as_mut() {
             let mass = evaluate::payload_mass(&self.config);
             energy += 0.5 * payload.velocity.dot(&(mass * payload.velocity));
-            let (drift, residual, vel_residual) =
-                integrate::project_pins(&self.config, &mut self.state.agents, payload, w, &mass)?;
+            let (drift, residual, vel_residual) = integrate::project_pins(&self.config, &mut self.state.agents, payload, w, &mass)?;
             r.pin_drift = drift;
             r.pin_residual = residual;
             r.pin_velocity_residual = vel_residual;

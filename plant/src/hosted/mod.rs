@@ -22,6 +22,8 @@ pub enum CommandKind {
 }
 
 impl CommandKind {
+    /// How many values a command of this kind has (never zero).
+    #[allow(clippy::len_without_is_empty)]
     pub fn len(self) -> usize {
         match self {
             CommandKind::WmmTorques => 4,
@@ -69,7 +71,6 @@ pub enum Sensing {
     /// A unicycle's pose `(x, y, φ)`.
     Unicycle(Vector3<f64>),
 }
-
 
 impl Sensing {
     /// The readings as plain values in message order (`q, ż, F_world, F_link2` for a WMM;

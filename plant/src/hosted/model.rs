@@ -10,6 +10,9 @@ use crate::unicycle::Unicycle;
 use nalgebra::{Vector2, Vector3, Vector4};
 
 /// The simulated physical system.
+/// One per plant process, built once and stepped in place: the size difference of the variants
+/// costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum PlantModel {
     Collective { plant: Collective, torques: Vec<Vector4<f64>> },

@@ -81,10 +81,7 @@ impl PayloadSpec {
         check_positive("plant.payload.mass", self.mass)?;
         let shapes = usize::from(self.bar.is_some()) + usize::from(self.disc.is_some()) + usize::from(self.grasp.is_some());
         if shapes != 1 {
-            return Err(ParamError {
-                field: "plant.payload".into(),
-                message: "give exactly one of `bar`, `disc` or `grasp`".into(),
-            });
+            return Err(ParamError { field: "plant.payload".into(), message: "give exactly one of `bar`, `disc` or `grasp`".into() });
         }
         let mut p = if let Some(l) = self.bar {
             check_positive("plant.payload.bar", l)?;
@@ -98,10 +95,9 @@ impl PayloadSpec {
             PayloadParams::disc(self.mass, r, n, self.disc_start)
         } else {
             let g = self.grasp.as_ref().expect("counted above");
-            let inertia = self.inertia.ok_or_else(|| ParamError {
-                field: "plant.payload.inertia".into(),
-                message: "needed with explicit grasp points".into(),
-            })?;
+            let inertia = self
+                .inertia
+                .ok_or_else(|| ParamError { field: "plant.payload.inertia".into(), message: "needed with explicit grasp points".into() })?;
             PayloadParams { mass: self.mass, inertia, grasp: g.iter().map(|a| Vector2::new(a[0], a[1])).collect() }
         };
         if let Some(i) = self.inertia {
@@ -202,7 +198,16 @@ impl PlantSpec {
                 let mut v = Vec::with_capacity(robots.len());
                 for (i, r) in robots.iter().enumerate() {
                     let a = at(i);
-                    r.reject_keys(&a, &[("base", r.base.is_some()), ("arm", r.arm.is_some()), ("shoulder", r.shoulder.is_some()), ("q", r.q.is_some()), ("params", r.params.is_some())])?;
+                    r.reject_keys(
+                        &a,
+                        &[
+                            ("base", r.base.is_some()),
+                            ("arm", r.arm.is_some()),
+                            ("shoulder", r.shoulder.is_some()),
+                            ("q", r.q.is_some()),
+                            ("params", r.params.is_some()),
+                        ],
+                    )?;
                     let p = required(r.pose, format!("{a}.pose"))?;
                     let pose = UnicyclePose::new(p[0], p[1], p[2]);
                     pose.validate().map_err(|e| e.under(&format!("{a}.pose")))?;
@@ -213,7 +218,10 @@ impl PlantSpec {
             }
             PlantKind::Arm => {
                 if robots.len() != 1 {
-                    return Err(ParamError { field: "agents".into(), message: format!("the arm plant has one agent, got {}", robots.len()) });
+                    return Err(ParamError {
+                        field: "agents".into(),
+                        message: format!("the arm plant has one agent, got {}", robots.len()),
+                    });
                 }
                 let r = &robots[0];
                 let a = at(0);
@@ -243,10 +251,14 @@ impl PlantSpec {
         let payload = self.payload.as_ref().map(|p| p.params(n)).transpose()?;
         let mut agents = Vec::with_capacity(n);
         let mut states = Vec::with_capacity(n);
-        let payload_state = self.payload.as_ref().map(|p| PayloadState { pose: Vector3::from(p.pose), velocity: Vector3::from(p.velocity) });
+        let payload_state =
+            self.payload.as_ref().map(|p| PayloadState { pose: Vector3::from(p.pose), velocity: Vector3::from(p.velocity) });
         for (i, r) in robots.iter().enumerate() {
             let a = at(i);
-            r.reject_keys(&a, &[("pose", r.pose.is_some()), ("v_max", r.v_max.is_some()), ("shoulder", r.shoulder.is_some()), ("q", r.q.is_some())])?;
+            r.reject_keys(
+                &a,
+                &[("pose", r.pose.is_some()), ("v_max", r.v_max.is_some()), ("shoulder", r.shoulder.is_some()), ("q", r.q.is_some())],
+            )?;
             let params = r.params.clone().unwrap_or_default().resolve().map_err(|e| e.under(&format!("{a}.params")))?;
             let base = required(r.base, format!("{a}.base"))?;
             finite_all(&format!("{a}.base"), &base)?;

@@ -93,20 +93,7 @@ pub fn motion(p: &WmmParams, q: &Coords, zd: &Vector4<f64>) -> WmmMotion {
     let elbow = shoulder.offset(u1 * l.l_1, &g_link1, w1);
     let link2_cm = elbow.offset(u2 * l.l_c2, &g_link2, w2);
     let ee = elbow.offset(u2 * l.l_2, &g_link2, w2);
-    WmmMotion {
-        base_cm,
-        axle,
-        wheel_right,
-        wheel_left,
-        shoulder,
-        link1_cm,
-        elbow,
-        link2_cm,
-        ee,
-        g_base,
-        g_link1,
-        g_link2,
-    }
+    WmmMotion { base_cm, axle, wheel_right, wheel_left, shoulder, link1_cm, elbow, link2_cm, ee, g_base, g_link1, g_link2 }
 }
 
 /// Positions of the named points of one WMM (forward kinematics only).

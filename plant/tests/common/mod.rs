@@ -53,8 +53,8 @@ pub fn ring(n: usize, psi: f64) -> (CollectiveConfig, CollectiveState) {
         })
         .collect();
     let elbows = vec![Elbow::Positive; n];
-    let state = CollectiveState::closed_chain(&config, PayloadState::at_rest(0.0, 0.0, psi), &bases, &elbows)
-        .expect("ring grasp is reachable");
+    let state =
+        CollectiveState::closed_chain(&config, PayloadState::at_rest(0.0, 0.0, psi), &bases, &elbows).expect("ring grasp is reachable");
     (config, state)
 }
 

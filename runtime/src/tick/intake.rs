@@ -81,7 +81,8 @@ mod tests {
     #[test]
     fn complete_when_every_declared_answer_of_interest_arrived() {
         // (apply, arrived, among, complete)
-        let cases: &[(&[usize], &[usize], &[usize], bool)] = &[
+        type Case<'a> = (&'a [usize], &'a [usize], &'a [usize], bool);
+        let cases: &[Case] = &[
             (&[0, 1], &[0, 1], &[0, 1, 2], true),
             (&[0, 1], &[0], &[0, 1, 2], false),
             (&[0, 1], &[0], &[0], true),        // an IO process serving agent 0 only

@@ -47,7 +47,12 @@ pub struct AgentIoSpec {
 
 impl Default for AgentIoSpec {
     fn default() -> Self {
-        AgentIoSpec { drives: DrivesSpec::default(), netft: None, answer_timeout: default_answer_timeout(), startup_timeout: default_startup_timeout() }
+        AgentIoSpec {
+            drives: DrivesSpec::default(),
+            netft: None,
+            answer_timeout: default_answer_timeout(),
+            startup_timeout: default_startup_timeout(),
+        }
     }
 }
 
@@ -227,7 +232,9 @@ fn address(field: &str, a: &Option<String>, required: bool) -> Result<Option<Soc
     match a {
         None if required => Err(ParamError { field: field.into(), message: "an address `host:port` is needed in hardware mode".into() }),
         None => Ok(None),
-        Some(s) => s.parse().map(Some).map_err(|_| ParamError { field: field.into(), message: format!("{s:?} is not an address `ip:port`") }),
+        Some(s) => {
+            s.parse().map(Some).map_err(|_| ParamError { field: field.into(), message: format!("{s:?} is not an address `ip:port`") })
+        }
     }
 }
 
@@ -259,11 +266,17 @@ impl AgentIoSpec {
     pub fn validate(&self, joints: usize, hardware: bool) -> Result<(), ParamError> {
         let d = &self.drives;
         if d.nodes.len() != joints {
-            return Err(ParamError { field: "drives.nodes".into(), message: format!("needs one node id per joint ({joints}), got {}", d.nodes.len()) });
+            return Err(ParamError {
+                field: "drives.nodes".into(),
+                message: format!("needs one node id per joint ({joints}), got {}", d.nodes.len()),
+            });
         }
         for (k, &n) in d.nodes.iter().enumerate() {
             if !(1..=127).contains(&n) || d.nodes[..k].contains(&n) {
-                return Err(ParamError { field: format!("drives.nodes[{k}]"), message: format!("node ids are distinct, 1..=127; got {n}") });
+                return Err(ParamError {
+                    field: format!("drives.nodes[{k}]"),
+                    message: format!("node ids are distinct, 1..=127; got {n}"),
+                });
             }
         }
         if d.counts_per_rev == 0 {
@@ -287,20 +300,32 @@ impl AgentIoSpec {
         }
         let offsets = per_joint("drives.offset", &d.offset, joints, 0.0)?;
         if let Some(k) = offsets.iter().position(|o| o.abs() > 100.0) {
-            return Err(ParamError { field: format!("drives.offset[{k}]"), message: format!("a joint angle in rad, at most 100 in size; got {}", offsets[k]) });
+            return Err(ParamError {
+                field: format!("drives.offset[{k}]"),
+                message: format!("a joint angle in rad, at most 100 in size; got {}", offsets[k]),
+            });
         }
         check_timeout("drives.heartbeat_timeout", d.heartbeat_timeout)?;
         check_timeout("drives.pdo_timeout", d.pdo_timeout)?;
         check_positive("drives.rated_torque", d.rated_torque)?;
         // The drives watch the master's heartbeat for three of its periods (0x1016, ≤ 65535 ms).
         if d.heartbeat_ms == 0 || d.heartbeat_ms > 20_000 || f64::from(d.heartbeat_ms) * 1e-3 >= d.heartbeat_timeout {
-            return Err(ParamError { field: "drives.heartbeat_ms".into(), message: format!("must be 1..=20000 ms and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout) });
+            return Err(ParamError {
+                field: "drives.heartbeat_ms".into(),
+                message: format!("must be 1..=20000 ms and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout),
+            });
         }
         if !(1..=i16::MAX).contains(&d.torque_limit) {
-            return Err(ParamError { field: "drives.torque_limit".into(), message: format!("must be 1..=32767 ‰, got {}", d.torque_limit) });
+            return Err(ParamError {
+                field: "drives.torque_limit".into(),
+                message: format!("must be 1..=32767 ‰, got {}", d.torque_limit),
+            });
         }
         if d.fault_drive >= joints {
-            return Err(ParamError { field: "drives.fault_drive".into(), message: format!("no drive {} (there are {joints})", d.fault_drive) });
+            return Err(ParamError {
+                field: "drives.fault_drive".into(),
+                message: format!("no drive {} (there are {joints})", d.fault_drive),
+            });
         }
         if let Some(t) = d.fault_at {
             check_positive("drives.fault_at", t)?;
@@ -318,7 +343,10 @@ impl AgentIoSpec {
             _ => {}
         }
         if !hardware && d.transport == CanTransportKind::Socketcan {
-            return Err(ParamError { field: "drives.transport".into(), message: "simulated drives speak cannelloni; SocketCAN is for hardware mode".into() });
+            return Err(ParamError {
+                field: "drives.transport".into(),
+                message: "simulated drives speak cannelloni; SocketCAN is for hardware mode".into(),
+            });
         }
         check_timeout("answer_timeout", self.answer_timeout)?;
         check_timeout("startup_timeout", self.startup_timeout)?;

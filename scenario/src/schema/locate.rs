@@ -42,7 +42,11 @@ pub fn refine_line(text: &str, line: usize, message: &str) -> usize {
         return line;
     }
     let quoted = |open: char, close: char| message.split_once(open).and_then(|(_, r)| r.split_once(close)).map(|(x, _)| x.to_string());
-    let needle = if message.starts_with("unknown field") { quoted('`', '`').map(|k| format!("{k} ")) } else { quoted('"', '"').map(|v| format!("\"{v}\"")).or_else(|| quoted('`', '`')) };
+    let needle = if message.starts_with("unknown field") {
+        quoted('`', '`').map(|k| format!("{k} "))
+    } else {
+        quoted('"', '"').map(|v| format!("\"{v}\"")).or_else(|| quoted('`', '`'))
+    };
     let Some(needle) = needle else { return line };
     for (i, l) in lines.iter().enumerate().skip(line) {
         if l.trim_start().starts_with('[') {

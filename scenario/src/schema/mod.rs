@@ -17,6 +17,10 @@ use cohort_plant::sensors::Sensors;
 use std::fmt;
 use std::path::Path;
 
+/// The most agents a scenario may have: the runtime's tick names each agent by one bit of
+/// 64 (`cohort_runtime::tick::AgentSet::CAPACITY`; the binary checks the two agree).
+pub const MAX_AGENTS: usize = 64;
+
 /// A scenario that could not be loaded: where, which field, what is wrong.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioError {
@@ -61,8 +65,12 @@ impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ScenarioError { file: file.clone(), line: None, field: None, message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: file.clone(),
+            line: None,
+            field: None,
+            message: e.to_string(),
+        })?;
         Self::parse(&text, &file)
     }
 
@@ -72,7 +80,11 @@ impl Scenario {
             let message = e.message().trim().to_string();
             let line = e.span().map(|s| locate::line_of(text, s.start)).map(|l| locate::refine_line(text, l, &message));
             // serde names the type, not the key: the key is on the line it points at.
-            let field = line.and_then(|l| text.lines().nth(l - 1)).and_then(|l| l.split_once('=')).map(|(k, _)| k.trim().to_string()).filter(|k| !k.is_empty() && !k.starts_with('['));
+            let field = line
+                .and_then(|l| text.lines().nth(l - 1))
+                .and_then(|l| l.split_once('='))
+                .map(|(k, _)| k.trim().to_string())
+                .filter(|k| !k.is_empty() && !k.starts_with('['));
             ScenarioError { file: file.to_string(), line, field, message }
         })?;
         let s = Scenario { spec, file: file.to_string(), text: text.to_string() };
@@ -94,6 +106,12 @@ impl Scenario {
         let s = &self.spec;
         check_positive("duration", s.duration)?;
         check_positive("period", s.period)?;
+        if s.agents.len() > MAX_AGENTS {
+            return Err(ParamError {
+                field: "agents".into(),
+                message: format!("{} agents; a run has at most {MAX_AGENTS} (one bit each in the tick message)", s.agents.len()),
+            });
+        }
         let robots: Vec<_> = s.agents.iter().map(|a| a.robot.clone()).collect();
         let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot"))?;
         let payload = match (&s.plant.payload, s.plant.kind) {
@@ -116,7 +134,15 @@ impl Scenario {
         for (i, a) in s.agents.iter().enumerate() {
             let at = format!("agents[{i}].controller");
             let limits = limits(a.limits.as_deref(), kind.len(), &format!("agents[{i}].limits"))?;
-            let ctx = BuildContext { index: i, agents: s.agents.len(), period: s.period, payload: payload.as_ref(), obstacles: &s.obstacles, at: &at, limits };
+            let ctx = BuildContext {
+                index: i,
+                agents: s.agents.len(),
+                period: s.period,
+                payload: payload.as_ref(),
+                obstacles: &s.obstacles,
+                at: &at,
+                limits,
+            };
             let controller = a.controller.build(&ctx)?;
             if controller.kind() != kind {
                 return Err(ParamError {
@@ -128,14 +154,20 @@ impl Scenario {
         }
         for (k, f) in s.faults.iter().enumerate() {
             if f.agent >= s.agents.len() {
-                return Err(ParamError { field: format!("faults[{k}].agent"), message: format!("no agent {} (there are {})", f.agent, s.agents.len()) });
+                return Err(ParamError {
+                    field: format!("faults[{k}].agent"),
+                    message: format!("no agent {} (there are {})", f.agent, s.agents.len()),
+                });
             }
             check_positive(&format!("faults[{k}].at"), f.at)?;
         }
         for (i, a) in s.agents.iter().enumerate() {
             if let Some(io) = &a.io {
                 if s.plant.kind != PlantKind::Arm {
-                    return Err(ParamError { field: format!("agents[{i}].io"), message: "devices can be mapped for the fixed-base arm only (plant kind \"arm\")".into() });
+                    return Err(ParamError {
+                        field: format!("agents[{i}].io"),
+                        message: "devices can be mapped for the fixed-base arm only (plant kind \"arm\")".into(),
+                    });
                 }
                 io.validate(2, s.io.mode == IoMode::Hardware).map_err(|e| e.under(&format!("agents[{i}].io")))?;
             }

@@ -17,8 +17,8 @@ mod wire;
 pub use echo::{run as run_echo, EchoArgs};
 
 use clap::{Args, ValueEnum};
-use cohort_runtime::clock::{now_ns, wait_until, WaitStrategy};
 use cohort_msgs::{CommandMsg, SensorMsg, TickMsg};
+use cohort_runtime::clock::{now_ns, wait_until, WaitStrategy};
 use cohort_runtime::realtime::{apply, RealtimeRequest};
 use cohort_runtime::stats::Latency;
 use side::{schedule, Role, Side, VARIANTS};
@@ -126,13 +126,18 @@ fn measure<T: Wire, const W: usize>(args: &IpcArgs, prefix: &str) -> Result<Vec<
     };
     let ports: Vec<u16> = ports.split(',').filter_map(|p| p.parse().ok()).collect();
     side.connect_udp::<T>(&ports)?;
-    let report = apply(&RealtimeRequest { lock_memory: true, priority: (args.priority > 0).then_some(args.priority), cpu: args.cpus.as_ref().and_then(|c| c.first().copied()) });
+    let report = apply(&RealtimeRequest {
+        lock_memory: true,
+        priority: (args.priority > 0).then_some(args.priority),
+        cpu: args.cpus.as_ref().and_then(|c| c.first().copied()),
+    });
     for r in report.refusals() {
         println!("real-time set-up: {r}; carrying on");
     }
     watchdog(prefix.to_string(), child.id());
 
-    let mut results: Vec<Measured> = VARIANTS.iter().map(|v| Measured { hop: Latency::new(v.label()), rtt: Latency::new(v.label()), allocations: 0 }).collect();
+    let mut results: Vec<Measured> =
+        VARIANTS.iter().map(|v| Measured { hop: Latency::new(v.label()), rtt: Latency::new(v.label()), allocations: 0 }).collect();
     let interval = args.interval_us * 1000;
     let mut seq = 0u64;
     let mut failure = None;
@@ -218,7 +223,15 @@ pub fn run(args: &IpcArgs) -> ExitCode {
     let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
     let code = match result {
         Ok(results) => {
-            let meta = output::Meta { message: name, bytes, blocks: args.blocks, per_block, interval_us: args.interval_us, priority: args.priority, cpus: args.cpus.clone() };
+            let meta = output::Meta {
+                message: name,
+                bytes,
+                blocks: args.blocks,
+                per_block,
+                interval_us: args.interval_us,
+                priority: args.priority,
+                cpus: args.cpus.clone(),
+            };
             output::print(&results);
             match args.out.as_ref().map(|dir| output::write(dir, &meta, &results)) {
                 Some(Err(e)) => {

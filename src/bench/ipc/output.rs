@@ -34,7 +34,10 @@ fn pair(results: &[Measured], spin: bool) -> Option<(Summary, Summary)> {
 
 pub fn print(results: &[Measured]) {
     println!("\none-way hop latency (µs): CLOCK_MONOTONIC stamps in the payload, both directions pooled");
-    println!("{:<24} {:>8} {:>9} {:>9} {:>9} {:>9} {:>10} {:>11} {:>10}", "variant", "hops", "p50", "p90", "p99", "p99.9", "max", "rtt/2 p50", "allocs/rt");
+    println!(
+        "{:<24} {:>8} {:>9} {:>9} {:>9} {:>9} {:>10} {:>11} {:>10}",
+        "variant", "hops", "p50", "p90", "p99", "p99.9", "max", "rtt/2 p50", "allocs/rt"
+    );
     for (v, r) in VARIANTS.iter().zip(results) {
         let s = r.hop.summary();
         let trips = r.rtt.count().max(1);
@@ -55,7 +58,12 @@ pub fn print(results: &[Measured]) {
     for spin in [false, true] {
         if let Some((o, r)) = pair(results, spin) {
             let f = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.2}"));
-            println!("ratio ours/raw {:<9} p50 {}  p99 {}", if spin { "spinning" } else { "blocking" }, f(ratio(o.p50, r.p50)), f(ratio(o.p99, r.p99)));
+            println!(
+                "ratio ours/raw {:<9} p50 {}  p99 {}",
+                if spin { "spinning" } else { "blocking" },
+                f(ratio(o.p50, r.p50)),
+                f(ratio(o.p99, r.p99))
+            );
         }
     }
 }
@@ -76,7 +84,10 @@ pub fn write(dir: &FsPath, meta: &Meta, results: &[Measured]) -> Result<(), Stri
         .into_iter()
         .filter_map(|spin| {
             let (o, r) = pair(results, spin)?;
-            Some(((if spin { "spinning" } else { "blocking" }).to_string(), serde_json::json!({"p50": ratio(o.p50, r.p50), "p99": ratio(o.p99, r.p99)})))
+            Some((
+                (if spin { "spinning" } else { "blocking" }).to_string(),
+                serde_json::json!({"p50": ratio(o.p50, r.p50), "p99": ratio(o.p99, r.p99)}),
+            ))
         })
         .collect();
     let v = serde_json::json!({

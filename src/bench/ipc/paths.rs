@@ -93,7 +93,8 @@ pub fn raw_node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, String> 
 impl<const W: usize> Raw<W> {
     pub fn new(node: &Node<ipc::Service>, spin: bool, send_on: &str, recv_on: &str) -> Result<Self, String> {
         let name = |dir: &str| ServiceName::new(&service("raw", spin, dir)).map_err(|e| err("service name", e));
-        let pubsub = |dir: &str| node.service_builder(&name(dir)?).publish_subscribe::<RawPayload<W>>().open_or_create().map_err(|e| err(dir, e));
+        let pubsub =
+            |dir: &str| node.service_builder(&name(dir)?).publish_subscribe::<RawPayload<W>>().open_or_create().map_err(|e| err(dir, e));
         let event = |dir: &str| node.service_builder(&name(dir)?).event().open_or_create().map_err(|e| err(dir, e));
         let publisher = pubsub(send_on)?.publisher_builder().create().map_err(|e| err("publisher", e))?;
         let subscriber = pubsub(recv_on)?.subscriber_builder().create().map_err(|e| err("subscriber", e))?;

@@ -132,9 +132,12 @@ mod tests {
     #[test]
     fn messages_have_no_implicit_padding() {
         // Sum of the fields' sizes equals the type's size, so `bytes` reads initialised memory.
-        assert_eq!(std::mem::size_of::<CommandMsg>(), 4 * 8 + 2 * 4 + 4 * 8 + 2 * 4 + 8 + std::mem::size_of::<cohort_msgs::PublicationMsg>());
+        assert_eq!(
+            std::mem::size_of::<CommandMsg>(),
+            4 * 8 + 2 * 4 + 4 * 8 + 2 * 4 + 8 + std::mem::size_of::<cohort_msgs::PublicationMsg>()
+        );
         assert_eq!(std::mem::size_of::<cohort_msgs::PublicationMsg>(), 8 + 9 * 8 + 2 * 4);
-        assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 32 * 8 + 8 + 2 * 4);
+        assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 16 * 8 + 8 + 2 * 4);
         assert_eq!(std::mem::size_of::<TickMsg>(), 4 * 8 + 2 * 4);
     }
 }

@@ -25,7 +25,13 @@ pub fn parse_inclusive(text: &str) -> BTreeMap<String, u64> {
         }
         // `file:function [object]`
         let Some((body, _object)) = rest.rsplit_once(" [") else { continue };
-        let Some(i) = body.char_indices().find(|&(i, c)| c == ':' && body[i + 1..].chars().next() != Some(':') && (i == 0 || &body[i - 1..i] != ":")).map(|(i, _)| i) else { continue };
+        let Some(i) = body
+            .char_indices()
+            .find(|&(i, c)| c == ':' && !body[i + 1..].starts_with(':') && (i == 0 || &body[i - 1..i] != ":"))
+            .map(|(i, _)| i)
+        else {
+            continue;
+        };
         *m.entry(body[i + 1..].to_string()).or_insert(0) += n;
     }
     m
@@ -72,8 +78,14 @@ pub fn role_cost(role: &str, m: &BTreeMap<String, u64>) -> RoleCost {
     let mut parts = match role {
         "scheduler" => vec![],
         "plant" => vec![
-            ("physics (step, sensing)".to_string(), sum(m, &["cohort_plant::hosted::model::PlantModel::step", "cohort_plant::hosted::model::PlantModel::sense"])),
-            ("record and criteria".to_string(), sum(m, &["<cohort_scenario::recorder::Recorder as", "<cohort_scenario::criteria::Metrics as"])),
+            (
+                "physics (step, sensing)".to_string(),
+                sum(m, &["cohort_plant::hosted::model::PlantModel::step", "cohort_plant::hosted::model::PlantModel::sense"]),
+            ),
+            (
+                "record and criteria".to_string(),
+                sum(m, &["<cohort_scenario::recorder::Recorder as", "<cohort_scenario::criteria::Metrics as"]),
+            ),
         ],
         _ => vec![("controller".to_string(), sum(m, &["cohort_agents::interface::Agent::tick"]))],
     };
@@ -146,7 +158,11 @@ mod tests {
         assert_eq!(c.loop_total, 1_400_000_000 - 1_067_571_115);
         assert_eq!(c.parts[0].1, 174_153_946);
         assert_eq!(c.parts[2].1, 17_665_185 + 7_810_615);
-        let long = RoleCost { role: "plant".into(), loop_total: c.loop_total + 3000, parts: c.parts.iter().map(|(n, v)| (n.clone(), v + 1000)).collect() };
+        let long = RoleCost {
+            role: "plant".into(),
+            loop_total: c.loop_total + 3000,
+            parts: c.parts.iter().map(|(n, v)| (n.clone(), v + 1000)).collect(),
+        };
         let t = per_tick(&c, &long, 1000);
         assert_eq!((t.loop_total, t.parts[0].1), (3, 1));
     }

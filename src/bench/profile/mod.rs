@@ -89,7 +89,15 @@ fn median(v: &[f64]) -> f64 {
 /// The placements' runs, and the scenario's control period (s).
 fn placements(exe: &Path, args: &ProfileArgs, tmp: &Path) -> (Vec<Placement>, f64) {
     let mut period = f64::NAN;
-    let mut out: Vec<Placement> = PLACEMENTS.iter().map(|(l, a, _)| Placement { label: l.to_string(), args: a.iter().map(|s| s.to_string()).collect(), x_real_time: vec![], median_x_real_time: f64::NAN }).collect();
+    let mut out: Vec<Placement> = PLACEMENTS
+        .iter()
+        .map(|(l, a, _)| Placement {
+            label: l.to_string(),
+            args: a.iter().map(|s| s.to_string()).collect(),
+            x_real_time: vec![],
+            median_x_real_time: f64::NAN,
+        })
+        .collect();
     for _ in 0..args.repeats {
         for (i, (_, extra, share)) in PLACEMENTS.iter().enumerate() {
             let t = lockstep(exe, args, extra, args.seconds * share, &tmp.join("placement"));
@@ -132,7 +140,9 @@ fn perf_sched(exe: &Path, args: &ProfileArgs, tmp: &Path) -> Result<sched::Sched
     // SAFETY: SIGINT to the perf process we started; it then writes its file and exits.
     unsafe { libc::kill(perf.id() as libc::pid_t, libc::SIGINT) };
     let _ = perf.wait();
-    let timing: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("timing.json")).map_err(|e| format!("perf run: {e}"))?).map_err(|e| e.to_string())?;
+    let timing: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("timing.json")).map_err(|e| format!("perf run: {e}"))?)
+            .map_err(|e| e.to_string())?;
     let tick_us = timing["wall_s"].as_f64().unwrap_or(0.0) * 1e6 / timing["ticks"].as_f64().unwrap_or(1.0);
     let text = |a: &[&str]| -> Result<String, String> {
         let o = Command::new("perf").args(a).arg("-i").arg(&data).stderr(Stdio::null()).output().map_err(|e| format!("perf: {e}"))?;
@@ -171,7 +181,9 @@ fn instructions(exe: &Path, args: &ProfileArgs, tmp: &Path) -> Result<Vec<callgr
             .status()
             .map_err(|e| format!("valgrind: {e}"))?;
         let _ = status;
-        let timing: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("run").join("timing.json")).map_err(|e| format!("callgrind run: {e}"))?).map_err(|e| e.to_string())?;
+        let timing: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run").join("timing.json")).map_err(|e| format!("callgrind run: {e}"))?)
+                .map_err(|e| e.to_string())?;
         runs.push((timing["ticks"].as_u64().unwrap_or(0), callgrind::read_dir(&dir)?));
     }
     let ((t1, short), (t3, long)) = (&runs[0], &runs[1]);
@@ -196,7 +208,12 @@ pub fn run(args: &ProfileArgs) -> ExitCode {
     let (places, period) = placements(&exe, args, &tmp);
     println!("\n{:<60} {:>10}  runs", "placement", "× real time");
     for p in &places {
-        println!("{:<60} {:>10.1}  {:?}", p.label, p.median_x_real_time, p.x_real_time.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>());
+        println!(
+            "{:<60} {:>10.1}  {:?}",
+            p.label,
+            p.median_x_real_time,
+            p.x_real_time.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>()
+        );
     }
     let sched = if works("perf", &["sched", "record", "-o", "/dev/null", "true"]) {
         perf_sched(&exe, args, &tmp).map_err(|e| println!("perf sched: {e}")).ok()
@@ -205,10 +222,17 @@ pub fn run(args: &ProfileArgs) -> ExitCode {
         None
     };
     if let Some(s) = &sched {
-        println!("\nscheduler events (perf sched), middle of the loop: {:.1} µs wall per tick, CPUs {:.0} % idle", s.tick_wall_us, 100.0 * s.idle_fraction);
+        println!(
+            "\nscheduler events (perf sched), middle of the loop: {:.1} µs wall per tick, CPUs {:.0} % idle",
+            s.tick_wall_us,
+            100.0 * s.idle_fraction
+        );
         println!("{:<10} {:>12} {:>16} {:>12} {:>16}", "process", "CPU µs/tick", "wake delay µs/tick", "runs/tick", "delay µs/run");
         for r in &s.roles {
-            println!("{:<10} {:>12.1} {:>16.1} {:>12.2} {:>16.1}", r.role, r.cpu_us_per_tick, r.wake_delay_us_per_tick, r.slices_per_tick, r.wake_delay_us_per_slice);
+            println!(
+                "{:<10} {:>12.1} {:>16.1} {:>12.2} {:>16.1}",
+                r.role, r.cpu_us_per_tick, r.wake_delay_us_per_tick, r.slices_per_tick, r.wake_delay_us_per_slice
+            );
         }
     }
     let instr = if args.no_callgrind {
@@ -227,8 +251,11 @@ pub fn run(args: &ProfileArgs) -> ExitCode {
         None
     };
     if let Some(s) = &sys {
-        println!("
-syscalls per tick, all processes (strace -c, difference of two run lengths): {:.1}; one getppid costs {:.0} ns here", s.total_per_tick, s.getppid_ns);
+        println!(
+            "
+syscalls per tick, all processes (strace -c, difference of two run lengths): {:.1}; one getppid costs {:.0} ns here",
+            s.total_per_tick, s.getppid_ns
+        );
         for (name, n) in &s.per_tick {
             println!("  {name:<16} {n:>6.2}");
         }
@@ -243,7 +270,9 @@ syscalls per tick, all processes (strace -c, difference of two run lengths): {:.
     let _ = std::fs::remove_dir_all(&tmp);
     if let Some(dir) = &args.out {
         let v = serde_json::json!({"scenario": args.scenario, "seconds": args.seconds, "repeats": args.repeats, "placements": places, "sched": sched, "instructions": instr, "syscalls": sys});
-        if let Err(e) = std::fs::create_dir_all(dir).and_then(|_| std::fs::write(dir.join("profile.json"), serde_json::to_string_pretty(&v).unwrap_or_default())) {
+        if let Err(e) = std::fs::create_dir_all(dir)
+            .and_then(|_| std::fs::write(dir.join("profile.json"), serde_json::to_string_pretty(&v).unwrap_or_default()))
+        {
             eprintln!("cohort bench profile: {}: {e}", dir.display());
             return ExitCode::from(1);
         }

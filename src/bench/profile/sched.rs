@@ -26,7 +26,9 @@ pub fn parse(text: &str) -> Vec<Slice> {
         if f.len() < 6 || !f[1].starts_with('[') {
             continue;
         }
-        let (Ok(at), Ok(delay), Ok(run)) = (f[0].parse::<f64>(), f[f.len() - 2].parse::<f64>(), f[f.len() - 1].parse::<f64>()) else { continue };
+        let (Ok(at), Ok(delay), Ok(run)) = (f[0].parse::<f64>(), f[f.len() - 2].parse::<f64>(), f[f.len() - 1].parse::<f64>()) else {
+            continue;
+        };
         let task = f[2..f.len() - 3].join(" ");
         if task == "<idle>" {
             v.push(Slice { at, comm: task, tid: 0, pid: 0, sch_delay_ms: delay, run_ms: run });
@@ -72,7 +74,8 @@ pub struct SchedSummary {
 /// i.e. the plant and the agents. `tick_wall_us` is the loop's wall time per tick (from the
 /// run's `timing.json`).
 pub fn summarise(slices: &[Slice], launch_pid: u32, forked: &[u32], cpus: usize, tick_wall_us: f64) -> Option<SchedSummary> {
-    let children: Vec<u32> = forked.iter().copied().filter(|&p| slices.iter().any(|s| s.pid == p && s.tid == p && s.comm == "cohort")).collect();
+    let children: Vec<u32> =
+        forked.iter().copied().filter(|&p| slices.iter().any(|s| s.pid == p && s.tid == p && s.comm == "cohort")).collect();
     let agent0 = *children.get(1)?;
     let span: Vec<f64> = slices.iter().filter(|s| s.pid == agent0).map(|s| s.at).collect();
     let (a, b) = (span.first()?, span.last()?);
@@ -87,7 +90,8 @@ pub fn summarise(slices: &[Slice], launch_pid: u32, forked: &[u32], cpus: usize,
     let mut roles = Vec::new();
     for (i, pid) in std::iter::once(launch_pid).chain(children.iter().copied()).enumerate() {
         let mine: Vec<&Slice> = slices.iter().filter(inside).filter(|s| s.pid == pid && s.tid == pid).collect();
-        let (run, delay, n) = (mine.iter().map(|s| s.run_ms).sum::<f64>(), mine.iter().map(|s| s.sch_delay_ms).sum::<f64>(), mine.len() as f64);
+        let (run, delay, n) =
+            (mine.iter().map(|s| s.run_ms).sum::<f64>(), mine.iter().map(|s| s.sch_delay_ms).sum::<f64>(), mine.len() as f64);
         let role = match i {
             0 => "scheduler".to_string(),
             1 => "plant".to_string(),
@@ -101,7 +105,13 @@ pub fn summarise(slices: &[Slice], launch_pid: u32, forked: &[u32], cpus: usize,
             wake_delay_us_per_slice: if n > 0.0 { delay * 1e3 / n } else { 0.0 },
         });
     }
-    Some(SchedSummary { window_s: window, ticks_in_window: ticks, tick_wall_us, idle_fraction: idle_ms / 1e3 / (window * cpus as f64), roles })
+    Some(SchedSummary {
+        window_s: window,
+        ticks_in_window: ticks,
+        tick_wall_us,
+        idle_fraction: idle_ms / 1e3 / (window * cpus as f64),
+        roles,
+    })
 }
 
 #[cfg(test)]

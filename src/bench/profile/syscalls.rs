@@ -71,7 +71,11 @@ pub fn per_tick(exe: &Path, launch_args: &[String], short: f64, long: f64, tmp: 
         tables.push(parse_strace(&std::fs::read_to_string(&file).map_err(|e| format!("strace: {e}"))?));
     }
     let ticks = ((long - short) / period).round().max(1.0);
-    let mut per: Vec<(String, f64)> = tables[1].iter().map(|(k, &b)| (k.clone(), b.saturating_sub(*tables[0].get(k).unwrap_or(&0)) as f64 / ticks)).filter(|(_, v)| *v >= 0.05).collect();
+    let mut per: Vec<(String, f64)> = tables[1]
+        .iter()
+        .map(|(k, &b)| (k.clone(), b.saturating_sub(*tables[0].get(k).unwrap_or(&0)) as f64 / ticks))
+        .filter(|(_, v)| *v >= 0.05)
+        .collect();
     per.sort_by(|a, b| b.1.total_cmp(&a.1));
     let total = per.iter().map(|p| p.1).sum();
     Ok(SyscallView { getppid_ns: getppid_ns(), per_tick: per, total_per_tick: total })

@@ -68,7 +68,12 @@ impl Inputs {
             .filter_map(|e| Some((e.file_name().to_string_lossy().parse::<u64>().ok()?, criterion_median(&e.path())?)))
             .collect();
         plant_step.sort_by_key(|p| p.0);
-        let controller = std::fs::read_to_string(r.join("controller_step.txt")).unwrap_or_default().lines().filter(|l| l.contains(" p50 ")).map(str::to_string).collect();
+        let controller = std::fs::read_to_string(r.join("controller_step.txt"))
+            .unwrap_or_default()
+            .lines()
+            .filter(|l| l.contains(" p50 "))
+            .map(str::to_string)
+            .collect();
         Inputs {
             machine,
             jitter: json(&r.join("jitter").join("jitter.json")),

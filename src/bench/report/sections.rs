@@ -16,7 +16,15 @@ fn figure(dir: &Path, rel: &str, file: &str, alt: &str, svg: Result<String, Stri
 }
 
 /// A percentile plot of `.hgrm` files under the results directory.
-fn percentile_figure(inp: &Inputs, dir: &Path, rel: &str, file: &str, title: &str, series: &[(&str, String)], marks: &[(String, f64)]) -> String {
+fn percentile_figure(
+    inp: &Inputs,
+    dir: &Path,
+    rel: &str,
+    file: &str,
+    title: &str,
+    series: &[(&str, String)],
+    marks: &[(String, f64)],
+) -> String {
     let data: Result<Vec<_>, String> = series.iter().map(|(l, f)| Ok((l.to_string(), read_hgrm(&inp.results.join(f))?))).collect();
     figure(dir, rel, file, title, data.and_then(|d| draw(title, &d, marks)))
 }
@@ -87,7 +95,13 @@ fn machine(inp: &Inputs) -> String {
     for k in ["cpu", "vcpus", "kernel", "virtualisation", "load average at start", "cyclictest", "rustc"] {
         s += &row(&[k.to_string(), inp.machine(k)]);
     }
-    let fifo = inp.jitter.as_ref().map(|j| if j["sched_fifo_granted"].as_bool() == Some(true) { format!("yes (priority {})", j["priority"]) } else { format!("no: {}", j["refused"]) });
+    let fifo = inp.jitter.as_ref().map(|j| {
+        if j["sched_fifo_granted"].as_bool() == Some(true) {
+            format!("yes (priority {})", j["priority"])
+        } else {
+            format!("no: {}", j["refused"])
+        }
+    });
     s += &row(&["SCHED_FIFO granted".into(), fifo.unwrap_or("not measured".into())]);
     s += "\nOn a shared or virtual machine, absolute latencies say as much about the neighbours as about the code: only the ratios of distributions measured side by side in one run (alternating blocks) are meaningful there. Tails (p99.9, max) are single events and vary from run to run.\n\n";
     s
@@ -99,7 +113,11 @@ fn targets(inp: &Inputs) -> String {
         let (a, b) = (&j["cohort_ns"], &j["cyclictest_ns"]);
         let r: Vec<Option<f64>> = ["p50", "p99", "p999"].iter().map(|p| ratio(&a[p], &b[p])).collect();
         let ok = r.iter().all(|x| x.is_some()).then(|| r.iter().all(|x| x.unwrap_or(f64::MAX) <= 1.05));
-        s += &row(&["scheduler wake-up ≤ 1.05× cyclictest at p50, p99, p99.9".into(), format!("{} / {} / {}", fmt_ratio(r[0]), fmt_ratio(r[1]), fmt_ratio(r[2])), met(ok).into()]);
+        s += &row(&[
+            "scheduler wake-up ≤ 1.05× cyclictest at p50, p99, p99.9".into(),
+            format!("{} / {} / {}", fmt_ratio(r[0]), fmt_ratio(r[1]), fmt_ratio(r[2])),
+            met(ok).into(),
+        ]);
     }
     for (name, ipc) in [("paced, 1 per ms", &inp.ipc_paced), ("back to back", &inp.ipc_b2b)] {
         let Some(ipc) = ipc else { continue };
@@ -107,14 +125,26 @@ fn targets(inp: &Inputs) -> String {
             let r = &ipc["ratio_ours_raw"][wait];
             let (p50, p99) = (r["p50"].as_f64(), r["p99"].as_f64());
             let ok = p50.zip(p99).map(|(a, b)| a <= 1.2 && b <= 1.2);
-            s += &row(&[format!("IPC hop ≤ 1.2× raw iceoryx2 at p50, p99 ({wait}, {name})"), format!("{} / {}", fmt_ratio(p50), fmt_ratio(p99)), met(ok).into()]);
+            s += &row(&[
+                format!("IPC hop ≤ 1.2× raw iceoryx2 at p50, p99 ({wait}, {name})"),
+                format!("{} / {}", fmt_ratio(p50), fmt_ratio(p99)),
+                met(ok).into(),
+            ]);
         }
     }
     if let Some((p99, model, ..)) = e2e_model(inp) {
-        s += &row(&["N = 2 end-to-end p99 ≤ 1.3× (wake-up + 2 hops + compute, each p99)".into(), format!("{} µs vs 1.3 × {} µs = {} µs ({:.2}×)", fmt_us(p99), fmt_us(model), fmt_us(1.3 * model), p99 / model), met(Some(p99 <= 1.3 * model)).into()]);
+        s += &row(&[
+            "N = 2 end-to-end p99 ≤ 1.3× (wake-up + 2 hops + compute, each p99)".into(),
+            format!("{} µs vs 1.3 × {} µs = {} µs ({:.2}×)", fmt_us(p99), fmt_us(model), fmt_us(1.3 * model), p99 / model),
+            met(Some(p99 <= 1.3 * model)).into(),
+        ]);
     }
     if let Some(x) = lockstep_default(inp) {
-        s += &row(&["lock-step N = 2 (S5) ≥ 50 simulated s per wall s".into(), if x >= 50.0 { format!("{x:.1}×") } else { format!("{x:.1}× ({:.1}× short)", 50.0 / x) }, met(Some(x >= 50.0)).into()]);
+        s += &row(&[
+            "lock-step N = 2 (S5) ≥ 50 simulated s per wall s".into(),
+            if x >= 50.0 { format!("{x:.1}×") } else { format!("{x:.1}× ({:.1}× short)", 50.0 / x) },
+            met(Some(x >= 50.0)).into(),
+        ]);
     }
     s += "\n";
     s += &misses(inp);
@@ -126,8 +156,14 @@ fn targets(inp: &Inputs) -> String {
 fn misses(inp: &Inputs) -> String {
     let mut s = String::new();
     if let Some(j) = &inp.jitter {
-        let worst = ["p50", "p99", "p999"].iter().filter_map(|p| Some((*p, ratio(&j["cohort_ns"][p], &j["cyclictest_ns"][p])?))).max_by(|a, b| a.1.total_cmp(&b.1));
-        let below = ["p50", "p90", "p99", "p999", "p9999", "max"].iter().filter(|p| ratio(&j["cohort_ns"][**p], &j["cyclictest_ns"][**p]).is_some_and(|r| r < 1.0)).count();
+        let worst = ["p50", "p99", "p999"]
+            .iter()
+            .filter_map(|p| Some((*p, ratio(&j["cohort_ns"][p], &j["cyclictest_ns"][p])?)))
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        let below = ["p50", "p90", "p99", "p999", "p9999", "max"]
+            .iter()
+            .filter(|p| ratio(&j["cohort_ns"][**p], &j["cyclictest_ns"][**p]).is_some_and(|r| r < 1.0))
+            .count();
         if let Some((p, r)) = worst.filter(|w| w.1 > 1.05) {
             let _ = write!(s, "- Scheduler wake-up: {p} is {r:.3}× cyclictest's, {:.1} % over the target. Both sides sleep with `clock_nanosleep(TIMER_ABSTIME)` at the same priority and CPU; what differs is the moment: each side's blocks see different moments of the neighbours' load.", 100.0 * (r / 1.05 - 1.0));
             if below > 0 {
@@ -144,7 +180,8 @@ fn misses(inp: &Inputs) -> String {
             if p50 <= 1.2 && p99 > 1.2 {
                 let _ = writeln!(s, "- IPC, {wait}, {name}: p99 is {p99:.2}× raw ({:.0} % over), while the medians agree within {:.0} %. Our path makes the same iceoryx2 calls as the raw one (plus zero-filling the {}-byte sample and larger service limits); a p99 of this many hops is set by the few slowest blocks, i.e. by moments when the machine was busier, and it moves from run to run.", 100.0 * (p99 / 1.2 - 1.0), 100.0 * (p50 - 1.0).abs(), ipc["bytes"]);
             } else if p50 > 1.2 {
-                let _ = writeln!(s, "- IPC, {wait}, {name}: the median is {p50:.2}× raw ({:.0} % over the target).", 100.0 * (p50 / 1.2 - 1.0));
+                let _ =
+                    writeln!(s, "- IPC, {wait}, {name}: the median is {p50:.2}× raw ({:.0} % over the target).", 100.0 * (p50 / 1.2 - 1.0));
             }
         }
     }
@@ -161,13 +198,18 @@ fn jitter(inp: &Inputs, dir: &Path, rel: &str) -> String {
     let _ = writeln!(s, "{} alternating blocks per side, {} s in all per side, period {} µs, priority {}; cyclictest at the same period, priority and CPU. µs:\n", j["blocks"], j["seconds"], j["period_us"], j["priority"]);
     s += "| wake-up latency (µs) | p50 | p90 | p99 | p99.9 | p99.99 | max | samples |\n|---|---:|---:|---:|---:|---:|---:|---:|\n";
     let keys = ["p50", "p90", "p99", "p999", "p9999", "max"];
-    let line = |name: &str, v: &Value| row(&std::iter::once(name.to_string()).chain(keys.iter().map(|k| us(&v[k]))).chain([v["count"].to_string()]).collect::<Vec<_>>());
+    let line = |name: &str, v: &Value| {
+        row(&std::iter::once(name.to_string()).chain(keys.iter().map(|k| us(&v[k]))).chain([v["count"].to_string()]).collect::<Vec<_>>())
+    };
     s += &line("cohort scheduler", &j["cohort_ns"]);
     if j["cyclictest_ns"].is_null() {
         s += "\ncyclictest was not installed (`apt-get install rt-tests`): our side only.\n";
     } else {
         s += &line("cyclictest", &j["cyclictest_ns"]);
-        s += &row(&std::iter::once("ratio".to_string()).chain(keys.iter().map(|k| fmt_ratio(ratio(&j["cohort_ns"][k], &j["cyclictest_ns"][k])))).chain(["".into()]).collect::<Vec<_>>());
+        s += &row(&std::iter::once("ratio".to_string())
+            .chain(keys.iter().map(|k| fmt_ratio(ratio(&j["cohort_ns"][k], &j["cyclictest_ns"][k]))))
+            .chain(["".into()])
+            .collect::<Vec<_>>());
     }
     let mut series = vec![("cohort scheduler", "jitter/jitter-cohort.hgrm".to_string())];
     if !j["cyclictest_ns"].is_null() {
@@ -196,7 +238,17 @@ fn ipc_table(ipc: &Value) -> String {
     }
     for wait in ["blocking", "spinning"] {
         let r = &ipc["ratio_ours_raw"][wait];
-        s += &row(&[format!("ratio ours / raw, {wait}"), fmt_ratio(r["p50"].as_f64()), "".into(), fmt_ratio(r["p99"].as_f64()), "".into(), "".into(), "".into(), "".into(), "".into()]);
+        s += &row(&[
+            format!("ratio ours / raw, {wait}"),
+            fmt_ratio(r["p50"].as_f64()),
+            "".into(),
+            fmt_ratio(r["p99"].as_f64()),
+            "".into(),
+            "".into(),
+            "".into(),
+            "".into(),
+            "".into(),
+        ]);
     }
     s
 }
@@ -207,7 +259,10 @@ fn ipc(inp: &Inputs, dir: &Path, rel: &str) -> String {
     let _ = writeln!(s, "### One message per control period\n\n{} ({} bytes), one round trip every {} µs (as in a 1 kHz run: the receiver is idle in between), {} blocks × {} round trips per variant:\n", p["message"].as_str().unwrap_or("?"), p["bytes"], p["interval_us"], p["blocks"], p["round_trips_per_block"]);
     s += &ipc_table(p);
     for (wait, file) in [("blocking", "bench-ipc-blocking.svg"), ("spinning", "bench-ipc-spinning.svg")] {
-        let series: Vec<(&str, String)> = [("ours", "ours"), ("raw iceoryx2", "raw"), ("udp loopback", "udp")].iter().map(|(l, f)| (*l, format!("ipc-paced/ipc-{f}-{wait}.hgrm"))).collect();
+        let series: Vec<(&str, String)> = [("ours", "ours"), ("raw iceoryx2", "raw"), ("udp loopback", "udp")]
+            .iter()
+            .map(|(l, f)| (*l, format!("ipc-paced/ipc-{f}-{wait}.hgrm")))
+            .collect();
         s += &percentile_figure(inp, dir, rel, file, &format!("one-way IPC hop, {wait}, one per ms"), &series, &[]);
     }
     if let Some(b) = &inp.ipc_b2b {
@@ -226,10 +281,24 @@ fn chain(inp: &Inputs, dir: &Path, rel: &str) -> String {
     let rows = c["rows"].as_array().cloned().unwrap_or_default();
     for r in &rows {
         let e = &r["end_to_end_ns"];
-        s += &row(&[r["agents"].to_string(), r["processes"].to_string(), us(&e["p50"]), us(&e["p99"]), us(&e["p999"]), us(&e["max"]), r["misses"].to_string(), r["ticks"].to_string(), r["overruns"].to_string(), format!("{:.1}", r["lockstep_x_real_time"].as_f64().unwrap_or(f64::NAN))]);
+        s += &row(&[
+            r["agents"].to_string(),
+            r["processes"].to_string(),
+            us(&e["p50"]),
+            us(&e["p99"]),
+            us(&e["p999"]),
+            us(&e["max"]),
+            r["misses"].to_string(),
+            r["ticks"].to_string(),
+            r["overruns"].to_string(),
+            format!("{:.1}", r["lockstep_x_real_time"].as_f64().unwrap_or(f64::NAN)),
+        ]);
     }
-    let pts = |k: &str| -> Vec<(f64, f64)> { rows.iter().filter_map(|r| Some((r["agents"].as_f64()?, r["end_to_end_ns"][k].as_f64()? / 1e3))).collect() };
-    let wall: Vec<(f64, f64)> = rows.iter().filter_map(|r| Some((r["agents"].as_f64()?, r["lockstep_wall_s"].as_f64()? * 1e6 / r["ticks"].as_f64()?))).collect();
+    let pts = |k: &str| -> Vec<(f64, f64)> {
+        rows.iter().filter_map(|r| Some((r["agents"].as_f64()?, r["end_to_end_ns"][k].as_f64()? / 1e3))).collect()
+    };
+    let wall: Vec<(f64, f64)> =
+        rows.iter().filter_map(|r| Some((r["agents"].as_f64()?, r["lockstep_wall_s"].as_f64()? * 1e6 / r["ticks"].as_f64()?))).collect();
     let _ = writeln!(
         s,
         "\nGrowth per added agent (least-squares slope over the N measured): e2e p50 {} µs, p99 {} µs per agent; lock-step wall time per tick {} µs per agent.",
@@ -237,9 +306,21 @@ fn chain(inp: &Inputs, dir: &Path, rel: &str) -> String {
         slope(&pts("p99")).map_or("–".into(), fmt_us),
         slope(&wall).map_or("–".into(), fmt_us)
     );
-    let series: Vec<(String, String)> = rows.iter().filter_map(|r| r["agents"].as_u64()).map(|n| (format!("N = {n}"), format!("chain/chain-n{n}-end_to_end.hgrm"))).collect();
+    let series: Vec<(String, String)> = rows
+        .iter()
+        .filter_map(|r| r["agents"].as_u64())
+        .map(|n| (format!("N = {n}"), format!("chain/chain-n{n}-end_to_end.hgrm")))
+        .collect();
     let refs: Vec<(&str, String)> = series.iter().map(|(l, f)| (l.as_str(), f.clone())).collect();
-    s += &percentile_figure(inp, dir, rel, "bench-chain.svg", "end-to-end tick latency, real time at 1 kHz", &refs, &[("1 ms period".into(), 1000.0)]);
+    s += &percentile_figure(
+        inp,
+        dir,
+        rel,
+        "bench-chain.svg",
+        "end-to-end tick latency, real time at 1 kHz",
+        &refs,
+        &[("1 ms period".into(), 1000.0)],
+    );
     if let Some((p99, model, wake, hop, compute)) = e2e_model(inp) {
         let _ = writeln!(s, "\nN = 2 against its parts (p99 each): scheduler wake-up {} µs + 2 × raw iceoryx2 blocking hop {} µs + controller compute {} µs = {} µs; measured end-to-end p99 {} µs, {:.2}× that.", fmt_us(wake), fmt_us(hop), fmt_us(compute), fmt_us(model), fmt_us(p99), p99 / model);
     }
@@ -278,7 +359,11 @@ fn budget(inp: &Inputs) -> String {
     let mut s = String::from("## What this means for your control budget\n\nA control period is met when every tick's end-to-end latency (release → last command in) is below it. What the runtime adds to your controller's compute is the scheduler's wake-up and one IPC hop per stage; the tail of each is set by the machine, so budget against the tail measured on your target, not the median.\n\n");
     if let Some(r) = chain_row(inp, 2) {
         let e = &r["end_to_end_ns"];
-        let (p99, p999, max) = (e["p99"].as_f64().unwrap_or(f64::NAN) / 1e3, e["p999"].as_f64().unwrap_or(f64::NAN) / 1e3, e["max"].as_f64().unwrap_or(f64::NAN) / 1e3);
+        let (p99, p999, max) = (
+            e["p99"].as_f64().unwrap_or(f64::NAN) / 1e3,
+            e["p999"].as_f64().unwrap_or(f64::NAN) / 1e3,
+            e["max"].as_f64().unwrap_or(f64::NAN) / 1e3,
+        );
         let _ = writeln!(s, "- On this machine, two agents at 1 kHz: end-to-end p99 {} µs ({:.0} % of the 1 ms period), p99.9 {} µs ({:.0} %), worst {} µs; {} of {} ticks missed their deadline.", fmt_us(p99), p99 / 10.0, fmt_us(p999), p999 / 10.0, fmt_us(max), r["misses"], r["ticks"]);
         let left = 1000.0 - p99;
         let _ = writeln!(s, "- That leaves {} µs of the period at p99 for heavier controllers than the benchmark's; a controller step measured as above (p99) must fit in it, and the p99.9 / max lines say how often it would not.", fmt_us(left.max(0.0)));
@@ -293,7 +378,8 @@ fn budget(inp: &Inputs) -> String {
     }
     if let Some(c) = &inp.chain {
         let rows = c["rows"].as_array().cloned().unwrap_or_default();
-        let pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| Some((r["agents"].as_f64()?, r["end_to_end_ns"]["p99"].as_f64()? / 1e3))).collect();
+        let pts: Vec<(f64, f64)> =
+            rows.iter().filter_map(|r| Some((r["agents"].as_f64()?, r["end_to_end_ns"]["p99"].as_f64()? / 1e3))).collect();
         if let Some(k) = slope(&pts) {
             let _ = writeln!(s, "- Each added agent (one more process) adds about {} µs to the end-to-end p99 here (slope over N = {}); past the number of cores, processes queue for a CPU and misses grow (see the table).", fmt_us(k), rows.iter().filter_map(|r| r["agents"].as_u64()).map(|n| n.to_string()).collect::<Vec<_>>().join(", "));
         }
@@ -311,7 +397,10 @@ pub fn profile_bars(sched: &Value) -> Vec<(String, Vec<(String, f64)>)> {
         .map(|r| {
             (
                 r["role"].as_str().unwrap_or("?").to_string(),
-                vec![("CPU time".to_string(), r["cpu_us_per_tick"].as_f64().unwrap_or(0.0)), ("woken, waiting for a CPU".to_string(), r["wake_delay_us_per_tick"].as_f64().unwrap_or(0.0))],
+                vec![
+                    ("CPU time".to_string(), r["cpu_us_per_tick"].as_f64().unwrap_or(0.0)),
+                    ("woken, waiting for a CPU".to_string(), r["wake_delay_us_per_tick"].as_f64().unwrap_or(0.0)),
+                ],
             )
         })
         .collect()

@@ -14,7 +14,12 @@ fn row(cells: &[String]) -> String {
 pub fn profile(inp: &Inputs, dir: &Path, rel: &str) -> String {
     let mut s = String::from("## Lock-step: where the time goes (`cohort bench profile`)\n\n");
     let Some(p) = &inp.profile else { return s + "Not measured in this run.\n\n" };
-    let _ = writeln!(s, "Scenario `{}` (S5: two WMMs carry a bar; 4 processes), lock-step, {} simulated s per run.\n", p["scenario"].as_str().unwrap_or("?"), p["seconds"]);
+    let _ = writeln!(
+        s,
+        "Scenario `{}` (S5: two WMMs carry a bar; 4 processes), lock-step, {} simulated s per run.\n",
+        p["scenario"].as_str().unwrap_or("?"),
+        p["seconds"]
+    );
     s += &placements(p);
     let sched = &p["sched"];
     if !sched.is_null() {
@@ -34,8 +39,13 @@ pub fn profile(inp: &Inputs, dir: &Path, rel: &str) -> String {
 fn placements(p: &Value) -> String {
     let mut s = format!("Placements, {} alternating repetitions each (median; the spinning runs are one twentieth as long):\n\n| placement | × real time (median) | runs |\n|---|---:|---|\n", p["repeats"]);
     for pl in p["placements"].as_array().into_iter().flatten() {
-        let runs: Vec<String> = pl["x_real_time"].as_array().into_iter().flatten().filter_map(|x| x.as_f64()).map(|x| format!("{x:.1}")).collect();
-        s += &row(&[pl["label"].as_str().unwrap_or("?").to_string(), format!("{:.1}", pl["median_x_real_time"].as_f64().unwrap_or(f64::NAN)), runs.join(", ")]);
+        let runs: Vec<String> =
+            pl["x_real_time"].as_array().into_iter().flatten().filter_map(|x| x.as_f64()).map(|x| format!("{x:.1}")).collect();
+        s += &row(&[
+            pl["label"].as_str().unwrap_or("?").to_string(),
+            format!("{:.1}", pl["median_x_real_time"].as_f64().unwrap_or(f64::NAN)),
+            runs.join(", "),
+        ]);
     }
     s + "\n"
 }
@@ -48,7 +58,13 @@ fn scheduler(sched: &Value) -> String {
     );
     for r in sched["roles"].as_array().into_iter().flatten() {
         let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
-        s += &row(&[r["role"].as_str().unwrap_or("?").to_string(), fmt_us(f("cpu_us_per_tick")), fmt_us(f("wake_delay_us_per_tick")), format!("{:.2}", f("slices_per_tick")), fmt_us(f("wake_delay_us_per_slice"))]);
+        s += &row(&[
+            r["role"].as_str().unwrap_or("?").to_string(),
+            fmt_us(f("cpu_us_per_tick")),
+            fmt_us(f("wake_delay_us_per_tick")),
+            format!("{:.2}", f("slices_per_tick")),
+            fmt_us(f("wake_delay_us_per_slice")),
+        ]);
     }
     s
 }
@@ -64,7 +80,8 @@ fn syscalls(v: &Value) -> String {
 fn instructions(v: &Value) -> String {
     let mut s = String::from("\nUser-space instructions per tick (`valgrind --tool=callgrind --trace-children=yes` of two run lengths, subtracted, less each process's after-loop record and figures; a count, so the machine's noise barely enters):\n\n| process | loop, instructions per tick | of which |\n|---|---:|---|\n");
     for c in v.as_array().into_iter().flatten() {
-        let parts: Vec<String> = c["parts"].as_array().into_iter().flatten().map(|p| format!("{} {}", p[0].as_str().unwrap_or("?"), p[1])).collect();
+        let parts: Vec<String> =
+            c["parts"].as_array().into_iter().flatten().map(|p| format!("{} {}", p[0].as_str().unwrap_or("?"), p[1])).collect();
         s += &row(&[c["role"].as_str().unwrap_or("?").to_string(), c["loop_total"].to_string(), parts.join("; ")]);
     }
     s + "\n(Valgrind's floating-point emulation turns the WMM physics into NaN after a while, so the criteria fail under it; the instruction counts are unaffected: the physics has no data-dependent branches.)\n"
@@ -75,12 +92,19 @@ fn analysis(inp: &Inputs, p: &Value) -> String {
     let mut s = String::from("\n### Reading\n\n");
     let x = p["placements"].as_array().and_then(|a| a.first()).and_then(|d| d["median_x_real_time"].as_f64());
     if let Some(x) = x {
-        let _ = writeln!(s, "- Target 50× real time (20 µs of wall time per tick); measured {x:.1}× ({:.0} µs per tick): {}.", 1000.0 / x, if x >= 50.0 { "met".to_string() } else { format!("missed by {:.1}×", 50.0 / x) });
+        let _ = writeln!(
+            s,
+            "- Target 50× real time (20 µs of wall time per tick); measured {x:.1}× ({:.0} µs per tick): {}.",
+            1000.0 / x,
+            if x >= 50.0 { "met".to_string() } else { format!("missed by {:.1}×", 50.0 / x) }
+        );
     }
     let sched = &p["sched"];
     let instr = p["instructions"].as_array();
     let total_instr: Option<f64> = instr.map(|a| a.iter().filter_map(|c| c["loop_total"].as_f64()).sum());
-    let physics = instr.and_then(|a| a.iter().find(|c| c["role"] == "plant")).and_then(|c| c["parts"].as_array()?.iter().find(|q| q[0].as_str().is_some_and(|n| n.starts_with("physics")))?[1].as_f64());
+    let physics = instr
+        .and_then(|a| a.iter().find(|c| c["role"] == "plant"))
+        .and_then(|c| c["parts"].as_array()?.iter().find(|q| q[0].as_str().is_some_and(|n| n.starts_with("physics")))?[1].as_f64());
     let step_ns = inp.plant_step.iter().find(|q| q.0 == 2).map(|q| q.1);
     let cpu: Option<f64> = sched["roles"].as_array().map(|a| a.iter().filter_map(|r| r["cpu_us_per_tick"].as_f64()).sum());
     let wakes: Option<f64> = sched["roles"].as_array().map(|a| a.iter().filter_map(|r| r["slices_per_tick"].as_f64()).sum());
@@ -94,10 +118,16 @@ fn analysis(inp: &Inputs, p: &Value) -> String {
         }
     }
     if let Some(d) = delay {
-        let _ = writeln!(s, "- Woken processes waited {} µs per tick in all for a CPU (woken → running), part of the critical path of each tick.", fmt_us(d));
+        let _ = writeln!(
+            s,
+            "- Woken processes waited {} µs per tick in all for a CPU (woken → running), part of the critical path of each tick.",
+            fmt_us(d)
+        );
     }
     if let Some(n) = p["syscalls"]["total_per_tick"].as_f64() {
-        let get = |k: &str| p["syscalls"]["per_tick"].as_array().and_then(|a| a.iter().find(|e| e[0] == k)).and_then(|e| e[1].as_f64()).unwrap_or(0.0);
+        let get = |k: &str| {
+            p["syscalls"]["per_tick"].as_array().and_then(|a| a.iter().find(|e| e[0] == k)).and_then(|e| e[1].as_f64()).unwrap_or(0.0)
+        };
         let _ = writeln!(s, "- {n:.0} syscalls per tick: `fcntl` {:.1}, `recvfrom` {:.1}, `sendto` {:.1}, `setsockopt` {:.1}, `wait4` {:.1}. iceoryx2 0.10's event (a Unix datagram socket) switches the socket between blocking and non-blocking mode with two `fcntl` calls whenever a blocking wait follows a non-blocking drain (every wake-up), sets its receive timeout with `setsockopt` on every wait, and drains with one more `recvfrom`; every `notify` is a `sendto`. `wait4` is the lock-step loop asking its children whether they are still alive (`try_wait`), every 10 ms.", get("fcntl"), get("recvfrom"), get("sendto"), get("setsockopt"), get("wait4"));
     }
     s += "\nWhat the runtime does about it (the placements table compares each choice):\n\n";

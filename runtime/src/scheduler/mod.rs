@@ -1,0 +1,282 @@
+//! The tick loop: release tick `k` on its absolute deadline (real time) or as soon as every
+//! command of `k−1` is in (lock-step), and time it all. What a tick means — which commands
+//! apply, who missed, who is faulted — is the [`TickLedger`]'s; this loop only feeds it
+//! from the ports and the processes, which sit behind the traits of [`ports`].
+
+pub mod ports;
+#[cfg(test)]
+mod tests;
+
+use crate::clock::WaitStrategy;
+use crate::stats::Latency;
+use crate::tick::{FaultCause, TickLedger, TooManyAgents};
+use crate::timeouts::{
+    CHILD_LOOK_INTERVAL, FAULT_GRACE_TICKS, KILL_REAP_WAIT, LOCKSTEP_SILENCE, LOCKSTEP_WAKE_LIMIT, OVERRUN, WARMUP_OVERRUN, WARMUP_TICKS,
+};
+use cohort_msgs::{CommandMsg, TickMsg};
+use ports::{Clock, Processes, Schedule, TickPorts};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+}
+
+/// What the loop is asked to do.
+#[derive(Debug, Clone)]
+pub struct LoopConfig {
+    pub mode: Mode,
+    pub agents: usize,
+    pub ticks: u64,
+    pub period: Duration,
+    pub wait: WaitStrategy,
+    /// Consecutive misses after which an agent is faulted.
+    pub fault_after: u32,
+    /// `(tick, agent, signal)`: faults the scenario injects into real processes.
+    pub injections: Vec<(u64, usize, i32)>,
+    /// Lock-step: poll for the agents' commands this long before sleeping.
+    pub poll: Duration,
+}
+
+/// Live figures for the progress line.
+#[derive(Debug, Default)]
+pub struct Progress {
+    pub tick: AtomicU64,
+    pub misses: AtomicU64,
+    pub worst_ns: AtomicU64,
+}
+
+/// Everything the loop measured.
+#[derive(Debug)]
+pub struct LoopResult {
+    pub ticks_done: u64,
+    pub wake: Latency,
+    pub end_to_end: Latency,
+    pub compute: Vec<Latency>,
+    pub state_to_command: Vec<Latency>,
+    pub misses: Vec<u64>,
+    /// Tick at which each agent was faulted, and why.
+    pub faults: Vec<Option<(u64, String)>>,
+    pub plant_died: Option<String>,
+    pub interrupted: bool,
+    /// Ticks the scheduler itself woke more than a period late (machine stalls), and the
+    /// time the schedule was shifted by for them.
+    pub overruns: u64,
+    pub shifted_ns: u64,
+}
+
+/// Why the loop could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError<E: std::fmt::Debug + std::fmt::Display> {
+    #[error(transparent)]
+    TooManyAgents(#[from] TooManyAgents),
+    #[error("{0}")]
+    Port(E),
+}
+
+/// The loop's own state between ticks.
+struct Run<'a, P: TickPorts, S: Processes, C: Clock> {
+    cfg: &'a LoopConfig,
+    ports: &'a P,
+    procs: &'a mut S,
+    clock: &'a C,
+    progress: &'a Progress,
+    ledger: TickLedger,
+    res: LoopResult,
+    last_look: u64,
+}
+
+/// Runs the whole loop; returns what it measured (the run's processes are the caller's).
+pub fn run<P, S, C>(cfg: &LoopConfig, ports: &P, procs: &mut S, clock: &C, progress: &Progress) -> Result<LoopResult, LoopError<P::Error>>
+where
+    P: TickPorts,
+    P::Error: std::fmt::Debug + std::fmt::Display,
+    S: Processes,
+    C: Clock,
+{
+    let n = cfg.agents;
+    let ledger = TickLedger::new(n)?;
+    let res = LoopResult {
+        ticks_done: 0,
+        wake: Latency::new("scheduler wake-up"),
+        end_to_end: Latency::new("end-to-end tick"),
+        compute: (0..n).map(|i| Latency::new(format!("agent {i} compute"))).collect(),
+        state_to_command: (0..n).map(|i| Latency::new(format!("agent {i} state→command"))).collect(),
+        misses: vec![0; n],
+        faults: vec![None; n],
+        plant_died: None,
+        interrupted: false,
+        overruns: 0,
+        shifted_ns: 0,
+    };
+    let mut run = Run { cfg, ports, procs, clock, progress, ledger, res, last_look: 0 };
+    run.ticks().map_err(LoopError::Port)?;
+    Ok(run.finish())
+}
+
+impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
+    fn ticks(&mut self) -> Result<(), P::Error> {
+        let cfg = self.cfg;
+        let mut injections = cfg.injections.clone();
+        injections.sort();
+        injections.reverse();
+        let mut schedule: Box<dyn Schedule> = self.clock.schedule(cfg.period, WARMUP_OVERRUN, cfg.wait);
+        let warmup = if cfg.mode == Mode::Realtime { WARMUP_TICKS.min(cfg.ticks) } else { 0 };
+        let mut release_prev = 0u64;
+        for k in 0..cfg.ticks {
+            if self.procs.stop_requested() {
+                self.res.interrupted = true;
+                break;
+            }
+            while injections.last().is_some_and(|&(at, _, _)| at <= k) {
+                let Some((_, j, sig)) = injections.pop() else { break };
+                self.inject(j, sig);
+            }
+            if cfg.mode == Mode::Realtime && k == warmup {
+                schedule = self.clock.schedule(cfg.period, OVERRUN, cfg.wait);
+            }
+            let paced = cfg.mode == Mode::Realtime && k >= warmup;
+            let release = if paced {
+                let late = schedule.wait(k - warmup);
+                self.res.wake.record(late);
+                if schedule.shift_after_overrun(late) {
+                    self.res.overruns += 1;
+                    self.res.shifted_ns += late;
+                }
+                schedule.release(k - warmup)
+            } else {
+                self.clock.now_ns()
+            };
+            if paced && k > warmup {
+                self.collect(k - 1, Some(release))?;
+                let fault_after = (k > FAULT_GRACE_TICKS + WARMUP_TICKS).then_some(cfg.fault_after);
+                self.deadline(k - 1, fault_after, release_prev);
+            }
+            if self.clock.now_ns().saturating_sub(self.last_look) > CHILD_LOOK_INTERVAL.as_nanos() as u64 {
+                self.last_look = self.clock.now_ns();
+                if let Some(why) = self.procs.core_exited(k) {
+                    self.res.plant_died = Some(why);
+                    break;
+                }
+            }
+            let verdict = self.ledger.release(k);
+            self.ports.release(&TickMsg {
+                tick: k,
+                release_ns: release,
+                safe_mask: verdict.safe.bits(),
+                apply_mask: verdict.apply.bits(),
+                stop: 0,
+                _pad: 0,
+            })?;
+            if !paced {
+                self.lockstep_wait(k, release)?;
+                if self.res.plant_died.is_some() {
+                    break;
+                }
+            }
+            release_prev = release;
+            self.res.ticks_done = k + 1;
+            self.progress.tick.store(k + 1, Ordering::Relaxed);
+        }
+        Ok(())
+    }
+
+    /// A fault the scenario injects. In lock-step a killed process is reaped before the next
+    /// tick is released, so it cannot answer it.
+    fn inject(&mut self, agent: usize, sig: i32) {
+        self.procs.signal_agent(agent, sig);
+        if self.cfg.mode == Mode::Lockstep && sig == libc::SIGKILL {
+            let t0 = self.clock.now_ns();
+            while self.procs.agent_alive(agent) && self.clock.now_ns() - t0 < KILL_REAP_WAIT.as_nanos() as u64 {
+                self.clock.sleep(Duration::from_micros(200));
+            }
+        }
+    }
+
+    /// Offers every command in the port to the ledger (answers to `tick`); times those taken.
+    fn collect(&mut self, tick: u64, cutoff: Option<u64>) -> Result<(), P::Error> {
+        let (ledger, res) = (&mut self.ledger, &mut self.res);
+        self.ports.drain_commands(&mut |c: &CommandMsg| {
+            if ledger.offer(c.agent, c.tick, tick, c.stamp_ns, cutoff) {
+                let i = c.agent as usize;
+                res.compute[i].record(c.compute_ns);
+                res.state_to_command[i].record(c.stamp_ns.saturating_sub(c.sensor_stamp_ns));
+            }
+        })
+    }
+
+    /// Real time: the deadline of the answers to `tick` (released at `release`) has passed.
+    fn deadline(&mut self, tick: u64, fault_after: Option<u32>, release: u64) {
+        let procs = &mut *self.procs;
+        let report = self.ledger.deadline(tick, fault_after, |i| procs.agent_alive(i));
+        self.progress.misses.fetch_add(report.missed.len() as u64, Ordering::Relaxed);
+        if let Some(last) = report.last_stamp.filter(|&s| s > 0) {
+            let e2e = last.saturating_sub(release);
+            self.res.end_to_end.record(e2e);
+            self.progress.worst_ns.fetch_max(e2e, Ordering::Relaxed);
+        }
+    }
+
+    /// Lock-step: waits until every live agent answered tick `k`; a dead process is faulted,
+    /// a silent one (stopped) after [`LOCKSTEP_SILENCE`] without progress.
+    fn lockstep_wait(&mut self, k: u64, release: u64) -> Result<(), P::Error> {
+        let spin = self.cfg.wait == WaitStrategy::Spinning;
+        let mut quiet_since = self.clock.now_ns();
+        loop {
+            self.collect(k, None)?;
+            let pending = self.ledger.pending();
+            if pending.is_empty() {
+                let last = self.ledger.last_stamp().unwrap_or(release);
+                self.res.end_to_end.record(last.saturating_sub(release));
+                return Ok(());
+            }
+            if spin {
+                for _ in 0..4096 {
+                    std::hint::spin_loop();
+                }
+            } else {
+                self.ports.wait_commands(self.cfg.poll, LOCKSTEP_WAKE_LIMIT)?;
+            }
+            // Children are looked after every few ms, not at every wake-up: each look is a
+            // `wait4` per child, several per tick otherwise.
+            let now = self.clock.now_ns();
+            if now.saturating_sub(self.last_look) > CHILD_LOOK_INTERVAL.as_nanos() as u64 {
+                self.last_look = now;
+                if let Some(why) = self.procs.core_exited(k) {
+                    self.res.plant_died = Some(why);
+                    return Ok(());
+                }
+                for i in pending.iter() {
+                    if !self.procs.agent_alive(i) {
+                        self.ledger.fault(i, k, FaultCause::Exited);
+                    }
+                }
+            }
+            if !self.ledger.answered().is_empty() {
+                quiet_since = now;
+            }
+            if now.saturating_sub(quiet_since) > LOCKSTEP_SILENCE.as_nanos() as u64 {
+                for i in self.ledger.pending().iter() {
+                    self.ledger.fault(i, k, FaultCause::Silent);
+                }
+            }
+        }
+    }
+
+    fn finish(mut self) -> LoopResult {
+        for i in 0..self.cfg.agents {
+            self.res.misses[i] = self.ledger.misses(i);
+            self.res.faults[i] = self.ledger.fault_of(i).map(|f| {
+                let why = match f.cause {
+                    FaultCause::Exited => format!("process exited ({})", self.procs.agent_exit(i)),
+                    FaultCause::Misses(n) => format!("{n} deadline misses in a row"),
+                    FaultCause::Silent => format!("no command for {} s (stopped?)", LOCKSTEP_SILENCE.as_secs()),
+                };
+                (f.tick, why)
+            });
+        }
+        self.res
+    }
+}

@@ -1,0 +1,318 @@
+//! The loop's deadline and fault logic, driven without processes: fake agents answer on a
+//! fake clock through fake ports.
+
+use super::ports::{Clock, Processes, Schedule, TickPorts};
+use super::*;
+use crate::clock::WaitStrategy;
+use std::cell::{Cell, RefCell};
+use std::rc::Rc;
+
+const PERIOD_NS: u64 = 1_000_000;
+
+/// How a fake agent behaves at tick `k`: answer after this delay (ns), or say nothing.
+type Behaviour = Box<dyn Fn(u64) -> Option<u64>>;
+
+struct World {
+    now: Rc<Cell<u64>>,
+    agents: Vec<Behaviour>,
+    alive: RefCell<Vec<bool>>,
+    /// Agent `i` dies when tick `k` is released: `(k, i)`.
+    deaths: Vec<(u64, usize)>,
+    inbox: RefCell<Vec<CommandMsg>>,
+    released: RefCell<Vec<TickMsg>>,
+    signals: RefCell<Vec<(u64, usize, i32)>>,
+    core_dies_at: Option<u64>,
+    stop_at: Option<u64>,
+    /// `(tick, ns)`: the clock jumps by `ns` right after `tick` is released.
+    stall: Option<(u64, u64)>,
+}
+
+impl World {
+    fn new(agents: Vec<Behaviour>) -> Self {
+        let n = agents.len();
+        World {
+            now: Rc::new(Cell::new(1_000_000_000)),
+            agents,
+            alive: RefCell::new(vec![true; n]),
+            deaths: Vec::new(),
+            inbox: RefCell::new(Vec::new()),
+            released: RefCell::new(Vec::new()),
+            signals: RefCell::new(Vec::new()),
+            core_dies_at: None,
+            stop_at: None,
+            stall: None,
+        }
+    }
+
+    fn last_tick(&self) -> u64 {
+        self.released.borrow().last().map_or(0, |t| t.tick)
+    }
+
+    fn masks(&self, k: u64) -> (u64, u64) {
+        let t = self.released.borrow()[k as usize];
+        (t.apply_mask, t.safe_mask)
+    }
+}
+
+struct Procs<'a>(&'a World);
+
+impl Processes for Procs<'_> {
+    fn agent_alive(&mut self, i: usize) -> bool {
+        self.0.alive.borrow()[i]
+    }
+    fn signal_agent(&mut self, i: usize, signal: i32) {
+        self.0.signals.borrow_mut().push((self.0.released.borrow().len() as u64, i, signal));
+        if signal == libc::SIGKILL {
+            self.0.alive.borrow_mut()[i] = false;
+        }
+    }
+    fn agent_exit(&mut self, _: usize) -> String {
+        "killed".into()
+    }
+    fn core_exited(&mut self, tick: u64) -> Option<String> {
+        self.0.core_dies_at.filter(|&d| tick >= d).map(|_| "plant exited".into())
+    }
+    fn stop_requested(&self) -> bool {
+        self.0.stop_at.is_some_and(|s| self.0.released.borrow().len() as u64 >= s)
+    }
+}
+
+impl TickPorts for World {
+    type Error = String;
+    fn release(&self, t: &TickMsg) -> Result<(), String> {
+        self.released.borrow_mut().push(*t);
+        if let Some((_, ns)) = self.stall.filter(|s| s.0 == t.tick) {
+            self.now.set(self.now.get() + ns);
+        }
+        for &(k, i) in &self.deaths {
+            if k == t.tick {
+                self.alive.borrow_mut()[i] = false;
+            }
+        }
+        for (i, answer) in self.agents.iter().enumerate() {
+            if !self.alive.borrow()[i] {
+                continue;
+            }
+            if let Some(delay) = answer(t.tick) {
+                let stamp = t.release_ns + delay;
+                self.inbox.borrow_mut().push(CommandMsg {
+                    tick: t.tick,
+                    sensor_stamp_ns: t.release_ns,
+                    stamp_ns: stamp,
+                    compute_ns: delay / 2,
+                    agent: i as u32,
+                    kind: 0,
+                    values: [0.0; 4],
+                    refused: 0,
+                    _pad: 0,
+                    lost_mask: 0,
+                    publication: Default::default(),
+                });
+            }
+        }
+        Ok(())
+    }
+    fn drain_commands(&self, each: &mut dyn FnMut(&CommandMsg)) -> Result<(), String> {
+        let now = self.now.get();
+        // Only what has been "published" by now is in the port.
+        let (ready, later): (Vec<_>, Vec<_>) = self.inbox.borrow_mut().drain(..).partition(|c| c.stamp_ns <= now);
+        *self.inbox.borrow_mut() = later;
+        ready.iter().for_each(each);
+        Ok(())
+    }
+    fn wait_commands(&self, _: Duration, limit: Duration) -> Result<(), String> {
+        let next = self.inbox.borrow().iter().map(|c| c.stamp_ns).min();
+        let until = self.now.get() + limit.as_nanos() as u64;
+        self.now.set(next.map_or(until, |n| n.min(until)).max(self.now.get()));
+        Ok(())
+    }
+}
+
+struct FakeClock(Rc<Cell<u64>>);
+
+struct FakeSchedule {
+    now: Rc<Cell<u64>>,
+    start: u64,
+}
+
+impl Clock for FakeClock {
+    fn now_ns(&self) -> u64 {
+        self.0.set(self.0.get() + 1);
+        self.0.get()
+    }
+    fn sleep(&self, d: Duration) {
+        self.0.set(self.0.get() + d.as_nanos() as u64);
+    }
+    fn schedule(&self, _: Duration, lead: Duration, _: WaitStrategy) -> Box<dyn Schedule> {
+        Box::new(FakeSchedule { now: self.0.clone(), start: self.0.get() + lead.as_nanos() as u64 })
+    }
+}
+
+impl Schedule for FakeSchedule {
+    fn wait(&mut self, k: u64) -> u64 {
+        let r = self.release(k);
+        self.now.set(self.now.get().max(r));
+        self.now.get() - r
+    }
+    fn release(&self, k: u64) -> u64 {
+        self.start + k * PERIOD_NS
+    }
+    fn shift_after_overrun(&mut self, late: u64) -> bool {
+        if late > PERIOD_NS {
+            self.start += late;
+            return true;
+        }
+        false
+    }
+}
+
+fn config(mode: Mode, agents: usize, ticks: u64) -> LoopConfig {
+    LoopConfig {
+        mode,
+        agents,
+        ticks,
+        period: Duration::from_nanos(PERIOD_NS),
+        wait: WaitStrategy::Blocking,
+        fault_after: 3,
+        injections: Vec::new(),
+        poll: Duration::ZERO,
+    }
+}
+
+fn go(cfg: &LoopConfig, w: &World) -> LoopResult {
+    let clock = FakeClock(w.now.clone());
+    run(cfg, w, &mut Procs(w), &clock, &Progress::default()).unwrap()
+}
+
+fn prompt() -> Behaviour {
+    Box::new(|_| Some(100_000))
+}
+
+#[test]
+fn lockstep_applies_every_answer_from_tick_one() {
+    let w = World::new(vec![prompt(), prompt(), prompt()]);
+    let r = go(&config(Mode::Lockstep, 3, 10), &w);
+    assert_eq!(r.ticks_done, 10);
+    assert_eq!(w.masks(0), (0, 0));
+    for k in 1..10 {
+        assert_eq!(w.masks(k), (0b111, 0), "tick {k}");
+    }
+    assert!(r.faults.iter().all(Option::is_none));
+    assert_eq!(r.end_to_end.count(), 10);
+    assert_eq!(r.compute[2].count(), 10);
+}
+
+#[test]
+fn lockstep_faults_a_dead_process_and_holds_it_safe_from_the_next_tick() {
+    let mut w = World::new(vec![prompt(), prompt()]);
+    w.deaths.push((5, 1));
+    let r = go(&config(Mode::Lockstep, 2, 10), &w);
+    assert_eq!(r.ticks_done, 10);
+    assert_eq!(r.faults[1], Some((5, "process exited (killed)".into())));
+    assert_eq!(w.masks(5), (0b11, 0), "its answer to tick 4 still applies");
+    for k in 6..10 {
+        assert_eq!(w.masks(k), (0b01, 0b10), "tick {k}");
+    }
+}
+
+#[test]
+fn lockstep_faults_a_silent_agent_after_the_silence_limit() {
+    let w = World::new(vec![Box::new(|k| (k < 3).then_some(10))]);
+    let t0 = w.now.get();
+    let r = go(&config(Mode::Lockstep, 1, 6), &w);
+    assert_eq!(r.ticks_done, 6, "the run goes on");
+    assert_eq!(r.faults[0], Some((3, "no command for 2 s (stopped?)".into())));
+    assert!(w.now.get() - t0 >= LOCKSTEP_SILENCE.as_nanos() as u64);
+    assert_eq!(w.masks(4).1, 1);
+}
+
+#[test]
+fn an_injected_kill_lands_before_its_tick_is_released() {
+    let w = World::new(vec![prompt(), prompt()]);
+    let mut cfg = config(Mode::Lockstep, 2, 8);
+    cfg.injections = vec![(4, 0, libc::SIGKILL)];
+    let r = go(&cfg, &w);
+    assert_eq!(*w.signals.borrow(), vec![(4, 0, libc::SIGKILL)], "sent when 4 ticks had been released");
+    assert_eq!(r.faults[0].as_ref().map(|f| f.0), Some(4));
+    assert_eq!(w.masks(4).0, 0b11, "its answer to tick 3 was in");
+    assert_eq!(w.masks(5), (0b10, 0b01));
+}
+
+#[test]
+fn the_run_ends_when_the_plant_dies() {
+    // Answers take 2 ms: the children are looked after every few ticks.
+    let mut w = World::new(vec![Box::new(|_| Some(2_000_000))]);
+    w.core_dies_at = Some(20);
+    let r = go(&config(Mode::Lockstep, 1, 100), &w);
+    assert_eq!(r.plant_died.as_deref(), Some("plant exited"));
+    let ticks_per_look = CHILD_LOOK_INTERVAL.as_nanos() as u64 / 2_000_000 + 1;
+    assert!(r.ticks_done <= 20 + ticks_per_look, "stopped within a look of the death: {}", r.ticks_done);
+    assert!(w.last_tick() <= 20 + ticks_per_look);
+}
+
+#[test]
+fn a_stop_request_interrupts_between_ticks() {
+    let mut w = World::new(vec![prompt()]);
+    w.stop_at = Some(3);
+    let r = go(&config(Mode::Lockstep, 1, 100), &w);
+    assert!(r.interrupted);
+    assert_eq!(r.ticks_done, 3);
+}
+
+#[test]
+fn realtime_counts_late_answers_as_misses_and_faults_after_a_run() {
+    // Agent 1 answers after 1.5 periods from tick 250 on: every answer misses its deadline.
+    let late: Behaviour = Box::new(|k| Some(if k >= 250 { 1_500_000 } else { 100_000 }));
+    let w = World::new(vec![prompt(), late]);
+    let r = go(&config(Mode::Realtime, 2, 300), &w);
+    assert_eq!(r.faults[1], Some((252, "3 deadline misses in a row".into())));
+    assert_eq!(r.misses[1], 3);
+    assert!(r.faults[0].is_none());
+    assert_eq!(r.misses[0], 0);
+    // Its late answers never applied; once faulted it is held safe.
+    assert_eq!(w.masks(251).0, 0b01);
+    assert_eq!(w.masks(253), (0b01, 0b10));
+    assert_eq!(w.masks(250).0, 0b11);
+}
+
+#[test]
+fn realtime_misses_in_the_grace_are_counted_but_fault_nobody() {
+    // Late for ticks 110 … 150 (within the first 200), in time again afterwards.
+    let late: Behaviour = Box::new(|k| Some(if (110..=150).contains(&k) { 1_500_000 } else { 100_000 }));
+    let w = World::new(vec![late]);
+    let r = go(&config(Mode::Realtime, 1, 400), &w);
+    assert!(r.faults[0].is_none());
+    assert_eq!(r.misses[0], 41);
+    assert_eq!(w.masks(399).0, 1);
+}
+
+#[test]
+fn realtime_warmup_runs_in_lockstep_and_is_never_a_miss() {
+    // Slow answers (3 periods) during the 100 warm-up ticks are waited for.
+    let slow: Behaviour = Box::new(|k| Some(if k < WARMUP_TICKS { 3_000_000 } else { 100_000 }));
+    let w = World::new(vec![slow]);
+    let r = go(&config(Mode::Realtime, 1, 150), &w);
+    assert_eq!(r.misses[0], 0);
+    assert_eq!(r.wake.count(), 50, "only paced ticks are timed as wake-ups");
+}
+
+#[test]
+fn a_stalled_scheduler_shifts_the_schedule() {
+    let mut w = World::new(vec![prompt()]);
+    // The machine stalls for 30 ms once, right after tick 150 is released.
+    w.stall = Some((150, 30 * PERIOD_NS));
+    let r = go(&config(Mode::Realtime, 1, 200), &w);
+    assert_eq!(r.overruns, 1);
+    assert!(r.shifted_ns >= 29 * PERIOD_NS);
+    assert_eq!(r.misses[0], 0, "the answer was stamped before the late release");
+    assert!(r.faults[0].is_none(), "one stall of the scheduler is not the agent's fault");
+}
+
+#[test]
+fn more_agents_than_the_tick_can_name_are_refused() {
+    let w = World::new((0..65).map(|_| prompt()).collect());
+    let clock = FakeClock(w.now.clone());
+    let e = run(&config(Mode::Lockstep, 65, 1), &w, &mut Procs(&w), &clock, &Progress::default()).unwrap_err();
+    assert!(matches!(e, LoopError::TooManyAgents(_)));
+    assert!(w.released.borrow().is_empty());
+}

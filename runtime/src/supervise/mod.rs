@@ -1,0 +1,56 @@
+//! The run's processes: starting and watching them, stopping them on a signal, and the
+//! scheduler's view of them and of its ports.
+
+mod children;
+pub mod signals;
+
+pub use children::ChildProc;
+
+use crate::ipc::{Inlet, Outlet};
+use crate::scheduler::ports::{Processes, TickPorts};
+use cohort_msgs::{CommandMsg, TickMsg};
+use std::time::Duration;
+
+/// The plant/IO processes (`core`: the run cannot go on without them) and the agents.
+pub struct RunProcesses<'a> {
+    pub core: &'a mut [ChildProc],
+    pub agents: &'a mut [ChildProc],
+}
+
+impl Processes for RunProcesses<'_> {
+    fn agent_alive(&mut self, i: usize) -> bool {
+        self.agents[i].alive()
+    }
+    fn signal_agent(&mut self, i: usize, signal: i32) {
+        self.agents[i].signal(signal);
+    }
+    fn agent_exit(&mut self, i: usize) -> String {
+        format!("{:?}", self.agents[i].exited)
+    }
+    fn core_exited(&mut self, tick: u64) -> Option<String> {
+        let c = self.core.iter_mut().find_map(|c| (!c.alive()).then_some(c))?;
+        Some(format!("{} process exited at tick {tick}: {}", c.role, c.last_words()))
+    }
+    fn stop_requested(&self) -> bool {
+        signals::stop_requested()
+    }
+}
+
+/// The scheduler's iceoryx2 ports.
+pub struct SchedulerPorts<'a> {
+    pub ticks: &'a Outlet<TickMsg>,
+    pub commands: &'a Inlet<CommandMsg>,
+}
+
+impl TickPorts for SchedulerPorts<'_> {
+    type Error = String;
+    fn release(&self, tick: &TickMsg) -> Result<(), String> {
+        self.ticks.send_with(|t| *t = *tick)
+    }
+    fn drain_commands(&self, each: &mut dyn FnMut(&CommandMsg)) -> Result<(), String> {
+        self.commands.drain(each).map(|_| ())
+    }
+    fn wait_commands(&self, poll: Duration, limit: Duration) -> Result<(), String> {
+        self.commands.wait_polling_first(poll, Some(limit))
+    }
+}
