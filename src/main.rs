@@ -5,6 +5,7 @@ mod bench;
 mod cli;
 mod figures;
 mod launch;
+mod logging;
 mod roles;
 
 use clap::{Parser, Subcommand};
@@ -16,6 +17,10 @@ static ALLOCATOR: alloc_count::Counting = alloc_count::Counting;
 #[derive(Parser)]
 #[command(name = "cohort", version, about = "Real-time control runtime for collectives of mobile manipulators")]
 struct Cli {
+    /// Diagnostics level on stderr: off, error, warn (default), info, debug, trace, or
+    /// module=level directives; also read from COHORT_LOG.
+    #[arg(long, global = true, value_name = "LEVEL", value_parser = logging::parse_level)]
+    log: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -80,6 +85,7 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    logging::init(cli.log.as_deref());
     match cli.command {
         Command::Model(cmd) => cli::model::run(cmd),
         Command::Simulate(args) => cli::simulate::simulate(&args),

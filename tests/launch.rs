@@ -318,7 +318,7 @@ fn replay_reproduces_a_lockstep_run_and_catches_a_changed_controller() {
 }
 
 /// A real-time run applies exactly the lock-step run's commands until its first deadline miss,
-/// so its states agree bit for bit up to there (ARCHITECTURE.md: a real-time run with zero
+/// so its states agree bit for bit up to there (docs/architecture.md: a real-time run with zero
 /// misses produces the same states as lock-step).
 #[test]
 fn realtime_states_equal_lockstep_states_until_the_first_miss() {

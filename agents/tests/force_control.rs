@@ -1,5 +1,6 @@
-//! Force control (CONTROL.md §7, SCENARIOS.md S9): the low-pass filter, the configuration, the
-//! sign of the hybrid impedance law, and the closed loop against the in-process 2R arm and wall.
+//! Force control (docs/control.md, Hybrid impedance force control; S9 in docs/scenarios.md, The
+//! shipped cases): the low-pass filter, the configuration, the sign of the hybrid impedance law,
+//! and the closed loop against the in-process 2R arm and wall.
 
 use cohort_agents::force::{HybridImpedance, HybridImpedanceConfig, LowPass, Phase, StepError, TangentialReference};
 use cohort_plant::arm2r::{coriolis, ee_jacobian, forward_kinematics, jdot_qdot, mass_matrix, Arm2r};

@@ -1,7 +1,8 @@
-//! Case studies S1–S4 (SCENARIOS.md) in closed loop with the plant's exact unicycle, 1 ms period,
-//! lock-step. Tick order as in ARCHITECTURE.md: at tick k every robot reads its pose (state k)
-//! and the others' positions as published at tick k − 1, computes its command, and that command
-//! is applied from k + 1 to k + 2; over [k, k + 1] the previous command holds (zero at k = 0).
+//! Case studies S1–S4 (docs/scenarios.md, The shipped cases) in closed loop with the plant's
+//! exact unicycle, 1 ms period, lock-step. Tick order as in docs/architecture.md: at tick k every
+//! robot reads its pose (state k) and the others' positions as published at tick k − 1, computes
+//! its command, and that command is applied from k + 1 to k + 2; over [k, k + 1] the previous
+//! command holds (zero at k = 0).
 
 use cohort_agents::reference::{Path, PointPath, Signal};
 use cohort_agents::unicycle::formation::slot;
@@ -71,7 +72,7 @@ fn within_limits(s: &UnicycleStep) -> bool {
     s.v.abs() <= V_MAX && s.omega.abs() <= OMEGA_MAX && !s.rejected
 }
 
-/// S1 and S2's reference (thesis 5.2): radius 6 about (6, 6), counter-clockwise, π/30 rad/s.
+/// S1 and S2's reference (thesis §5.2): radius 6 about (6, 6), counter-clockwise, π/30 rad/s.
 fn s1_path() -> PointPath {
     circle(6.0, 6.0, 6.0, PI / 30.0, 0.0)
 }
@@ -164,7 +165,7 @@ fn s2_static_obstacle() {
     assert_eq!(outside_limits, 0);
 }
 
-/// S3's references (thesis 5.3): circles of radius 5 about (5, 15) and (15, 15), both at π/30
+/// S3's references (thesis §5.3): circles of radius 5 about (5, 15) and (15, 15), both at π/30
 /// rad/s, tangent at (10, 15), which both pass at t = 30 s heading in opposite directions.
 fn s3_paths() -> [PointPath; 2] {
     [circle(5.0, 15.0, 5.0, PI / 30.0, PI), circle(15.0, 15.0, 5.0, PI / 30.0, 0.0)]
@@ -281,8 +282,9 @@ fn head_on_deadlock_is_broken() {
     assert!(min_distance > 1.0 && final_x > 10.0 && worst_late < 0.05);
 }
 
-/// CONTROL.md §4's warning about Assumption 2, checked: on S2 a frozen reference inside the
-/// detection region holds the robot at an equilibrium of `e + ∇V_a = 0` for good.
+/// The warning of docs/control.md, Unicycle tracking with collision avoidance, about
+/// Assumption 2, checked: on S2 a frozen reference inside the detection region holds the robot
+/// at an equilibrium of `e + ∇V_a = 0` for good.
 #[test]
 fn assumption_2_traps_s2() {
     let obstacle = s2_obstacle();

@@ -1,6 +1,7 @@
-//! The unicycle laws checked against their definitions (CONTROL.md §4–§5): the avoidance
-//! gradient and Hessian against finite differences, the sign of the tracking law against the
-//! Lyapunov derivative, the angle handling, Assumptions 1–3, the reference signals, the configs.
+//! The unicycle laws checked against their definitions (docs/control.md, Unicycle tracking with
+//! collision avoidance; Formation and leader–follower): the avoidance gradient and Hessian
+//! against finite differences, the sign of the tracking law against the Lyapunov derivative, the
+//! angle handling, Assumptions 1–3, the reference signals, the configs.
 
 use cohort_agents::reference::{Path, PointPath, Signal};
 use cohort_agents::unicycle::formation::slot;
@@ -148,7 +149,7 @@ fn tracking_speed_never_increases_the_lyapunov_function() {
         let heading = Vector2::new(pose.z.cos(), pose.z.sin());
         let v_dot = e.dot(&(heading * c.v));
         assert!(v_dot <= 1e-12 * e.norm_squared(), "V̇ = {v_dot} > 0 at pose {pose:?}, reference {reference:?}");
-        // The misprinted sign of 5.16, v = −K cos e_θ D, would drive away wherever it matters.
+        // The misprinted sign of (5.16), v = −K cos e_θ D, would drive away wherever it matters.
         if e.dot(&heading).abs() > 0.1 * e.norm() {
             strictly += 1;
             assert!(v_dot < 0.0 && e.dot(&(heading * -c.v)) > 0.0);
@@ -210,7 +211,7 @@ fn assumption_1_perturbs_only_near_half_pi() {
 #[test]
 fn theta_d_rate_estimate_matches_the_derivative_of_theta_d() {
     // Straight-line motion of the robot and a neighbour, a circling reference, a static obstacle:
-    // the velocity differences are then exact and 5.15 must equal dθ_d/dt.
+    // the velocity differences are then exact and (5.15) must equal dθ_d/dt.
     let mut spec = LawSpec::with_gains(2.0, 3.0);
     spec.deadlock_turn = 0.0;
     spec.singular_band = 0.0;

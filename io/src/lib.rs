@@ -1,4 +1,4 @@
-//! Device IO for Cohort (PROTOCOLS.md): the ATI Net F/T force sensor over UDP (RDT), CANopen
+//! Device IO for Cohort (docs/protocols.md): the ATI Net F/T force sensor over UDP (RDT), CANopen
 //! CiA 402 drives over CAN (SocketCAN or cannelloni CAN-over-UDP), and simulated devices that
 //! speak the same bytes, so the whole IO path runs on a machine without hardware.
 

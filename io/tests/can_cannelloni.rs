@@ -1,5 +1,6 @@
-//! CAN frames and the cannelloni codec: validated constructors, the PROTOCOLS.md test vector,
-//! encode → decode round trips from a deterministic generator, malformed packets refused.
+//! CAN frames and the cannelloni codec: validated constructors, the test vector of
+//! docs/protocols.md, Test vectors, encode → decode round trips from a deterministic generator,
+//! malformed packets refused.
 
 use cohort_io::can::cannelloni::{decode_packet, encode_packet, CannelloniError, PacketHeader};
 use cohort_io::can::frame::{CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG};

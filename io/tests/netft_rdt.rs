@@ -1,6 +1,6 @@
-//! RDT wire format: PROTOCOLS.md test vectors, decoding errors, status classes, wrap-safe
-//! sequence arithmetic and the sequence tracker, round trips over generated records, and the
-//! fuzz entry points on generated garbage.
+//! RDT wire format: test vectors (docs/protocols.md, Test vectors), decoding errors, status
+//! classes, wrap-safe sequence arithmetic and the sequence tracker, round trips over generated
+//! records, and the fuzz entry points on generated garbage.
 
 use cohort_io::netft::rdt::{classify_seq, decode_datagram, seq_delta, SeqOrder, RECORD_LEN, STATUS_LATCHED_MONITOR, STATUS_SATURATION};
 use cohort_io::netft::sequence::{SeqCounts, RESYNC_AFTER, SEQ_WINDOW};
@@ -17,7 +17,7 @@ fn request_vectors_are_byte_exact() {
     assert_eq!(Request::of(Command::StartBuffered).encode(), [0x12, 0x34, 0x00, 0x03, 0, 0, 0, 0]);
     assert_eq!(Request::of(Command::StartMultiUnit).encode(), [0x12, 0x34, 0x00, 0x04, 0, 0, 0, 0]);
     assert_eq!(Request::of(Command::ResetLatch).encode(), [0x12, 0x34, 0x00, 0x41, 0, 0, 0, 0]);
-    // Thesis eq. 7.3: real-time, one sample.
+    // Thesis (7.3): real-time, one sample.
     assert_eq!(Request::new(Command::StartRealtime, 1).encode(), [0x12, 0x34, 0x00, 0x02, 0, 0, 0, 1]);
     assert_eq!(Request::new(Command::StartBuffered, 0x0102_0304).encode(), [0x12, 0x34, 0, 3, 1, 2, 3, 4]);
 }
@@ -232,12 +232,12 @@ fn tracker_counts_match_generated_streams() {
         let mut delivered = vec![false; n as usize];
         let mut dups = 0u64;
         for i in 0..n {
-            if i > 0 && i + 1 < n && rng.next_u64() % 10 == 0 {
+            if i > 0 && i + 1 < n && rng.next_u64().is_multiple_of(10) {
                 continue; // lost (never the first or last)
             }
             delivered[i as usize] = true;
             stream.push(i);
-            if rng.next_u64() % 20 == 0 {
+            if rng.next_u64().is_multiple_of(20) {
                 stream.push(i);
                 dups += 1;
             }
@@ -246,7 +246,7 @@ fn tracker_counts_match_generated_streams() {
         let mut swaps = 0u64;
         let mut j = 1;
         while j + 1 < stream.len() {
-            if stream[j] != stream[j + 1] && rng.next_u64() % 8 == 0 {
+            if stream[j] != stream[j + 1] && rng.next_u64().is_multiple_of(8) {
                 stream.swap(j, j + 1);
                 swaps += 1;
                 j += 2;

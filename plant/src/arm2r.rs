@@ -1,6 +1,6 @@
-//! Fixed-base planar 2R arm of thesis 7.5 (MODEL.md §3): the Table 1 links on a fixed base,
-//! optionally touching a [`Wall`]. `q = [θ_1, θ_2]`, `θ_1` absolute from the world x-axis,
-//! `θ_2` relative to link 1.
+//! Fixed-base planar 2R arm of thesis §7.5 (docs/model.md, The fixed-base 2R arm and the wall):
+//! the Table 1 links on a fixed base, optionally touching a [`Wall`]. `q = [θ_1, θ_2]`, `θ_1`
+//! absolute from the world x-axis, `θ_2` relative to link 1.
 //!
 //! ```text
 //! M(q) q̈ + C(q, q̇) = τ + Jᵀ F − D q̇
@@ -15,7 +15,7 @@ use crate::wall::Wall;
 use nalgebra::{Matrix2, Vector2};
 
 /// RK4 substeps per period by default: at 1 ms (0.25 ms substeps) the energy drift of free
-/// motion stays far below MODEL.md's 1e-6 over 10 s, and the wall's 70 rad/s mode is resolved.
+/// motion stays far below docs/model.md's 1e-6 over 10 s, and the wall's 70 rad/s mode is resolved.
 pub const DEFAULT_SUBSTEPS: usize = 4;
 
 /// The points of the arm in the world frame.

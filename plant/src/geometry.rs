@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-/// Unit vector at angle `a`: `u(a) = (cos a, sin a)` (MODEL.md §1).
+/// Unit vector at angle `a`: `u(a) = (cos a, sin a)` (docs/model.md, Frames, symbols and signs).
 #[inline]
 pub fn unit(a: f64) -> Vector2<f64> {
     let (s, c) = a.sin_cos();

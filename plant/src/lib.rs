@@ -1,4 +1,4 @@
-//! Physics of the Cohort collective (MODEL.md): the ground truth every controller is judged
+//! Physics of the Cohort collective (docs/model.md): the ground truth every controller is judged
 //! against. Pure library: plain values in, plain values out; no processes, clocks or IPC.
 
 pub mod arm2r;

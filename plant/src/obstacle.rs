@@ -1,5 +1,5 @@
-//! Static disc obstacles (MODEL.md §3). The plant only measures them: the chapter 5 and 6 cases
-//! are judged on distances, and nothing in them may actually hit an obstacle.
+//! Static disc obstacles (docs/model.md, Obstacles). The plant only measures them: the chapter 5
+//! and 6 cases are judged on distances, and nothing in them may actually hit an obstacle.
 
 use crate::params::{check_finite, check_non_negative, ParamError};
 use nalgebra::Vector2;

@@ -1,4 +1,5 @@
-//! Physical parameters of the robots (MODEL.md §1 table), read from configuration and validated.
+//! Physical parameters of the robots (docs/model.md, Parameters), read from configuration and
+//! validated.
 //!
 //! A configuration names only what differs from the default robot; every value is checked and
 //! a bad one gets a [`ParamError`] naming its field, so a typo never reaches the physics.
@@ -86,7 +87,7 @@ impl LinkParams {
     }
 }
 
-/// One wheeled mobile manipulator: base, two wheels, two-link arm (MODEL.md §1).
+/// One wheeled mobile manipulator: base, two wheels, two-link arm (docs/model.md, Parameters).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WmmParams {
     /// Wheel mass, kg.
@@ -177,7 +178,7 @@ pub struct WmmParamsSpec {
 }
 
 impl WmmParamsSpec {
-    /// Fills the unnamed fields from the MODEL.md defaults and validates the result.
+    /// Fills the unnamed fields from the docs/model.md defaults and validates the result.
     pub fn resolve(&self) -> Result<WmmParams, ParamError> {
         let d = WmmParams::default();
         let links = LinkSpec {
@@ -239,7 +240,7 @@ impl LinkSpec {
     }
 }
 
-/// The fixed-base planar 2R arm of thesis 7.5: the Table 1 links on a fixed base.
+/// The fixed-base planar 2R arm of thesis §7.5: the Table 1 links on a fixed base.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ArmParams {
     pub links: LinkParams,

@@ -1,6 +1,6 @@
-//! What the plant publishes per agent (MODEL.md §4): encoder and localisation readings, the
-//! wrist force in world and link-2 frames, the wall contact force; each optionally with
-//! seeded Gaussian noise, so a noisy run is still reproducible bit for bit.
+//! What the plant publishes per agent (docs/model.md, Sensors and noise): encoder and
+//! localisation readings, the wrist force in world and link-2 frames, the wall contact force;
+//! each optionally with seeded Gaussian noise, so a noisy run is still reproducible bit for bit.
 
 use crate::geometry::rotation;
 use crate::params::{check_non_negative, ParamError};

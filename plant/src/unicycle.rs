@@ -1,4 +1,5 @@
-//! Kinematic unicycle of thesis 5.1 (MODEL.md §3): `ẋ = v cos φ`, `ẏ = v sin φ`, `φ̇ = ω`.
+//! Kinematic unicycle, thesis (5.1) and docs/model.md, The kinematic unicycle: `ẋ = v cos φ`,
+//! `ẏ = v sin φ`, `φ̇ = ω`.
 //!
 //! With the inputs held over a step the motion is a circular arc (or a segment), so the step is
 //! integrated exactly: the chapter 5 cases then measure the controller, not integration error.

@@ -1,5 +1,5 @@
-//! The wall of the force-control case (MODEL.md §3, thesis 7.5): the half-plane `x ≥ x_w`,
-//! a unilateral spring–damper along its normal.
+//! The wall of the force-control case (docs/model.md, The fixed-base 2R arm and the wall; thesis
+//! §7.5): the half-plane `x ≥ x_w`, a unilateral spring–damper along its normal.
 //!
 //! The force is clamped at zero so a fast retreat never makes the wall pull the end effector back.
 
@@ -16,9 +16,9 @@ pub struct Wall {
 }
 
 impl Wall {
-    /// MODEL.md §3 default stiffness, N/m.
+    /// Default stiffness, N/m (docs/model.md, The fixed-base 2R arm and the wall).
     pub const DEFAULT_K_E: f64 = 5000.0;
-    /// MODEL.md §3 default damping, N·s/m.
+    /// Default damping, N·s/m (docs/model.md, The fixed-base 2R arm and the wall).
     pub const DEFAULT_B_E: f64 = 50.0;
 
     pub fn new(x_w: f64, k_e: f64, b_e: f64) -> Result<Self, ParamError> {
@@ -70,7 +70,8 @@ impl Wall {
     }
 }
 
-/// The configuration form of [`Wall`]: `x_w` required, the rest default to MODEL.md §3.
+/// The configuration form of [`Wall`]: `x_w` required, the rest default to docs/model.md, The
+/// fixed-base 2R arm and the wall.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallSpec {

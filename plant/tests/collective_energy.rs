@@ -1,4 +1,4 @@
-//! Energy and constraint quality of the collective integrator (MODEL.md §2 expected quality).
+//! Energy and constraint quality of the collective integrator (docs/model.md, Integration).
 
 mod common;
 

@@ -1,4 +1,5 @@
-//! Parameters from configuration: defaults from MODEL.md, overrides, and errors that name the field.
+//! Parameters from configuration: defaults from docs/model.md, overrides, and errors that name
+//! the field.
 
 use cohort_plant::params::{ArmParamsSpec, WmmParamsSpec};
 use cohort_plant::WmmParams;

@@ -60,7 +60,7 @@ fn full_mass(p: &WmmParams, q: &Coords) -> DMatrix<f64> {
     m
 }
 
-/// `S(q)` written from thesis 4.11, independently of the crate's `s_matrix`.
+/// `S(q)` written from thesis (4.11), independently of the crate's `s_matrix`.
 fn thesis_s(p: &WmmParams, q: &Coords) -> DMatrix<f64> {
     let c = p.r / (2.0 * p.b);
     let (s, co) = q[2].sin_cos();

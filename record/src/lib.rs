@@ -4,5 +4,5 @@
 mod mcap_io;
 mod table;
 
-pub use mcap_io::{read_mcap, write_mcap};
+pub use mcap_io::{read_mcap, write_mcap, RecordError};
 pub use table::Record;

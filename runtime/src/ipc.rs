@@ -38,13 +38,28 @@ pub struct Inlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
     pub listener: Listener<Svc>,
 }
 
-fn err(what: &str, e: impl std::fmt::Debug) -> String {
-    format!("{what}: {e:?}")
+/// An iceoryx2 call that failed: which one (or which service), and iceoryx2's own reason.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what}: {detail}")]
+pub struct IpcError {
+    pub what: String,
+    pub detail: String,
+}
+
+/// Role loops report at the CLI edge, as text.
+impl From<IpcError> for String {
+    fn from(e: IpcError) -> String {
+        e.to_string()
+    }
+}
+
+fn err(what: &str, e: impl std::fmt::Debug) -> IpcError {
+    IpcError { what: what.to_string(), detail: format!("{e:?}") }
 }
 
 impl RunIpc {
     /// The run with iceoryx2 prefix `prefix` (e.g. `cohort_1234_5678_`) and `agents` agents.
-    pub fn new(prefix: &str, agents: usize) -> Result<Self, String> {
+    pub fn new(prefix: &str, agents: usize) -> Result<Self, IpcError> {
         let mut config = Config::default();
         config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| err("iceoryx2 prefix", e))?;
         Ok(RunIpc { prefix: prefix.to_string(), agents, config })
@@ -59,7 +74,7 @@ impl RunIpc {
         self.agents + 4
     }
 
-    pub fn node(&self, name: &str) -> Result<Node<Svc>, String> {
+    pub fn node(&self, name: &str) -> Result<Node<Svc>, IpcError> {
         NodeBuilder::new()
             .name(&NodeName::new(name).map_err(|e| err("node name", e))?)
             .config(&self.config)
@@ -72,7 +87,7 @@ impl RunIpc {
         &self,
         node: &Node<Svc>,
         name: &str,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, String> {
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError> {
         node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
             .publish_subscribe::<T>()
             .max_publishers(self.agents + 2)
@@ -86,7 +101,7 @@ impl RunIpc {
             .map_err(|e| err(name, e))
     }
 
-    fn event(&self, node: &Node<Svc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, String> {
+    fn event(&self, node: &Node<Svc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
         node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
             .event()
             .max_notifiers(self.agents + 4)
@@ -96,13 +111,13 @@ impl RunIpc {
             .map_err(|e| err(name, e))
     }
 
-    pub fn outlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, node: &Node<Svc>, name: &str) -> Result<Outlet<T>, String> {
+    pub fn outlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, node: &Node<Svc>, name: &str) -> Result<Outlet<T>, IpcError> {
         let publisher = self.pubsub::<T>(node, name)?.publisher_builder().create().map_err(|e| err(name, e))?;
         let notifier = self.event(node, name)?.notifier_builder().create().map_err(|e| err(name, e))?;
         Ok(Outlet { publisher, notifier })
     }
 
-    pub fn inlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, node: &Node<Svc>, name: &str) -> Result<Inlet<T>, String> {
+    pub fn inlet<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, node: &Node<Svc>, name: &str) -> Result<Inlet<T>, IpcError> {
         let subscriber = self.pubsub::<T>(node, name)?.subscriber_builder().create().map_err(|e| err(name, e))?;
         let listener = self.event(node, name)?.listener_builder().create().map_err(|e| err(name, e))?;
         Ok(Inlet { subscriber, listener })
@@ -125,11 +140,11 @@ impl RunIpc {
         n
     }
 
-    pub fn notifier(&self, node: &Node<Svc>, name: &str) -> Result<Notifier<Svc>, String> {
+    pub fn notifier(&self, node: &Node<Svc>, name: &str) -> Result<Notifier<Svc>, IpcError> {
         self.event(node, name)?.notifier_builder().create().map_err(|e| err(name, e))
     }
 
-    pub fn listener(&self, node: &Node<Svc>, name: &str) -> Result<Listener<Svc>, String> {
+    pub fn listener(&self, node: &Node<Svc>, name: &str) -> Result<Listener<Svc>, IpcError> {
         self.event(node, name)?.listener_builder().create().map_err(|e| err(name, e))
     }
 }
@@ -149,7 +164,7 @@ pub mod names {
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
     /// Loans a sample, zero-fills it in shared memory, lets `fill` write the fields in place,
     /// sends it and wakes the listeners. Our messages are plain data: all-zero is valid.
-    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<(), String> {
+    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<(), IpcError> {
         let mut sample = self.publisher.loan_uninit().map_err(|e| err("loan", e))?;
         // SAFETY: every message type is #[repr(C)] of integers and floats, for which the
         // all-zero bit pattern is a valid value; the pointer is the loaned payload.
@@ -166,7 +181,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
     /// Calls `each` for every sample waiting, oldest first. Never blocks.
-    pub fn drain(&self, mut each: impl FnMut(&T)) -> Result<usize, String> {
+    pub fn drain(&self, mut each: impl FnMut(&T)) -> Result<usize, IpcError> {
         let mut n = 0;
         while let Some(s) = self.subscriber.receive().map_err(|e| err("receive", e))? {
             each(s.payload());
@@ -184,7 +199,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
         budget: Duration,
         mut each: impl FnMut(&mut S, &T),
         done: impl Fn(&S) -> bool,
-    ) -> Result<bool, String> {
+    ) -> Result<bool, IpcError> {
         let deadline = crate::clock::now_ns() + budget.as_nanos() as u64;
         loop {
             self.drain(|m| each(state, m))?;
@@ -199,12 +214,12 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
     }
 
     /// The oldest waiting sample, copied out; `None` when there is none. Never blocks.
-    pub fn next(&self) -> Result<Option<T>, String> {
+    pub fn next(&self) -> Result<Option<T>, IpcError> {
         Ok(self.subscriber.receive().map_err(|e| err("receive", e))?.map(|s| *s.payload()))
     }
 
     /// Waits for a notification (at most `timeout`), then clears pending ones.
-    pub fn wait(&self, timeout: Option<Duration>) -> Result<(), String> {
+    pub fn wait(&self, timeout: Option<Duration>) -> Result<(), IpcError> {
         match timeout {
             Some(t) => self.listener.timed_wait(|_| {}, t).map(|_| ()).map_err(|e| err("wait", e)),
             None => self.listener.blocking_wait(|_| {}).map(|_| ()).map_err(|e| err("wait", e)),
@@ -216,7 +231,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
     /// one hop, and sleeping on the event costs a context switch and, on an idle core, a
     /// wake-up that is far slower. Notifications left by samples found while polling are
     /// cleared before sleeping, so the sleep is not cut short by an old one.
-    pub fn wait_polling_first(&self, spin: Duration, timeout: Option<Duration>) -> Result<(), String> {
+    pub fn wait_polling_first(&self, spin: Duration, timeout: Option<Duration>) -> Result<(), IpcError> {
         let until = std::time::Instant::now() + spin;
         loop {
             if self.subscriber.has_samples().map_err(|e| err("has_samples", e))? {
@@ -235,7 +250,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
     }
 
     /// Clears pending notifications without blocking.
-    pub fn clear(&self) -> Result<(), String> {
+    pub fn clear(&self) -> Result<(), IpcError> {
         self.listener.try_wait(|_| {}).map(|_| ()).map_err(|e| err("try_wait", e))
     }
 }

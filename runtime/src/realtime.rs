@@ -2,12 +2,27 @@
 //! is applied where permitted; where not (no root, no rtprio limit, one core), the reason is
 //! returned once for the caller to report, and the run carries on at normal priority.
 
+/// A real-time set-up step the operating system refused (the run carries on without it).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Refusal {
+    #[error("mlockall: {0}")]
+    LockMemory(String),
+    #[error("SCHED_FIFO {priority}: {reason} (needs root or an rtprio limit: ulimit -r)")]
+    Priority { priority: i32, reason: String },
+    #[error("pinning to CPU {0} refused")]
+    Pinning(usize),
+    #[error("no CPU {cpu} (this machine has {cores})")]
+    NoSuchCpu { cpu: usize, cores: usize },
+    #[error("/dev/cpu_dma_latency: {0}")]
+    WakeLatency(String),
+}
+
 /// What was asked of the operating system and what it granted.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RealtimeReport {
-    pub locked_memory: Result<(), String>,
-    pub priority: Option<Result<i32, String>>,
-    pub cpu: Option<Result<usize, String>>,
+    pub locked_memory: Result<(), Refusal>,
+    pub priority: Option<Result<i32, Refusal>>,
+    pub cpu: Option<Result<usize, Refusal>>,
 }
 
 impl Default for RealtimeRequest {
@@ -36,7 +51,7 @@ pub fn apply(req: &RealtimeRequest) -> RealtimeReport {
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
             Ok(())
         } else {
-            Err(format!("mlockall: {}", errno()))
+            Err(Refusal::LockMemory(errno()))
         }
     } else {
         Ok(())
@@ -47,15 +62,15 @@ pub fn apply(req: &RealtimeRequest) -> RealtimeReport {
         if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
             Ok(prio)
         } else {
-            Err(format!("SCHED_FIFO {prio}: {} (needs root or an rtprio limit: ulimit -r)", errno()))
+            Err(Refusal::Priority { priority: prio, reason: errno() })
         }
     });
     let cpu = req.cpu.map(|cpu| {
         let cores = core_affinity::get_core_ids().unwrap_or_default();
         match cores.iter().find(|c| c.id == cpu) {
             Some(&c) if core_affinity::set_for_current(c) => Ok(cpu),
-            Some(_) => Err(format!("pinning to CPU {cpu} refused")),
-            None => Err(format!("no CPU {cpu} (this machine has {})", cores.len())),
+            Some(_) => Err(Refusal::Pinning(cpu)),
+            None => Err(Refusal::NoSuchCpu { cpu, cores: cores.len() }),
         }
     });
     RealtimeReport { locked_memory, priority, cpu }
@@ -63,7 +78,7 @@ pub fn apply(req: &RealtimeRequest) -> RealtimeReport {
 
 impl RealtimeReport {
     /// One line per refusal, for the single report a run gives.
-    pub fn refusals(&self) -> Vec<String> {
+    pub fn refusals(&self) -> Vec<Refusal> {
         let mut v = Vec::new();
         if let Err(e) = &self.locked_memory {
             v.push(e.clone());
@@ -81,9 +96,10 @@ impl RealtimeReport {
 /// Asks the kernel to keep CPUs out of deep idle states while the returned file stays open
 /// (PM QoS: `/dev/cpu_dma_latency` = 0 µs), as cyclictest does: waking an idle core from a
 /// deep C-state costs tens of microseconds. `Err` says why it was not possible.
-pub fn hold_low_wake_latency() -> Result<std::fs::File, String> {
+pub fn hold_low_wake_latency() -> Result<std::fs::File, Refusal> {
     use std::io::Write;
-    let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency").map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
-    f.write_all(&0i32.to_ne_bytes()).map_err(|e| format!("/dev/cpu_dma_latency: {e}"))?;
+    let why = |e: std::io::Error| Refusal::WakeLatency(e.to_string());
+    let mut f = std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency").map_err(why)?;
+    f.write_all(&0i32.to_ne_bytes()).map_err(why)?;
     Ok(f)
 }

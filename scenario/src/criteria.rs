@@ -1,5 +1,5 @@
-//! The pass criteria of SCENARIOS.md, measured on the plant's true state (never on what the
-//! controllers believe) against the references the scenario defines.
+//! The pass criteria (docs/scenarios.md, `[criteria]`), measured on the plant's true state
+//! (never on what the controllers believe) against the references the scenario defines.
 
 use crate::closed_loop::{Observer, TickView};
 use crate::{CriteriaSpec, ObstacleZone, Scenario};

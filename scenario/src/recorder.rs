@@ -179,7 +179,7 @@ impl Recorder {
 
 impl Observer for Recorder {
     fn on_tick(&mut self, v: &TickView<'_>) {
-        if v.tick % self.every != 0 {
+        if !v.tick.is_multiple_of(self.every) {
             return;
         }
         let first = self.record.names.is_empty();

@@ -1,5 +1,5 @@
 //! Closed loop, in-process and lock-step: every shipped scenario meets every criterion of
-//! its file (SCENARIOS.md), measured on the plant's true state.
+//! its file (docs/scenarios.md, The shipped cases), measured on the plant's true state.
 
 use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_scenario::criteria::Metrics;

@@ -1,6 +1,7 @@
-//! WMM motion control (thesis 6.2, CONTROL.md §6): unit checks of the law's three parts on the
-//! plant's own model, and the case studies S7a, S7b and S8 in closed loop, lock-step, against
-//! every criterion of their files (SCENARIOS.md), measured on the plant's true state.
+//! WMM motion control (thesis §6.2; docs/control.md, WMM motion control): unit checks of the
+//! law's three parts on the plant's own model, and the case studies S7a, S7b and S8 in closed
+//! loop, lock-step, against every criterion of their files (docs/scenarios.md, The shipped
+//! cases), measured on the plant's true state.
 
 use cohort_agents::controllers::{BuildContext, ControllerSpec};
 use cohort_agents::interface::{Observation, Sensing};
@@ -111,7 +112,7 @@ fn arm_resolution_gives_the_commanded_ee_velocity() {
         let out = step(&mut l, &s, 0.0).unwrap();
         assert!(!out.out_of_reach && out.sigma_min > 0.05, "{} {}", out.out_of_reach, out.sigma_min);
         assert!((d.jacobian * out.zd_ref - out.ee_command).amax() < 1e-12);
-        // The wheel references are law 4's (v, ω): the axle moves at v u(φ) and turns at ω.
+        // The wheel references are the tracking law's (v, ω): the axle moves at v u(φ) and turns at ω.
         let m = motion(&model(), &s.q, &out.zd_ref);
         let heading = Vector2::new(s.q[2].cos(), s.q[2].sin());
         assert!((m.axle.velocity(&out.zd_ref) - heading * out.base.v).amax() < 1e-12);

@@ -53,7 +53,7 @@ fn ours(args: &JitterArgs, ticks: u64, into: &mut Latency) -> Vec<String> {
         .expect("pacing thread")
     });
     into.merge(&lat);
-    refused
+    refused.iter().map(|r| r.to_string()).collect()
 }
 
 /// One block of cyclictest; its µs histogram goes into `into`. `None` if it is not installed.

@@ -24,7 +24,7 @@ pub struct WmmArgs {
     /// Independent velocities thR_dot,thL_dot,th1_dot,th2_dot (rad/s).
     #[arg(long, allow_hyphen_values = true)]
     zd: String,
-    /// TOML file with robot parameters that differ from the MODEL.md defaults.
+    /// TOML file with robot parameters that differ from the defaults (docs/model.md, Parameters).
     #[arg(long)]
     params: Option<PathBuf>,
 }

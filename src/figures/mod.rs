@@ -1,4 +1,4 @@
-//! The figures a person looks at after a run (SCENARIOS.md, last paragraph; thesis Figures
+//! The figures a person looks at after a run (docs/scenarios.md, The shipped cases; thesis Figures
 //! 31–33, 35, 39–44, 57), drawn from a run's [`Record`] as SVG files `<id>-<what>.svg`.
 //!
 //! Which figures appear depends on the columns the record holds:

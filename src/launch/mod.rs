@@ -167,7 +167,7 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     std::fs::copy(&args.scenario, out.join("scenario.toml")).map_err(|e| format!("{}: {e}", out.display()))?;
     let stale = cohort_runtime::cleanup::remove_stale();
     if !stale.is_empty() {
-        eprintln!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
+        log::warn!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
     }
     let prefix = cohort_runtime::cleanup::new_prefix();
     signals::install();
@@ -175,7 +175,7 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     let removed = cohort_runtime::cleanup::remove_prefix(&prefix);
     let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
     if !left.is_empty() {
-        eprintln!("warning: could not remove {} shared-memory files: {left:?}", left.len());
+        log::warn!("could not remove {} shared-memory files: {left:?}", left.len());
     }
     let _ = removed;
     result
@@ -303,7 +303,9 @@ fn supervise(
     }
     let ok = summary::report(scenario, out, &result, wall, mode, io != IoMode::Hardware)?;
     if io != IoMode::Hardware {
-        match cohort_record::read_mcap(&out.join("record.mcap")).and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures")))
+        match cohort_record::read_mcap(&out.join("record.mcap"))
+            .map_err(String::from)
+            .and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures")))
         {
             Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
             Err(e) => println!("figures: none ({e})"),

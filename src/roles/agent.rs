@@ -33,7 +33,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
     let mut seen: Vec<Option<Publication>> = vec![None; n];
     let report = cohort_runtime::realtime::apply(&args.realtime);
     for r in report.refusals() {
-        eprintln!("agent {me}: {r}; carrying on");
+        log::warn!("agent {me}: {r}; carrying on");
     }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     // Counted, never logged from the loop; reported once at the end.
@@ -55,10 +55,10 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
         if msg.stop != 0 {
             window.write(&args.out, &role);
             if malformed > 0 {
-                eprintln!("agent {me}: {malformed} malformed sensor messages rejected");
+                log::warn!("agent {me}: {malformed} malformed sensor messages rejected");
             }
             if device_faults > 0 {
-                eprintln!("agent {me}: {device_faults} readings with device faults answered with no command");
+                log::warn!("agent {me}: {device_faults} readings with device faults answered with no command");
             }
             return Ok(());
         }

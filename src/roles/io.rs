@@ -86,7 +86,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     }
     let report = cohort_runtime::realtime::apply(&args.realtime);
     for r in report.refusals() {
-        eprintln!("io: {r}; carrying on");
+        log::warn!("io: {r}; carrying on");
     }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut window = crate::alloc_count::Window::default();
@@ -249,16 +249,16 @@ fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> R
             );
         }
         for (k, e) in &s.events {
-            eprintln!("io: agent {}: tick {k}: {e:?}", s.agent);
+            log::warn!("io: agent {}: tick {k}: {e:?}", s.agent);
         }
         if s.events_dropped > 0 {
-            eprintln!("io: agent {}: {} more device events not kept", s.agent, s.events_dropped);
+            log::warn!("io: agent {}: {} more device events not kept", s.agent, s.events_dropped);
         }
         if s.record.len() == s.record.capacity() && s.record.capacity() == MAX_RECORD_TICKS {
-            eprintln!("io: agent {}: io_agent{}.csv keeps the first {MAX_RECORD_TICKS} ticks only", s.agent, s.agent);
+            log::warn!("io: agent {}: io_agent{}.csv keeps the first {MAX_RECORD_TICKS} ticks only", s.agent, s.agent);
         }
         if s.faults_seen != 0 {
-            eprintln!(
+            log::warn!(
                 "io: agent {}: device faults {:?} (first at tick {:?}); its drives were quick-stopped",
                 s.agent,
                 fault_names(s.faults_seen),

@@ -29,7 +29,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut hil = match args.io {
         IoMode::Hil => {
             let plan = DevicePlan::read(&args.out)?;
-            let readings = |i: usize| ipc.inlet::<SensorMsg>(&node, &names::sensor(i));
+            let readings = |i: usize| ipc.inlet::<SensorMsg>(&node, &names::sensor(i)).map_err(String::from);
             Some(Hil::start(&scenario, &plan, &scenario.io_plan(IoMode::Hil), readings, &plant, args.lockstep)?)
         }
         _ => None,
@@ -53,7 +53,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
     let report = cohort_runtime::realtime::apply(&args.realtime);
     for r in report.refusals() {
-        eprintln!("plant: {r}; carrying on");
+        log::warn!("plant: {r}; carrying on");
     }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut fault: Option<String> = None;

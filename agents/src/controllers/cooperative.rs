@@ -1,4 +1,4 @@
-//! The cooperative payload-transport controller as hosted by the runtime (thesis 4.4, 6.1):
+//! The cooperative payload-transport controller as hosted by the runtime (thesis §4.4, §6.1):
 //! configuration, the payload estimate from its own and its neighbours' pins, loss of a
 //! neighbour (S11) and the law of [`crate::wmm::cooperative`].
 
@@ -40,7 +40,7 @@ pub struct CooperativeSpec {
     /// Internal-force set-point of every virtual link, N (tension positive).
     #[serde(default)]
     pub internal_force: f64,
-    /// The robot model the agent believes in (default: MODEL.md's robot).
+    /// The robot model the agent believes in (default: docs/model.md's default robot).
     #[serde(default)]
     pub model: WmmParamsSpec,
     /// A neighbour silent for this many periods is taken as lost and the load redistributed.

@@ -1,4 +1,4 @@
-//! Hybrid impedance force control of the fixed-base arm (thesis 7.5) as a hosted controller.
+//! Hybrid impedance force control of the fixed-base arm (thesis §7.5) as a hosted controller.
 //! The measured force comes from the observation, whatever produced it (plant or Net F/T).
 
 use super::BuildContext;

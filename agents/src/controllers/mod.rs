@@ -18,15 +18,15 @@ pub use cooperative::{CooperativeController, CooperativeSpec};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ControllerSpec {
-    /// Cooperative payload transport by WMMs (thesis 4.4, 6.1).
+    /// Cooperative payload transport by WMMs (thesis §4.4, §6.1).
     Cooperative(CooperativeSpec),
-    /// Hybrid impedance force control of the fixed-base arm against a wall (thesis 7.5).
+    /// Hybrid impedance force control of the fixed-base arm against a wall (thesis §7.5).
     HybridImpedance(crate::force::HybridImpedanceConfig),
-    /// A unicycle tracking a path with collision avoidance (thesis 5.2–5.3).
+    /// A unicycle tracking a path with collision avoidance (thesis §5.2–5.3).
     UnicycleTracking(crate::unicycle::TrackingConfig),
-    /// A unicycle holding a formation slot or following a leader (thesis 5.4).
+    /// A unicycle holding a formation slot or following a leader (thesis §5.4).
     Formation(crate::unicycle::FormationConfig),
-    /// A free WMM: base on law 4 with avoidance, arm on its EE path, computed torque (thesis 6.2).
+    /// A free WMM: base on the tracking law with avoidance, arm on its EE path, computed torque (thesis §6.2).
     WmmMotion(wmm_motion::WmmMotionSpec),
 }
 

@@ -1,6 +1,6 @@
-//! The WMM motion controller of thesis 6.2 (CONTROL.md §6) as hosted by the runtime:
-//! configuration, the neighbours' axle points from their publications, and the law of
-//! [`crate::wmm::motion`] (law 4 on the base, EE tracking by the arm, computed-torque loop).
+//! The WMM motion controller of thesis §6.2 (docs/control.md, WMM motion control) as hosted by
+//! the runtime: configuration, the neighbours' axle points from their publications, and the law
+//! of [`crate::wmm::motion`] (the tracking law on the base, EE tracking by the arm, computed-torque loop).
 
 use super::BuildContext;
 use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
@@ -19,7 +19,7 @@ use serde::Deserialize;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WmmMotionSpec {
-    /// Path of the axle centre `P0`, the point law 4 steers (and the metrics measure).
+    /// Path of the axle centre `P0`, the point the tracking law steers (and the metrics measure).
     pub base_reference: PathSpec,
     /// Path of the end effector.
     pub ee_reference: PathSpec,
@@ -33,7 +33,7 @@ pub struct WmmMotionSpec {
     pub neighbours: Option<AvoidanceSpec>,
     /// Arm and inner-loop gains and bounds.
     pub gains: MotionGains,
-    /// The robot model the agent believes in (default: MODEL.md's robot).
+    /// The robot model the agent believes in (default: docs/model.md's default robot).
     #[serde(default)]
     pub model: WmmParamsSpec,
 }
@@ -129,7 +129,7 @@ impl Controller for WmmMotionController {
             neighbours: &self.neighbours[..n],
         });
         // Published as cooperative.rs does: `pose` is the CM pose (x_c, y_c, φ), not the axle;
-        // healthy even on a refused tick (a non-finite state publishes NaN, which law 4 skips).
+        // healthy even on a refused tick (a non-finite state publishes NaN, which the tracking law skips).
         let d = cohort_plant::wmm::motion(self.law.model(), &own.q, &own.zd);
         self.publication = Publication {
             tick: obs.tick,

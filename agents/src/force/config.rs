@@ -1,5 +1,6 @@
-//! Configuration of the hybrid impedance controller (CONTROL.md §7), read from a scenario file
-//! and validated once, so the per-tick law never meets a bad gain.
+//! Configuration of the hybrid impedance controller (docs/control.md, Hybrid impedance force
+//! control), read from a scenario file and validated once, so the per-tick law never meets a bad
+//! gain.
 //!
 //! The scenario fixes the period, the force set-point, the base, the wall normal and the
 //! tangential reference; the gains default to the values tuned for S9 (`k_e` = 5000 N/m,
@@ -18,13 +19,13 @@ use serde::Deserialize;
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HybridGains {
-    /// Tangential stiffness, 1/s²: `k_p e` in 7.5. Default 400 (20 rad/s).
+    /// Tangential stiffness, 1/s²: `k_p e` in (7.5). Default 400 (20 rad/s).
     pub k_p: f64,
-    /// Tangential damping, 1/s: `k_v ė` in 7.5. Default 40 (critically damped with `k_p`).
+    /// Tangential damping, 1/s: `k_v ė` in (7.5). Default 40 (critically damped with `k_p`).
     pub k_v: f64,
-    /// Force gain, m/(s²·N): `k_f (F_d − F_E)` in 7.5. Default 0.2 (`√(k_f k_e)` ≈ 32 rad/s).
+    /// Force gain, m/(s²·N): `k_f (F_d − F_E)` in (7.5). Default 0.2 (`√(k_f k_e)` ≈ 32 rad/s).
     pub k_f: f64,
-    /// Normal damping, 1/s: the extra `−k_v ẋ` term of 7.5 (the thesis reuses the symbol `k_v`;
+    /// Normal damping, 1/s: the extra `−k_v ẋ` term of (7.5) (the thesis reuses the symbol `k_v`;
     /// here it has its own gain since it must be tuned against the wall). Also the gain of the
     /// approach-speed loop. Default 60 (damping ratio ≈ 1.1 with the wall's own `b_e`).
     pub k_d: f64,
@@ -97,8 +98,9 @@ pub struct HybridImpedanceConfig {
     /// The arm's shoulder in the world frame, m (the controller's own belief).
     pub base: [f64; 2],
     /// The wall normal pointing **into** the wall, world frame (normalised on validation).
-    /// Default `[1, 0]`: the vertical wall `x ≥ x_w` of MODEL.md §3. The tangent is the normal
-    /// turned by +90°, so for the default the tangential coordinate is `y`.
+    /// Default `[1, 0]`: the vertical wall `x ≥ x_w` of docs/model.md, The fixed-base 2R arm and
+    /// the wall. The tangent is the normal turned by +90°, so for the default the tangential
+    /// coordinate is `y`.
     #[serde(default = "default_normal")]
     pub normal: [f64; 2],
     pub reference: TangentialReference,

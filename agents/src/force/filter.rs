@@ -1,4 +1,4 @@
-//! First-order low-pass filter for the measured contact force (thesis 8.2: "the sensed signal
+//! First-order low-pass filter for the measured contact force (thesis §8.2: "the sensed signal
 //! is filtered through a first order low pass filter").
 //!
 //! Discretisation: **exact for a held input** (zero-order hold). The continuous filter

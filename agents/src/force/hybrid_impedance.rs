@@ -1,13 +1,14 @@
-//! Hybrid impedance force control of the fixed-base 2R arm against a wall (thesis 7.5,
-//! CONTROL.md §7): force regulated along the wall normal, motion tracked along the wall.
+//! Hybrid impedance force control of the fixed-base 2R arm against a wall (thesis §7.5;
+//! docs/control.md, Hybrid impedance force control): force regulated along the wall normal,
+//! motion tracked along the wall.
 //!
 //! Sign conventions (world frame):
-//! - `n` is the wall normal pointing into the wall, `t = n⊥` the tangent (for MODEL.md's wall
-//!   `x ≥ x_w`, `n = +x`, `t = +y`).
+//! - `n` is the wall normal pointing into the wall, `t = n⊥` the tangent (for docs/model.md's
+//!   wall `x ≥ x_w`, `n = +x`, `t = +y`).
 //! - The force input `F_E` is the force the **wall applies to the EE** (what the plant publishes:
 //!   `F_x ≤ 0`). The arm's push is `f = −n · F_E ≥ 0` and `F_d` is the push wanted (> 0), so
 //!   `F_d − f > 0` means "push harder", i.e. accelerate along `+n`.
-//! - Thesis 3.8 writes `M q̈ + C + Jᵀ F_c = τ` with `F_c` the force the EE applies to the
+//! - Thesis (3.8) writes `M q̈ + C + Jᵀ F_c = τ` with `F_c` the force the EE applies to the
 //!   environment, whence its `+Jᵀ F_E` term; in the plant's convention (`M q̈ + C = τ + Jᵀ F_E`)
 //!   the same cancellation is `−Jᵀ F_E`.
 //!
@@ -15,7 +16,7 @@
 //!
 //! ```text
 //! u   = t (s̈_d + k_v ė + k_p e) + n u_n
-//! u_n = k_f (F_d − f̂) − k_d ẋ_n             (in contact: 7.5's force and extra damping terms)
+//! u_n = k_f (F_d − f̂) − k_d ẋ_n             (in contact: the force and extra damping terms of (7.5))
 //! u_n = k_d (v_approach − ẋ_n)               (approach, until f̂ ≥ threshold; then latched)
 //! τ   = M(q) J⁻¹ (u − J̇ q̇) + C(q, q̇) − Jᵀ F̂_E + D q̇
 //! ```

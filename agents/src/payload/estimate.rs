@@ -1,5 +1,5 @@
 //! The payload's pose and velocity from the pin positions the agents know: each agent's own EE
-//! and what its neighbours publish (thesis 4.4: "sensed by individual modules with the joint
+//! and what its neighbours publish (thesis §4.4: "sensed by individual modules with the joint
 //! sensors"). A least-squares rigid fit, exact when the measurements are.
 
 use nalgebra::{Vector2, Vector3};

@@ -1,4 +1,5 @@
-//! The grasp description matrix by the virtual-linkage model (thesis 4.39–4.43, CONTROL.md §2).
+//! The grasp description matrix by the virtual-linkage model (thesis (4.39)–(4.43);
+//! docs/control.md, Grasp description matrix and virtual linkage).
 //!
 //! `G` maps the stacked forces the agents apply to the payload, `[f_1 … f_N]`, to the resultant
 //! wrench (3) and the tensions of `2N − 3` virtual links (internal forces). We build `G⁻¹`

@@ -1,5 +1,6 @@
-//! The payload motion law (thesis 4.44, CONTROL.md §1): the wrench all agents together must
-//! apply so the payload follows its reference, computed by every agent from its own estimate.
+//! The payload motion law (thesis (4.44); docs/control.md, Payload motion law): the wrench all
+//! agents together must apply so the payload follows its reference, computed by every agent from
+//! its own estimate.
 
 use cohort_plant::geometry::wrap_angle;
 use nalgebra::{Matrix3, Vector3};

@@ -1,4 +1,4 @@
-//! Payload level (thesis 4.39–4.44): what the collective must do to the payload, and each
+//! Payload level (thesis (4.39)–(4.44)): what the collective must do to the payload, and each
 //! agent's share of it.
 
 pub mod estimate;

@@ -1,7 +1,8 @@
-//! The avoidance function of Leitmann and Skowronski (thesis 5.5–5.7, CONTROL.md §4):
+//! The avoidance function of Leitmann and Skowronski (thesis (5.5)–(5.7); docs/control.md,
+//! Unicycle tracking with collision avoidance):
 //! `V_a = (min{0, (d² − R²)/(d² − r²)})²` with the shaped distance
 //! `d² = ((x − x_o)/α)² + ((y − y_o)/β)²`, its gradient and its Hessian (the Hessian feeds the
-//! `θ̇_d` estimate of 5.15). `R` is the detection radius, `r < R` the avoidance radius.
+//! `θ̇_d` estimate of (5.15)). `R` is the detection radius, `r < R` the avoidance radius.
 
 use cohort_plant::params::{check_finite, check_positive, ParamError};
 use nalgebra::{Matrix2, Vector2};
@@ -77,7 +78,7 @@ impl Avoidance {
         Vector2::new(delta.x * self.inv_alpha2, delta.y * self.inv_beta2)
     }
 
-    /// The shaped squared distance `d²` of 5.5.
+    /// The shaped squared distance `d²` of (5.5).
     #[inline]
     pub fn distance_sq(&self, p: Vector2<f64>, obstacle: Vector2<f64>) -> f64 {
         let delta = p - obstacle;
@@ -91,7 +92,7 @@ impl Avoidance {
         q > self.small_r2 && q < self.big_r2
     }
 
-    /// `V_a`; zero outside the band, including inside `r` (5.6 as written: the barrier is only
+    /// `V_a`; zero outside the band, including inside `r` ((5.6) as written: the barrier is only
     /// felt from outside, which is where the law keeps the robot).
     pub fn value(&self, p: Vector2<f64>, obstacle: Vector2<f64>) -> f64 {
         let q = self.distance_sq(p, obstacle);

@@ -1,7 +1,8 @@
-//! Formations and leader–follower (thesis 5.4, CONTROL.md §5): a robot's reference is the
-//! formation's anchor (a reference point known in advance, or the leader's published pose) plus
-//! its own offset turned with the formation heading; law 4 then tracks it, the other robots
-//! being moving obstacles. Each robot computes only its own slot: decentralised.
+//! Formations and leader–follower (thesis §5.4; docs/control.md, Formation and leader–follower):
+//! a robot's reference is the formation's anchor (a reference point known in advance, or the
+//! leader's published pose) plus its own offset turned with the formation heading; the tracking law then
+//! tracks it, the other robots being moving obstacles. Each robot computes only its own slot:
+//! decentralised.
 
 use super::avoidance::{AvoidanceSpec, StaticObstacleSpec};
 use super::law::{LawSpec, LawTrace, TrackingLaw};

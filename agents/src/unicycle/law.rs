@@ -1,11 +1,12 @@
-//! The tracking-with-avoidance law of CONTROL.md §4 (thesis 5.9–5.16) for one kinematic
-//! unicycle, given its reference point and that point's velocity at this tick; the reference
-//! source (a path, a formation slot) lives in `tracking.rs` and `formation.rs`.
+//! The tracking-with-avoidance law of docs/control.md, Unicycle tracking with collision avoidance
+//! (thesis (5.9)–(5.16)) for one kinematic unicycle, given its reference point and that point's
+//! velocity at this tick; the reference source (a path, a formation slot) lives in `tracking.rs`
+//! and `formation.rs`.
 //!
-//! Terms, exactly those of 5.16 with CONTROL.md's sign: `v = K D cos e_θ`,
+//! Terms, exactly those of (5.16) with docs/control.md's sign: `v = K D cos e_θ`,
 //! `ω = −K_θ e_θ + θ̇_d`. The thesis law has no reference-velocity feed-forward (`ẋ_d` enters
 //! only through `θ̇_d`), so none is added: a path at speed `s` is followed about `s/K` behind.
-//! `θ̇_d` is the 5.15 formula `(E × Ė)/D²` with `Ė = ė + Σ ∇²V_a (ṗ − ṗ_o)`, `ẋ_d` exact, and
+//! `θ̇_d` is the (5.15) formula `(E × Ė)/D²` with `Ė = ė + Σ ∇²V_a (ṗ − ṗ_o)`, `ẋ_d` exact, and
 //! `ṗ`, `ṗ_o` differenced from the positions of the last two ticks: well-defined from the second
 //! tick on (zero at the first), and it sees what the plant did, saturation and delay included,
 //! which the commanded `v` would not. It is bounded, since `D²` vanishes at equilibria.
@@ -41,7 +42,7 @@ fn default_theta_d_dot_max() -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LawSpec {
-    /// `K`, 1/s, in `v = K D cos e_θ`. There is no reference feed-forward in 5.16, so a path at
+    /// `K`, 1/s, in `v = K D cos e_θ`. There is no reference feed-forward in (5.16), so a path at
     /// speed `s` is followed `≈ s/K` behind: size `K` from the error the case allows.
     pub k: f64,
     /// `K_θ`, 1/s, in `ω = −K_θ e_θ + θ̇_d`: the heading converges like `e^{−K_θ t}`.
@@ -60,7 +61,7 @@ pub struct LawSpec {
     /// The tie-break fades out linearly as pull and push depart from opposite by this angle, rad.
     #[serde(default = "default_deadlock_window")]
     pub deadlock_window: f64,
-    /// Bound on the `θ̇_d` estimate, rad/s: 5.15 divides by `D²`, which vanishes at equilibria.
+    /// Bound on the `θ̇_d` estimate, rad/s: (5.15) divides by `D²`, which vanishes at equilibria.
     #[serde(default = "default_theta_d_dot_max")]
     pub theta_d_dot_max: f64,
     /// Assumption 2: hold the reference (velocity zero) while inside any detection region.
@@ -120,7 +121,7 @@ pub struct LawTrace {
     /// `θ_d` as used (after Assumption 1), and `e_θ = θ − θ_d` wrapped to `(−π, π]`.
     pub theta_d: f64,
     pub e_theta: f64,
-    /// The 5.15 estimate of `θ̇_d`.
+    /// The (5.15) estimate of `θ̇_d`.
     pub theta_d_dot: f64,
     /// Assumption 1 perturbed `θ_d` this tick.
     pub perturbed: bool,
@@ -133,7 +134,7 @@ pub struct LawTrace {
 }
 
 /// The law with its obstacles and the little state it needs: the previous positions, from
-/// which it estimates velocities (its own and the neighbours') for 5.15.
+/// which it estimates velocities (its own and the neighbours') for (5.15).
 #[derive(Debug, Clone)]
 pub struct TrackingLaw {
     spec: LawSpec,
@@ -254,7 +255,8 @@ impl TrackingLaw {
         let big_e_dot = e_dot + gradient_dot;
         let d = big_e.norm();
 
-        // θ_d and its estimate (5.11, 5.15); at E = 0 the direction is undefined: keep the last.
+        // θ_d and its estimate, (5.11) and (5.15); at E = 0 the direction is undefined: keep the
+        // last.
         let (mut theta_d, theta_d_dot) = if d > 0.0 && d.is_finite() {
             let rate = cross(big_e, big_e_dot) / (d * d);
             let rate = if rate.is_finite() { rate.clamp(-self.spec.theta_d_dot_max, self.spec.theta_d_dot_max) } else { 0.0 };

@@ -1,5 +1,6 @@
-//! Kinematic unicycles (thesis chapter 5, CONTROL.md §4–§5): trajectory tracking with collision
-//! avoidance after Mastellone et al., cooperative avoidance among robots, and formations.
+//! Kinematic unicycles (thesis chapter 5; docs/control.md, Unicycle tracking with collision
+//! avoidance; Formation and leader–follower): trajectory tracking with collision avoidance after
+//! Mastellone et al., cooperative avoidance among robots, and formations.
 //!
 //! Every controller is pure: the time, the robot's pose and its neighbours' published positions
 //! in, `(v, ω)` out, to be saturated by the plant. Deterministic; nothing allocates per tick.

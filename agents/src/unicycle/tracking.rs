@@ -1,5 +1,6 @@
 //! One unicycle tracking a configured path while avoiding static obstacles and its neighbours
-//! (CONTROL.md §4; thesis 5.2 and 5.3: the neighbours are moving obstacles).
+//! (docs/control.md, Unicycle tracking with collision avoidance; thesis §5.2 and §5.3: the
+//! neighbours are moving obstacles).
 
 use super::avoidance::{AvoidanceSpec, StaticObstacleSpec};
 use super::law::{LawSpec, LawTrace, TrackingLaw};

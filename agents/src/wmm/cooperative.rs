@@ -1,4 +1,5 @@
-//! The cooperative payload-transport law of one agent (thesis 4.4 and 6.1.1, CONTROL.md §1–3):
+//! The cooperative payload-transport law of one agent (thesis §4.4 and §6.1.1; docs/control.md,
+//! Payload motion law; Grasp description matrix and virtual linkage; Cooperative WMM law):
 //! payload motion law → this agent's share by `G⁻¹` → EE impedance about its grasp-point
 //! reference with that share as force set-point → base path following in the null space.
 
@@ -101,7 +102,7 @@ impl CooperativeLaw {
         let task_force = match g.ee_mass {
             // M̄ = Λ: Λ ẍ = Λ ẍ* + F − F_d − B̄ė − K̄e needs no force measurement.
             None => os.lambda * (grasp_acc - d.jdot_zd) + os.bias - f_set - spring,
-            // General target mass: the measured force shapes the apparent inertia (thesis 3.13).
+            // General target mass: the measured force shapes the apparent inertia (thesis (3.13)).
             Some(m) => {
                 let acc = grasp_acc + (x.measured_force - f_set - spring) / m;
                 os.lambda * (acc - d.jdot_zd) + os.bias - x.measured_force

@@ -1,11 +1,12 @@
-//! WMM motion control (thesis 6.2, CONTROL.md §6): the base follows law 4, the arm tracks its
-//! EE reference, and a dynamic inner loop turns the desired `ż` into torques via `H z̈ + h = τ`.
+//! WMM motion control (thesis §6.2; docs/control.md, WMM motion control): the base follows
+//! the tracking law, the arm tracks its EE reference, and a dynamic inner loop turns the desired `ż` into
+//! torques via `H z̈ + h = τ`.
 //!
 //! One tick, all on the agent's own model:
-//! 1. base: law 4 on the axle centre `P0 = C − d·u(φ)` with heading `φ` (the point that moves
-//!    as a unicycle, MODEL.md §1) toward the base reference, avoiding obstacles and neighbours'
-//!    axle points → `(v, ω)`, saturated → wheel-rate references `r θ̇_R = v + bω`, `r θ̇_L = v − bω`
-//!    (slew-limited);
+//! 1. base: the tracking law on the axle centre `P0 = C − d·u(φ)` with heading `φ` (the point that moves
+//!    as a unicycle: docs/model.md, Rolling without slipping) toward the base reference,
+//!    avoiding obstacles and neighbours' axle points → `(v, ω)`, saturated → wheel-rate
+//!    references `r θ̇_R = v + bω`, `r θ̇_L = v − bω` (slew-limited);
 //! 2. arm: EE velocity `u = ṗ_d + K_ee (p_d − p_EE)` (`p_d` kept within the arm's reach), minus
 //!    what the wheel references contribute, solved for `θ̇_1, θ̇_2` through the arm's 2×2
 //!    Jacobian columns (damped least squares near the stretched or folded singularity);
@@ -44,14 +45,14 @@ pub struct MotionGains {
     /// `K_ee`, 1/s: EE position feedback in `ṗ_d + K_ee (p_d − p_EE)`; the EE error decays like
     /// `e^{−K_ee t}` while the arm is not saturated.
     pub ee: f64,
-    /// `K_z`, 1/s: inner velocity loop `z̈_d = ff + K_z (ż_ref − ż)`; keep it well above law 4's
+    /// `K_z`, 1/s: inner velocity loop `z̈_d = ff + K_z (ż_ref − ż)`; keep it well above the tracking law's
     /// `K`, `K_θ` so the base behaves as the kinematic unicycle the law assumes.
     pub velocity: f64,
-    /// Saturation of law 4's `v`, m/s (the thesis's law is kinematic and has none); `v` and `ω`
+    /// Saturation of the tracking law's `v`, m/s (the thesis's law is kinematic and has none); `v` and `ω`
     /// are scaled together (see [`saturate`]), so the robot only goes slower, on the same curve.
     #[serde(default = "unbounded")]
     pub v_max: f64,
-    /// Saturation of law 4's `ω`, rad/s, jointly with `v`.
+    /// Saturation of the tracking law's `ω`, rad/s, jointly with `v`.
     #[serde(default = "unbounded")]
     pub omega_max: f64,
     /// Bound on each arm joint-rate reference, rad/s; the pair is scaled down together, so the
@@ -111,13 +112,13 @@ fn check_limit(field: &str, value: f64) -> Result<(), ParamError> {
 }
 
 /// Everything one tick needs: own state, the two references, neighbours' axle points (same
-/// order every tick; NaN for those not heard, which law 4 skips).
+/// order every tick; NaN for those not heard, which the tracking law skips).
 #[derive(Debug, Clone, Copy)]
 pub struct MotionInputs<'a> {
     pub t: f64,
     pub q: &'a Coords,
     pub zd: &'a Vector4<f64>,
-    /// Axle-centre reference (position and velocity; acceleration unused by law 4).
+    /// Axle-centre reference (position and velocity; acceleration unused by the tracking law).
     pub base_reference: &'a PointReference,
     pub ee_reference: &'a PointReference,
     pub neighbours: &'a [Vector2<f64>],
@@ -132,7 +133,7 @@ pub struct MotionOutput {
     pub zd_ref: Vector4<f64>,
     /// `z̈_d`, rad/s², the acceleration `τ` realises on the model.
     pub zdd_d: Vector4<f64>,
-    /// The `(v, ω)` the wheel references realise: law 4's, saturated, slew-limited.
+    /// The `(v, ω)` the wheel references realise: the tracking law's, saturated, slew-limited.
     pub base: UnicycleCommand,
     /// The commanded EE velocity `u`, m/s.
     pub ee_command: Vector2<f64>,
@@ -154,7 +155,8 @@ pub fn saturate(c: UnicycleCommand, v_max: f64, omega_max: f64) -> UnicycleComma
     UnicycleCommand { v: c.v * scale, omega: c.omega * scale }
 }
 
-/// Wheel-rate references `(θ̇_R, θ̇_L)` of a unicycle command (MODEL.md §1).
+/// Wheel-rate references `(θ̇_R, θ̇_L)` of a unicycle command (docs/model.md, Rolling without
+/// slipping).
 pub fn wheel_rates(model: &WmmParams, v: f64, omega: f64) -> Vector2<f64> {
     Vector2::new((v + model.b * omega) / model.r, (v - model.b * omega) / model.r)
 }
@@ -221,7 +223,7 @@ pub fn computed_torque(model: &WmmParams, d: &WmmDynamics, zd: &Vector4<f64>, zd
     d.mass * zdd_d + d.bias + friction_torque(model, zd)
 }
 
-/// The law with its state: law 4's history and the previous `ż_ref` for the feed-forward.
+/// The law with its state: the tracking law's history and the previous `ż_ref` for the feed-forward.
 #[derive(Debug, Clone)]
 pub struct MotionLaw {
     model: WmmParams,

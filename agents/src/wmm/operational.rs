@@ -1,6 +1,7 @@
-//! Operational-space quantities of one WMM (thesis 2.1, CONTROL.md §3): the EE's apparent mass
-//! `Λ = (J H⁻¹ Jᵀ)⁻¹`, the dynamically consistent inverse `J̄ = H⁻¹ Jᵀ Λ`, and the null-space
-//! projector `Nᵀ = I − Jᵀ J̄ᵀ` through which the base task acts without disturbing the EE.
+//! Operational-space quantities of one WMM (thesis §2.1; docs/control.md, Cooperative WMM law):
+//! the EE's apparent mass `Λ = (J H⁻¹ Jᵀ)⁻¹`, the dynamically consistent inverse
+//! `J̄ = H⁻¹ Jᵀ Λ`, and the null-space projector `Nᵀ = I − Jᵀ J̄ᵀ` through which the base task
+//! acts without disturbing the EE.
 
 use cohort_plant::wmm::WmmDynamics;
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Vector2, Vector4};
@@ -29,7 +30,7 @@ impl OperationalSpace {
         Some(OperationalSpace { lambda, jbar, null_projector, bias: jbar.transpose() * d.bias })
     }
 
-    /// `τ = Jᵀ F_task + Nᵀ τ_0` (thesis 2.12).
+    /// `τ = Jᵀ F_task + Nᵀ τ_0` (thesis (2.12)).
     pub fn torque(&self, d: &WmmDynamics, task_force: &Vector2<f64>, null_torque: &Vector4<f64>) -> Vector4<f64> {
         d.jacobian.transpose() * task_force + self.null_projector * null_torque
     }

@@ -1,4 +1,4 @@
-//! cannelloni v2 DATA packets (PROTOCOLS.md "CAN transports"), pure encode / decode.
+//! cannelloni v2 DATA packets (docs/protocols.md, cannelloni), pure encode / decode.
 //!
 //! Header: `u8 version = 2, u8 op_code (0 = DATA), u8 seq_no, u16 count (BE)`, then per
 //! frame `u32 can_id (BE, Linux flags), u8 len (0x80 set = CAN FD, then a u8 flags byte),

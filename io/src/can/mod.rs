@@ -1,4 +1,4 @@
-//! CAN frames and the two CAN transports of PROTOCOLS.md "CAN transports": SocketCAN (Linux
+//! CAN frames and the two CAN transports of docs/protocols.md, CAN transports: SocketCAN (Linux
 //! `can0` / `vcan0`; absent on the development machine, whose kernel has no AF_CAN) and
 //! cannelloni CAN-over-UDP, which runs anywhere. Both sit behind [`CanTransport`], so the
 //! CiA 402 master and the simulated drives never know which one carries their frames.

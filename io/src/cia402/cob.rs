@@ -1,6 +1,6 @@
-//! CANopen communication objects (CiA 301, PROTOCOLS.md): COB-IDs per node, and the small
-//! fixed-format frames: NMT commands, SYNC, heartbeat, EMCY. Encoders build frames; parsers
-//! return `None` for anything malformed, which callers count.
+//! CANopen communication objects (CiA 301; docs/protocols.md, COB-IDs): COB-IDs per node, and
+//! the small fixed-format frames: NMT commands, SYNC, heartbeat, EMCY. Encoders build frames;
+//! parsers return `None` for anything malformed, which callers count.
 
 use crate::can::CanFrame;
 

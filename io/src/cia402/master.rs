@@ -2,11 +2,11 @@
 //! `step(now, frames received since the last step) -> frames to send`, called once per control
 //! period. No sockets, no clocks: `now` is the caller's.
 //!
-//! Start-up per node (PROTOCOLS.md): NMT pre-operational, then over SDO: check 0x1000 is a
-//! CiA 402 device, mode 10 → 0x6060, the CST PDO mapping (RPDO1, TPDO1, TPDO2, type 1), other
-//! PDOs disabled, 0x1017 heartbeat time, 0x6007 abort connection option, 0x1016 sub 1
-//! consumer heartbeat time (the master's node id and `consumer_timeout`), read 0x6076 rated
-//! torque; then NMT start. Every period after that: SYNC, then one RPDO1 per started node
+//! Start-up per node (docs/protocols.md, Start-up): NMT pre-operational, then over SDO: check
+//! 0x1000 is a CiA 402 device, mode 10 → 0x6060, the CST PDO mapping (RPDO1, TPDO1, TPDO2,
+//! type 1), other PDOs disabled, 0x1017 heartbeat time, 0x6007 abort connection option, 0x1016
+//! sub 1 consumer heartbeat time (the master's node id and `consumer_timeout`), read 0x6076
+//! rated torque; then NMT start. Every period after that: SYNC, then one RPDO1 per started node
 //! (controlword from the power controller, target torque in ‰ of rated torque, saturated).
 //! The RPDO1 sent after SYNC k takes effect at SYNC k+1 (one period of delay); TPDOs
 //! answering SYNC k are decoded at the next step.

@@ -1,4 +1,4 @@
-//! The master's start-up configuration of one node (PROTOCOLS.md start-up sequence): the SDO
+//! The master's start-up configuration of one node (docs/protocols.md, Start-up): the SDO
 //! job list run in pre-operational (device type, mode, PDO mapping, producer heartbeat,
 //! abort connection option 0x6007, consumer heartbeat 0x1016 sub 1 = master node id << 16 |
 //! consumer time in ms, rated torque), and what each answer means. A required transfer that

@@ -1,9 +1,9 @@
-//! CANopen CiA 402 drives in cyclic synchronous torque (PROTOCOLS.md "CANopen CiA 402
-//! drives"): the protocol pieces (COB-IDs, NMT, SYNC, EMCY, heartbeat, SDO expedited, the
-//! CST PDO layouts, the power state machine), a master, a simulated drive, and an in-process
-//! bus joining them. Master and drive are pure state machines,
-//! `step(now, frames in) -> frames out`: testable without sockets and without clocks, and
-//! carried over any [`crate::can::CanTransport`] by [`link::exchange`].
+//! CANopen CiA 402 drives in cyclic synchronous torque (docs/protocols.md, CiA 402): the
+//! protocol pieces (COB-IDs, NMT, SYNC, EMCY, heartbeat, SDO expedited, the CST PDO layouts,
+//! the power state machine), a master, a simulated drive, and an in-process bus joining them.
+//! Master and drive are pure state machines, `step(now, frames in) -> frames out`: testable
+//! without sockets and without clocks, and carried over any [`crate::can::CanTransport`] by
+//! [`link::exchange`].
 
 pub mod cob;
 pub mod fuzz;

@@ -1,7 +1,7 @@
-//! The object dictionary subset this project uses (PROTOCOLS.md object table plus the CiA 301
-//! communication objects the CST start-up touches), with a small typed store used by the
-//! simulated drive: each entry has a type, an access right and a PDO-mappable flag, and the
-//! store answers SDO-style reads and writes with CiA 301 abort codes.
+//! The object dictionary subset this project uses (docs/protocols.md, Object dictionary: the
+//! drive objects plus the CiA 301 communication objects the CST start-up touches), with a small
+//! typed store used by the simulated drive: each entry has a type, an access right and a
+//! PDO-mappable flag, and the store answers SDO-style reads and writes with CiA 301 abort codes.
 
 use super::sdo::abort;
 use std::collections::BTreeMap;

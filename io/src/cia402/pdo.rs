@@ -1,5 +1,6 @@
-//! The CST PDO mapping of PROTOCOLS.md, as fixed layouts for the master, and the SDO job list
-//! that configures it on a drive. All synchronous (transmission type 1), little-endian:
+//! The CST PDO mapping (docs/protocols.md, CST PDO mapping), as fixed layouts for the master,
+//! and the SDO job list that configures it on a drive. All synchronous (transmission type 1),
+//! little-endian:
 //!
 //! - RPDO1 (0x200 + n): controlword u16 @0, target torque i16 @2 (4 bytes)
 //! - TPDO1 (0x180 + n): statusword u16 @0, position actual i32 @2, torque actual i16 @6 (8)

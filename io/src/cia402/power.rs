@@ -1,10 +1,10 @@
 //! The CiA 402 power state machine, both sides: statusword → state with the masks of
-//! PROTOCOLS.md (plus the two transient states CiA 402 also names), the controlword commands,
-//! the master-side [`PowerController`] that picks the next controlword for a goal
+//! docs/protocols.md, Power state machine (the two transient states included), the controlword
+//! commands, the master-side [`PowerController`] that picks the next controlword for a goal
 //! (enable: 0x06 → 0x07 → 0x0F; quick stop 0x02; fault reset by a rising edge of bit 7), and
 //! the device-side [`DevicePower`] the simulated drive runs.
 
-/// Controlword commands (PROTOCOLS.md).
+/// Controlword commands (docs/protocols.md, Power state machine).
 pub mod controlword {
     /// Shutdown: → ready to switch on.
     pub const SHUTDOWN: u16 = 0x06;

@@ -1,5 +1,5 @@
-//! SDO expedited transfers (CiA 301, PROTOCOLS.md): the 8-byte request and response layouts
-//! and the abort codes. Download `0x23/0x27/0x2B/0x2F` for 4/3/2/1 bytes, reply `0x60`;
+//! SDO expedited transfers (CiA 301; docs/protocols.md, SDO): the 8-byte request and response
+//! layouts and the abort codes. Download `0x23/0x27/0x2B/0x2F` for 4/3/2/1 bytes, reply `0x60`;
 //! upload request `0x40`, response `0x43/0x47/0x4B/0x4F`; abort `0x80` + u32 code.
 //! Segmented and block transfers are not supported: parsers report them as `Unsupported`
 //! so a server can answer with an abort, and a client can give up cleanly.

@@ -19,11 +19,11 @@
 //! 0x8130. Enable operation is refused until the master's heartbeat is back; the master then
 //! recovers the drive through the power state machine as from any other stop.
 //!
-//! Tolerance (PROTOCOLS.md: drivers disagree): SDO requests shorter than 8 bytes are served
-//! when the bytes the command needs are there; RPDOs longer than their mapping are accepted;
-//! SYNC with or without a counter. Simplifications: leaving NMT operational while operation
-//! is enabled quick-stops the drive (torque 0); no SYNC timeout monitoring (a master whose
-//! heartbeat goes on but whose SYNC stops leaves the last torque applied); one heartbeat
+//! Tolerance (docs/protocols.md, Tolerances: drivers disagree): SDO requests shorter than 8
+//! bytes are served when the bytes the command needs are there; RPDOs longer than their mapping
+//! are accepted; SYNC with or without a counter. Simplifications: leaving NMT operational while
+//! operation is enabled quick-stops the drive (torque 0); no SYNC timeout monitoring (a master
+//! whose heartbeat goes on but whose SYNC stops leaves the last torque applied); one heartbeat
 //! consumer entry only.
 
 use super::cob::{self, classify, emcy_code, heartbeat_frame, parse_nmt, Cob, Emcy, NmtCommand, NmtState};
@@ -389,7 +389,7 @@ impl SimDrive {
                 continue;
             }
             self.tpdo_syncs[k as usize] += 1;
-            if ty <= 1 || self.tpdo_syncs[k as usize] % ty as u32 == 0 {
+            if ty <= 1 || self.tpdo_syncs[k as usize].is_multiple_of(ty as u32) {
                 let (bytes, len) = sim_od::pack_tpdo(&self.od, k);
                 self.counters.tpdos_sent += 1;
                 out.push(CanFrame::new(cob, &bytes[..len]).expect("11-bit, ≤ 8 bytes"));

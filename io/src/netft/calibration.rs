@@ -1,6 +1,6 @@
-//! Counts per unit, read from the sensor at start-up (PROTOCOLS.md: never hard-coded): from the
-//! web server's `GET /netftapi2.xml` (`cfgcpf`, `cfgcpt`, `scfgfu`, `scfgtu`), from the TCP
-//! interface on port 49151 (READCALINFO), or given in configuration.
+//! Counts per unit, read from the sensor at start-up (docs/protocols.md, Calibration: never
+//! hard-coded): from the web server's `GET /netftapi2.xml` (`cfgcpf`, `cfgcpt`, `scfgfu`,
+//! `scfgtu`), from the TCP interface on port 49151 (READCALINFO), or given in configuration.
 //!
 //! The XML is read with a tiny tolerant tag extractor (no XML crate): the fields are flat
 //! leaf elements with numeric or short text content. Every network operation is bounded by a

@@ -4,9 +4,9 @@
 //! on shutdown (and on drop).
 //!
 //! The socket is never connected: a connected UDP socket turns an ICMP "port unreachable"
-//! into an error on the next receive (the crash PROTOCOLS.md warns about), and an unconnected
-//! one lets datagrams from other senders be seen, counted and ignored. Any receive error is
-//! counted and the poll goes on; nothing here blocks.
+//! into an error on the next receive (see docs/protocols.md, Net F/T client), and an
+//! unconnected one lets datagrams from other senders be seen, counted and ignored. Any receive
+//! error is counted and the poll goes on; nothing here blocks.
 //!
 //! Time: every decision takes `now` as an argument ([`NetFtClient::poll`], [`NetFtClient::health`],
 //! [`NetFtClient::start`]); only [`NetFtClient::wait_for_data`], a start-up convenience, reads the

@@ -1,5 +1,5 @@
 //! ATI Net F/T force/torque sensor over Raw Data Transfer (RDT, UDP port 49152), after
-//! PROTOCOLS.md "ATI Net F/T" and thesis 7.3.
+//! docs/protocols.md, Net F/T, and thesis §7.3.
 //!
 //! - [`rdt`]: request / record byte layouts, status word, wrap-safe sequence arithmetic.
 //! - [`sequence`]: per-stream lost / duplicate / out-of-order accounting.
@@ -11,10 +11,11 @@
 //! - [`sim`] (+ `sim_stream`, `sim_tcp`): a simulated sensor with fault injection, for tests and
 //!   hardware-free runs.
 //!
-//! The mistakes PROTOCOLS.md lists are avoided by construction: no receive blocks (the socket
-//! is non-blocking); sequence gaps use `(seq − last) as i32`; every poll drains the socket and
-//! keeps the newest record; a start is re-sent until data flows; the socket is unconnected, so
-//! an ICMP "port unreachable" cannot fail a receive (and any receive error is only counted).
+//! The usual driver mistakes (docs/protocols.md, Net F/T client) are avoided by construction:
+//! no receive blocks (the socket is non-blocking); sequence gaps use `(seq − last) as i32`;
+//! every poll drains the socket and keeps the newest record; a start is re-sent until data
+//! flows; the socket is unconnected, so an ICMP "port unreachable" cannot fail a receive (and
+//! any receive error is only counted).
 
 pub mod calibration;
 pub mod client;

@@ -1,4 +1,4 @@
-//! RDT wire format (PROTOCOLS.md, "ATI Net F/T"; thesis 7.3.1): the 8-byte request, the 36-byte
+//! RDT wire format (docs/protocols.md, Net F/T; thesis §7.3.1): the 8-byte request, the 36-byte
 //! record, the status word and wrap-safe sequence arithmetic. Pure functions on bytes: no
 //! sockets, no clocks, no allocation, so everything here is fuzzable and usable in the
 //! real-time path.
@@ -22,7 +22,7 @@ pub const STATUS_ERROR_SUMMARY: u32 = 0x8000_0000;
 /// Bit 17: transducer saturation / A-D error.
 pub const STATUS_SATURATION: u32 = 0x0002_0000;
 
-/// RDT command codes (PROTOCOLS.md table).
+/// RDT command codes (docs/protocols.md, RDT request).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Command {
     /// 0x0000: stop streaming.
@@ -206,7 +206,7 @@ impl Record {
 /// Any non-zero multiple of 36 bytes is accepted in every mode (tolerant: drivers disagree on
 /// whether a real-time datagram may carry more than one record).
 pub fn decode_datagram(data: &[u8]) -> Result<Records<'_>, RecordError> {
-    if data.is_empty() || data.len() % RECORD_LEN != 0 {
+    if data.is_empty() || !data.len().is_multiple_of(RECORD_LEN) {
         return Err(RecordError::WrongLength(data.len()));
     }
     Ok(Records { chunks: data.chunks_exact(RECORD_LEN) })
@@ -231,9 +231,10 @@ impl Iterator for Records<'_> {
 
 impl ExactSizeIterator for Records<'_> {}
 
-/// The status word classified (PROTOCOLS.md): 0 healthy; exactly 0x80010000 a warning (monitor
-/// condition latched, cleared by 0x0041); bit 17 set saturation; any other non-zero word a fault.
-/// Saturation wins over the latch when both are set (the values are invalid either way).
+/// The status word classified (docs/protocols.md, Status word): 0 healthy; exactly 0x80010000
+/// a warning (monitor condition latched, cleared by 0x0041); bit 17 set saturation; any other
+/// non-zero word a fault. Saturation wins over the latch when both are set (the values are
+/// invalid either way).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Status {
     Healthy,

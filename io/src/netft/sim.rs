@@ -8,9 +8,9 @@
 //! deadlines (`next += period`) and catches up after a late wake-up, re-anchoring only when
 //! more than 100 periods behind.
 //!
-//! Tolerances (PROTOCOLS.md: drivers disagree): a request longer than 8 bytes is read from its
-//! first 8; multi-unit (0x0004) streams like real-time; stop and bias are accepted from any
-//! address, start makes its sender the owner.
+//! Tolerances (docs/protocols.md, Tolerances: drivers disagree): a request longer than 8 bytes
+//! is read from its first 8; multi-unit (0x0004) streams like real-time; stop and bias are
+//! accepted from any address, start makes its sender the owner.
 
 use super::sim_stream::Streamer;
 use super::sim_tcp;

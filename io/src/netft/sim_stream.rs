@@ -195,7 +195,7 @@ impl Streamer {
         let Some(s) = self.stream.as_mut() else { return Some(datagram) };
         s.k += 1;
         let k = s.k;
-        let hit = |n: u64| n > 0 && k % n == 0;
+        let hit = |n: u64| n > 0 && k.is_multiple_of(n);
         let first_seq = u32::from_be_bytes([datagram[0], datagram[1], datagram[2], datagram[3]]);
         let owner = s.owner;
         let bad = hit(f.malformed_every).then(|| {

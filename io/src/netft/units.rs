@@ -3,8 +3,8 @@
 //! says; this module converts them to SI so callers always get N and N·m.
 //!
 //! Unit codes (TCP READCALINFO `force_units` / `torque_units` bytes) follow the public drivers
-//! (PROTOCOLS.md does not list them): force 1 lbf, 2 N, 3 klbf, 4 kN, 5 kgf, 6 gf; torque
-//! 1 lbf·in, 2 lbf·ft, 3 N·m, 4 N·mm, 5 kgf·cm, 6 kN·m.
+//! (listed in docs/protocols.md, Counts per unit): force 1 lbf, 2 N, 3 klbf, 4 kN, 5 kgf, 6 gf;
+//! torque 1 lbf·in, 2 lbf·ft, 3 N·m, 4 N·mm, 5 kgf·cm, 6 kN·m.
 
 use std::fmt;
 

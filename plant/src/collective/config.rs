@@ -4,7 +4,7 @@
 use crate::params::{check_finite, check_non_negative, check_positive, ParamError, WmmParams};
 use nalgebra::Vector2;
 
-/// A planar rigid payload gripped through passive pins (MODEL.md §2).
+/// A planar rigid payload gripped through passive pins (docs/model.md, Payload).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PayloadParams {
     /// Mass `m_o`, kg.

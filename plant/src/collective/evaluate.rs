@@ -1,5 +1,6 @@
 //! One evaluation of the collective's equations of motion at a state: accelerations of every
-//! robot and the payload, and the pin forces, solved together (MODEL.md §1–2).
+//! robot and the payload, and the pin forces, solved together (docs/model.md, Dynamics; How the
+//! pin forces are solved).
 
 use super::config::{CollectiveConfig, PayloadState};
 use super::pins::{self, PinRow};

@@ -1,6 +1,7 @@
-//! N ≥ 1 WMMs, free or pinned to one planar payload (MODEL.md §2), stepped one control period
-//! at a time with RK4 substeps. Accelerations and pin forces are solved together in O(N)
-//! ([`pins`]); pin drift is projected away at the end of every period.
+//! N ≥ 1 WMMs, free or pinned to one planar payload (docs/model.md, The collective and its
+//! payload), stepped one control period at a time with RK4 substeps. Accelerations and pin
+//! forces are solved together in O(N) ([`pins`]); pin drift is projected away at the end of
+//! every period.
 
 mod config;
 mod evaluate;

@@ -1,4 +1,5 @@
-//! The pin-constraint solve of the closed chain in O(N) (MODEL.md §2).
+//! The pin-constraint solve of the closed chain in O(N) (docs/model.md, How the pin forces are
+//! solved).
 //!
 //! Each agent contributes `z̈_i = a_i + Y_i F_i` (with `Y_i = H_i⁻¹ J_iᵀ`), the payload
 //! `M_o ẍ_o = w − Σ G_iᵀ F_i`, and each pin asks `J_i z̈_i − G_i ẍ_o = r_i`. Eliminating the

@@ -127,7 +127,7 @@ pub struct RobotSpec {
     /// WMM: initial `ż`.
     #[serde(default)]
     pub zd: Option<[f64; 4]>,
-    /// WMM: parameters that differ from MODEL.md's robot.
+    /// WMM: parameters that differ from docs/model.md's default robot.
     #[serde(default)]
     pub params: Option<WmmParamsSpec>,
     /// Unicycle: pose `[x, y, φ]`.

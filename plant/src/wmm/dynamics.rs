@@ -1,4 +1,5 @@
-//! Reduced dynamics of one WMM: `H(q) z̈ + h(q, ż) = τ + J(q)ᵀ F − D ż` (MODEL.md §1).
+//! Reduced dynamics of one WMM: `H(q) z̈ + h(q, ż) = τ + J(q)ᵀ F − D ż` (docs/model.md,
+//! Dynamics).
 //!
 //! Built body by body from [`WmmMotion`]: `H = Σ m J_pᵀ J_p + Σ I g_bᵀ g_b` and
 //! `h = Σ m J_pᵀ (J̇_p ż)`. The rotational rates are constant maps of `ż`, so rotation adds

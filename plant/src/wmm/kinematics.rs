@@ -110,7 +110,7 @@ pub struct WmmPoints {
     pub ee: Vector2<f64>,
 }
 
-/// Forward kinematics of every point (MODEL.md §1 table), without velocities.
+/// Forward kinematics of every point (docs/model.md, Geometry), without velocities.
 pub fn positions(p: &WmmParams, q: &Coords) -> WmmPoints {
     let phi = q[idx::PHI];
     let a1 = phi + q[idx::THETA_1];
@@ -135,7 +135,7 @@ pub fn positions(p: &WmmParams, q: &Coords) -> WmmPoints {
     }
 }
 
-/// `S(q)` (7×4) with `q̇ = S ż`: thesis 4.11 for the base rows, identity for the rest.
+/// `S(q)` (7×4) with `q̇ = S ż`: thesis (4.11) for the base rows, identity for the rest.
 pub fn s_matrix(p: &WmmParams, q: &Coords) -> SMatrix<f64, 7, 4> {
     let c = p.r / (2.0 * p.b);
     let (s, co) = q[idx::PHI].sin_cos();
@@ -152,7 +152,7 @@ pub fn s_matrix(p: &WmmParams, q: &Coords) -> SMatrix<f64, 7, 4> {
     m
 }
 
-/// The Pfaffian constraints `A(q) q̇ = 0` (thesis 4.10, widened to the arm's columns):
+/// The Pfaffian constraints `A(q) q̇ = 0` (thesis (4.10), widened to the arm's columns):
 /// no lateral slip of the axle, and rolling without slip of each wheel.
 pub fn constraint_matrix(p: &WmmParams, q: &Coords) -> SMatrix<f64, 3, 7> {
     let (s, c) = q[idx::PHI].sin_cos();

@@ -1,5 +1,6 @@
-//! One wheeled mobile manipulator (MODEL.md §1): kinematics of every body point, the
-//! nonholonomic velocity map `S(q)`, and the reduced dynamics `H z̈ + h = τ + Jᵀ F − D ż`.
+//! One wheeled mobile manipulator (docs/model.md, One wheeled mobile manipulator): kinematics of
+//! every body point, the nonholonomic velocity map `S(q)`, and the reduced dynamics
+//! `H z̈ + h = τ + Jᵀ F − D ż`.
 
 mod dynamics;
 mod inverse;

@@ -2,12 +2,13 @@
 """Independent symbolic derivation of the WMM reduced dynamics, used as test data.
 
 This script does not share code with the Rust plant crate: it rebuilds the model of
-shared/docs/MODEL.md section 1 from the Lagrangian in full coordinates with sympy and writes
-wmm_reference.json next to itself.  Rerun with `python3 plant/tests/reference/wmm_reference.py`.
+docs/model.md, One wheeled mobile manipulator, from the Lagrangian in full coordinates with
+sympy and writes wmm_reference.json next to itself.  Rerun with
+`python3 plant/tests/reference/wmm_reference.py`.
 
-Conventions (MODEL.md section 1):
+Conventions (docs/model.md, One wheeled mobile manipulator):
   q  = [x_c, y_c, phi, th_R, th_L, th_1, th_2]; th_1 relative to the heading, th_2 to link 1.
-  zd = [thd_R, thd_L, thd_1, thd_2];  qdot = S(q) zd, S rows 1-3 from thesis 4.11
+  zd = [thd_R, thd_L, thd_1, thd_2];  qdot = S(q) zd, S rows 1-3 from thesis (4.11)
        (c = r/(2b)), rows 4-7 the identity.
   Axle centre P0 = C - d u(phi); right/left wheel centre P0 +/- b (sin phi, -cos phi);
   shoulder P_a = C + L_a u(phi); link CMs at L_c1, L_c2 along the links; EE at L_2.

@@ -5,6 +5,21 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 
+/// A child process that could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SpawnError {
+    #[error("own executable: {0}")]
+    OwnExecutable(std::io::Error),
+    #[error("{role}: could not start: {source}")]
+    Start { role: String, source: std::io::Error },
+}
+
+impl From<SpawnError> for String {
+    fn from(e: SpawnError) -> String {
+        e.to_string()
+    }
+}
+
 /// One child process and the tail of what it said on stderr.
 pub struct ChildProc {
     pub role: String,
@@ -15,15 +30,15 @@ pub struct ChildProc {
 }
 
 impl ChildProc {
-    pub fn spawn(role: &str, args: &[String]) -> Result<Self, String> {
-        let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
+    pub fn spawn(role: &str, args: &[String]) -> Result<Self, SpawnError> {
+        let exe = std::env::current_exe().map_err(SpawnError::OwnExecutable)?;
         let mut child = Command::new(exe)
             .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| format!("{role}: could not start: {e}"))?;
+            .map_err(|source| SpawnError::Start { role: role.to_string(), source })?;
         let log = Arc::new(Mutex::new(Vec::new()));
         if let Some(err) = child.stderr.take() {
             let (log, role) = (log.clone(), role.to_string());

@@ -4,9 +4,9 @@
 mod children;
 pub mod signals;
 
-pub use children::ChildProc;
+pub use children::{ChildProc, SpawnError};
 
-use crate::ipc::{Inlet, Outlet};
+use crate::ipc::{Inlet, IpcError, Outlet};
 use crate::scheduler::ports::{Processes, TickPorts};
 use cohort_msgs::{CommandMsg, TickMsg};
 use std::time::Duration;
@@ -43,14 +43,14 @@ pub struct SchedulerPorts<'a> {
 }
 
 impl TickPorts for SchedulerPorts<'_> {
-    type Error = String;
-    fn release(&self, tick: &TickMsg) -> Result<(), String> {
+    type Error = IpcError;
+    fn release(&self, tick: &TickMsg) -> Result<(), IpcError> {
         self.ticks.send_with(|t| *t = *tick)
     }
-    fn drain_commands(&self, each: &mut dyn FnMut(&CommandMsg)) -> Result<(), String> {
+    fn drain_commands(&self, each: &mut dyn FnMut(&CommandMsg)) -> Result<(), IpcError> {
         self.commands.drain(each).map(|_| ())
     }
-    fn wait_commands(&self, poll: Duration, limit: Duration) -> Result<(), String> {
+    fn wait_commands(&self, poll: Duration, limit: Duration) -> Result<(), IpcError> {
         self.commands.wait_polling_first(poll, Some(limit))
     }
 }

@@ -1,5 +1,5 @@
 //! The scenario file (TOML): the plant's world, one entry per agent (its robot and its
-//! controller), injected faults and the pass criteria of SCENARIOS.md. Data only.
+//! controller), injected faults and the pass criteria of docs/scenarios.md. Data only.
 
 use super::io_spec::{AgentIoSpec, IoSpec};
 use cohort_agents::controllers::ControllerSpec;
@@ -116,7 +116,8 @@ pub struct FaultCriteria {
     pub recovery: Recovery,
 }
 
-/// `[criteria]`: what passing means (SCENARIOS.md); absent entries are not checked.
+/// `[criteria]`: what passing means (docs/scenarios.md, `[criteria]`); absent entries are not
+/// checked.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CriteriaSpec {

@@ -52,7 +52,7 @@ impl<T: Wire> Ours<T> {
 
 impl<T: Wire> Endpoint for Ours<T> {
     fn send(&mut self, s: &Stamps) -> Result<(), String> {
-        self.out.send_with(|m| T::put(m, s))
+        Ok(self.out.send_with(|m| T::put(m, s))?)
     }
 
     /// As the plant and agents wait: on the listener (blocking) or polling (spinning).
