@@ -293,7 +293,8 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
 
 /// Pid of the IO process of the run writing to `run`.
 fn io_pid(run: &Path) -> Option<i32> {
-    let want = run.display().to_string();
+    // The IO process is `cohort role io --plan RUN/plan.json`.
+    let want = run.join("plan.json").display().to_string();
     std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
         let pid: i32 = e.file_name().to_string_lossy().parse().ok()?;
         let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
@@ -340,7 +341,7 @@ fn drives_stop_themselves_when_the_io_process_dies() {
     // Wait until the IO process runs (its devices are up once the run has begun), then kill it.
     let t0 = std::time::Instant::now();
     let pid = loop {
-        if let Some(p) = io_pid(&run).filter(|_| run.join("devices.json").exists()) {
+        if let Some(p) = io_pid(&run).filter(|_| run.join("plan.json").exists()) {
             break p;
         }
         assert!(t0.elapsed().as_secs() < 20, "no IO process");

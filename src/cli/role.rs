@@ -1,90 +1,43 @@
-//! `cohort role …`: the child processes `cohort launch` starts (not for people to run).
+//! `cohort role …`: the child processes `cohort launch` starts (not for people to run). Each
+//! is told only where the run plan is (and, for an agent, which one it is).
 
+use crate::roles::{Role, RoleArgs, RunPlan};
 use clap::{Args, Subcommand};
-use cohort_runtime::realtime::RealtimeRequest;
-use cohort_scenario::IoMode;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Args, Clone)]
-pub struct Common {
+pub struct PlanArg {
+    /// The run plan the supervisor wrote (`plan.json` in the run directory).
     #[arg(long)]
-    scenario: PathBuf,
-    /// The run's iceoryx2 prefix.
-    #[arg(long)]
-    prefix: String,
-    /// The run's output directory.
-    #[arg(long)]
-    out: PathBuf,
-    #[arg(long)]
-    period: Option<f64>,
-    #[arg(long)]
-    priority: Option<i32>,
-    #[arg(long)]
-    cpu: Option<usize>,
-    /// Busy-poll instead of sleeping on events.
-    #[arg(long)]
-    spin: bool,
-    /// The run's IO mode (off, hil, hardware).
-    #[arg(long, default_value = "off")]
-    io: String,
-    /// The run is lock-step (waits between processes are bounded generously, not by a period).
-    #[arg(long)]
-    lockstep: bool,
-    /// Ticks the run will release.
-    #[arg(long)]
-    ticks: Option<u64>,
-    /// Lock-step: poll for the next message this long before sleeping, µs.
-    #[arg(long, default_value_t = 0)]
-    poll_us: u64,
-}
-
-fn io_mode(s: &str) -> IoMode {
-    match s {
-        "hil" => IoMode::Hil,
-        "hardware" => IoMode::Hardware,
-        _ => IoMode::Off,
-    }
+    plan: PathBuf,
 }
 
 #[derive(Subcommand)]
 pub enum RoleCommand {
     /// The plant: physics, sensing, the record.
-    Plant(Common),
+    Plant(PlanArg),
     /// The IO process: devices of the robots it serves.
-    Io(Common),
+    Io(PlanArg),
     /// One agent's controller.
     Agent {
         #[arg(long)]
         index: usize,
         #[command(flatten)]
-        common: Common,
+        plan: PlanArg,
     },
 }
 
-impl Common {
-    fn role_args(self) -> crate::roles::RoleArgs {
-        crate::roles::RoleArgs {
-            scenario: self.scenario,
-            prefix: self.prefix,
-            out: self.out,
-            period: self.period,
-            realtime: RealtimeRequest { lock_memory: true, priority: self.priority, cpu: self.cpu },
-            spin: self.spin,
-            io: io_mode(&self.io),
-            lockstep: self.lockstep,
-            ticks: self.ticks,
-            poll: std::time::Duration::from_micros(if self.lockstep { self.poll_us } else { 0 }),
-        }
-    }
+fn role_args(plan: &PlanArg, role: Role) -> Result<RoleArgs, String> {
+    RoleArgs::from_plan(RunPlan::read(&plan.plan)?, role)
 }
 
 pub fn run(cmd: RoleCommand) -> ExitCode {
     crate::roles::child_setup();
     let result = match cmd {
-        RoleCommand::Plant(c) => crate::roles::plant::run(&c.role_args()),
-        RoleCommand::Io(c) => crate::roles::io::run(&c.role_args()),
-        RoleCommand::Agent { index, common: c } => crate::roles::agent::run(&c.role_args(), index),
+        RoleCommand::Plant(p) => role_args(&p, Role::Plant).and_then(|a| crate::roles::plant::run(&a)),
+        RoleCommand::Io(p) => role_args(&p, Role::Io).and_then(|a| crate::roles::io::run(&a)),
+        RoleCommand::Agent { index, plan } => role_args(&plan, Role::Agent(index)).and_then(|a| crate::roles::agent::run(&a, index)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,6 +16,7 @@ use cohort_runtime::supervise::{signals, ChildProc, RunProcesses, SchedulerPorts
 use cohort_runtime::timeouts::{AGENT_FINISH_WAIT, CORE_FINISH_WAIT, READY_WAIT};
 use cohort_scenario::{FaultKind, IoMode};
 use roles::devices::DevicePlan;
+use roles::{Placement, RunPlan};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -104,40 +105,10 @@ fn io_name(m: IoMode) -> &'static str {
     }
 }
 
-/// Arguments a child needs to join this run.
-fn child_args(
-    args: &LaunchArgs,
-    prefix: &str,
-    out: &std::path::Path,
-    role: &[String],
-    prio: Option<i32>,
-    cpu: Option<usize>,
-) -> Vec<String> {
-    let mut a = vec!["role".to_string()];
-    a.extend_from_slice(role);
-    a.extend([
-        "--scenario".into(),
-        args.scenario.display().to_string(),
-        "--prefix".into(),
-        prefix.into(),
-        "--out".into(),
-        out.display().to_string(),
-    ]);
-    if let Some(p) = args.period {
-        a.extend(["--period".into(), p.to_string()]);
-    }
-    if let Some(p) = prio {
-        a.extend(["--priority".into(), p.to_string()]);
-    }
-    if let Some(c) = cpu {
-        a.extend(["--cpu".into(), c.to_string()]);
-    }
-    if matches!(args.wait, WaitArg::Spinning) {
-        a.push("--spin".into());
-    }
-    if matches!(args.mode, ModeArg::Lockstep) {
-        a.extend(["--lockstep".into(), "--poll-us".into(), args.poll_us.to_string()]);
-    }
+/// The command line of a child: its role and where the run plan is.
+fn child_args(role: &[&str], plan: &std::path::Path) -> Vec<String> {
+    let mut a: Vec<String> = ["role"].iter().chain(role).map(|s| s.to_string()).collect();
+    a.extend(["--plan".into(), plan.display().to_string()]);
     a
 }
 
@@ -199,38 +170,47 @@ fn supervise(
     let prio = |offset: i32| (priority > 0).then_some((priority - offset).max(1));
     let cpu = |k: usize| args.cpus.as_ref().and_then(|c| c.get(k).copied());
     let io = io_mode(args, scenario);
-    let plan = DevicePlan::make(scenario, io)?;
-    if io != IoMode::Off && plan.is_none() {
+    let devices = DevicePlan::make(scenario, io)?;
+    if io != IoMode::Off && devices.is_none() {
         return Err(format!("--io {}: no agent has devices (only arm robots can be served)", io_name(io)));
     }
-    if let Some(p) = &plan {
-        p.write(out)?;
-    }
-    let role_args = |role: &[String], prio: Option<i32>, cpu: Option<usize>| {
-        let mut a = child_args(args, prefix, out, role, prio, cpu);
-        a.extend(["--io".into(), io_name(io).into(), "--ticks".into(), ticks.to_string()]);
-        a
+    let has_devices = devices.is_some();
+    // Resolved once, here; every child reads it and builds only what it runs.
+    let run_plan = RunPlan {
+        scenario_file: scenario.file.clone(),
+        scenario_text: scenario.text().to_string(),
+        period: spec.period,
+        ticks,
+        prefix: prefix.to_string(),
+        out: out.to_path_buf(),
+        lockstep: matches!(args.mode, ModeArg::Lockstep),
+        spin: matches!(args.wait, WaitArg::Spinning),
+        poll_us: args.poll_us,
+        io,
+        devices,
+        plant: Placement { priority: prio(10), cpu: cpu(1) },
+        io_process: Placement { priority: prio(10), cpu: cpu(1) },
+        agents: Placement { priority: prio(20), cpu: cpu(2) },
     };
+    let plan_file = run_plan.write()?;
     // The plant and the IO process: the run cannot go on without them.
     let mut core: Vec<ChildProc> = Vec::new();
     let mut agents: Vec<ChildProc> = Vec::with_capacity(n);
     let mut ready_count = 0;
     if io != IoMode::Hardware {
-        core.push(ChildProc::spawn("plant", &role_args(&["plant".into()], prio(10), cpu(1)))?);
+        core.push(ChildProc::spawn("plant", &child_args(&["plant"], &plan_file))?);
     }
-    if plan.is_some() {
+    if has_devices {
         if io == IoMode::Hil {
             // The plant hosts the simulated devices: they must be up before the IO process
             // configures them.
             await_ready(&ready, &mut ready_count, 1, READY_WAIT, &tick_out, &mut core, &mut agents)?;
         }
-        core.push(ChildProc::spawn("io", &role_args(&["io".into()], prio(10), cpu(1)))?);
+        core.push(ChildProc::spawn("io", &child_args(&["io"], &plan_file))?);
     }
     for i in 0..n {
-        agents.push(ChildProc::spawn(
-            &format!("agent {i}"),
-            &role_args(&["agent".into(), "--index".into(), i.to_string()], prio(20), cpu(2)),
-        )?);
+        let index = i.to_string();
+        agents.push(ChildProc::spawn(&format!("agent {i}"), &child_args(&["agent", "--index", &index], &plan_file))?);
     }
     let want = core.len() + n;
     // Devices come up one robot after another, each within its start-up timeout.
@@ -271,7 +251,7 @@ fn supervise(
     };
     let progress = Arc::new(Progress::default());
     let show = summary::progress_thread(progress.clone(), ticks, spec.period);
-    let io_note = if plan.is_some() { format!(", devices through the IO process ({})", io_name(io)) } else { String::new() };
+    let io_note = if has_devices { format!(", devices through the IO process ({})", io_name(io)) } else { String::new() };
     println!(
         "{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes{io_note}",
         spec.id,

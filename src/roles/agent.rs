@@ -2,7 +2,6 @@
 //! previous tick, steps its controller behind the command guard and publishes the command
 //! with its publication and timing.
 
-use super::load;
 use cohort_agents::interface::{Observation, Publication};
 use cohort_msgs::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
 use cohort_runtime::clock::now_ns;
@@ -10,14 +9,10 @@ use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::tick::{AgentSet, Intake};
 
 pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
-    let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
-    let mut setup = scenario.setup().map_err(|e| e.to_string())?;
-    let n = setup.agents.len();
-    if index >= n {
-        return Err(format!("no agent {} in a scenario of {n}", index));
-    }
-    let mut agent = setup.agents.swap_remove(index);
-    drop(setup);
+    let scenario = &args.scenario;
+    let n = scenario.spec.agents.len();
+    // Only this agent's controller is built.
+    let mut agent = scenario.build_agent(index).map_err(|e| e.to_string())?;
     let me = index;
     let period = scenario.spec.period;
     let ipc = RunIpc::new(&args.prefix, n)?;

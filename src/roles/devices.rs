@@ -1,7 +1,7 @@
 //! The devices of a run with an IO process: where each served robot's sockets are (chosen by
 //! the supervisor on loopback for hardware-in-the-loop, taken from the scenario for
-//! hardware), written to `devices.json` in the run directory for the plant and the IO
-//! process; and the io crate's configurations built from the scenario's `[agents.io]`.
+//! hardware), carried by the run plan to the plant and the IO process; and the io crate's
+//! configurations built from the scenario's `[agents.io]`.
 
 use cohort_io::cia402::{MasterConfig, SimDriveConfig};
 use cohort_io::netft::{CalibrationSource, CountsPerUnit, NetFtConfig, SimClock, SimConfig};
@@ -9,7 +9,6 @@ use cohort_io::station::{ArmStationConfig, DrivesConfig, ForceSensorConfig, Join
 use cohort_scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
 use serde::{Deserialize, Serialize};
 use std::net::{SocketAddr, TcpListener, UdpSocket};
-use std::path::Path;
 use std::time::Duration;
 
 /// Where one served robot's devices are.
@@ -32,8 +31,6 @@ pub struct DevicePlan {
     pub hardware: bool,
     pub agents: Vec<Endpoints>,
 }
-
-pub const PLAN_FILE: &str = "devices.json";
 
 fn free_udp() -> Result<SocketAddr, String> {
     UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map_err(|e| format!("loopback port: {e}"))
@@ -90,17 +87,6 @@ impl DevicePlan {
             agents.push(e);
         }
         Ok(Some(DevicePlan { hardware, agents }))
-    }
-
-    pub fn write(&self, dir: &Path) -> Result<(), String> {
-        let path = dir.join(PLAN_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(self).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
-    }
-
-    pub fn read(dir: &Path) -> Result<DevicePlan, String> {
-        let path = dir.join(PLAN_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 }
 

@@ -5,8 +5,7 @@
 //! state into the simulated devices. Device faults quick-stop the robot's drives at once
 //! and travel to its agent as flags.
 
-use super::devices::{station_config, DevicePlan};
-use super::load;
+use super::devices::station_config;
 use cohort_io::cia402::MasterEvent;
 use cohort_io::station::{fault_names, ArmSample, ArmStation};
 use cohort_msgs::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
@@ -45,10 +44,10 @@ const MAX_RECORD_TICKS: usize = 600_000;
 const MAX_EVENTS_KEPT: usize = 256;
 
 pub fn run(args: &super::RoleArgs) -> Result<(), String> {
-    let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
+    let scenario = &args.scenario;
     let period = Duration::from_secs_f64(scenario.spec.period);
     let n = scenario.spec.agents.len();
-    let plan = DevicePlan::read(&args.out)?;
+    let plan = args.devices.as_ref().ok_or("an IO process without a device plan")?;
     let specs = scenario.io_plan(args.io);
     let hil = args.io == IoMode::Hil;
     let ipc = RunIpc::new(&args.prefix, n)?;
@@ -57,7 +56,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
     let plant: Option<Inlet<PlantMsg>> = if hil { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
     let ready = ipc.notifier(&node, names::READY)?;
-    let capacity = (args.ticks.unwrap_or_else(|| scenario.ticks()) as usize + 2).min(MAX_RECORD_TICKS);
+    let capacity = (args.ticks as usize + 2).min(MAX_RECORD_TICKS);
     let mut served = Vec::new();
     for e in &plan.agents {
         let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;

@@ -4,32 +4,54 @@
 pub mod agent;
 pub mod devices;
 pub mod io;
+pub mod plan;
 pub mod plant;
 mod plant_hil;
 pub mod publication;
+
+pub use plan::{Placement, Role, RunPlan};
 
 use cohort_runtime::realtime::RealtimeRequest;
 use cohort_scenario::{IoMode, Scenario, ScenarioError};
 use std::path::{Path, PathBuf};
 
-/// What every process of a run is told by the supervisor.
+/// What a process of a run works from: the plan, the scenario it carries, and this role's
+/// real-time request.
 pub struct RoleArgs {
-    pub scenario: PathBuf,
+    pub scenario: Scenario,
     /// The run's iceoryx2 prefix.
     pub prefix: String,
-    /// The run's directory (record, histograms, `devices.json`).
+    /// The run's directory (record, histograms, the plan).
     pub out: PathBuf,
-    pub period: Option<f64>,
     pub realtime: RealtimeRequest,
     /// Busy-poll instead of sleeping on events (isolated cores only).
     pub spin: bool,
     pub io: IoMode,
     /// A lock-step run: waits between processes are bounded generously, not by a period.
     pub lockstep: bool,
-    /// Ticks the run will release (the launch's `--duration`), if told.
-    pub ticks: Option<u64>,
+    /// Ticks the run will release.
+    pub ticks: u64,
     /// Lock-step: poll this long for the next message before sleeping (zero in real time).
     pub poll: std::time::Duration,
+    /// The served robots' device endpoints, when an IO process serves any.
+    pub devices: Option<devices::DevicePlan>,
+}
+
+impl RoleArgs {
+    pub fn from_plan(plan: RunPlan, role: Role) -> Result<Self, String> {
+        Ok(RoleArgs {
+            scenario: plan.scenario()?,
+            realtime: plan.realtime(role),
+            poll: plan.poll(),
+            prefix: plan.prefix,
+            out: plan.out,
+            spin: plan.spin,
+            io: plan.io,
+            lockstep: plan.lockstep,
+            ticks: plan.ticks,
+            devices: plan.devices,
+        })
+    }
 }
 
 /// Common start of every child: Ctrl-C in the terminal reaches the whole process group, but
@@ -43,7 +65,7 @@ pub fn child_setup() {
     }
 }
 
-/// Loads the scenario every process of a run shares, with the launch's period override.
+/// Loads a scenario with the launch's period override (the supervisor's one load of a run).
 pub fn load(path: &Path, period: Option<f64>) -> Result<Scenario, ScenarioError> {
     let mut s = Scenario::load(path)?;
     if let Some(p) = period {

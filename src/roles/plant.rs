@@ -2,8 +2,6 @@
 //! agent's sensing, advances the physics one period and records the run. The same observers
 //! as the in-process loop judge and record it, from the same view, so both agree bit for bit.
 
-use super::devices::DevicePlan;
-use super::load;
 use super::plant_hil::Hil;
 use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
@@ -17,10 +15,8 @@ use cohort_scenario::IoMode;
 use std::path::Path;
 
 pub fn run(args: &super::RoleArgs) -> Result<(), String> {
-    let scenario = load(&args.scenario, args.period).map_err(|e| e.to_string())?;
-    let setup = scenario.setup().map_err(|e| e.to_string())?;
-    let mut plant = setup.plant;
-    let mut sensors = setup.sensors;
+    let scenario = &args.scenario;
+    let (mut plant, mut sensors) = scenario.build_plant().map_err(|e| e.to_string())?;
     let n = plant.agents();
     let ipc = RunIpc::new(&args.prefix, n)?;
     let node = ipc.node("plant")?;
@@ -28,9 +24,9 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let commands: Inlet<CommandMsg> = ipc.inlet(&node, names::COMMAND)?;
     let mut hil = match args.io {
         IoMode::Hil => {
-            let plan = DevicePlan::read(&args.out)?;
+            let plan = args.devices.as_ref().ok_or("a hardware-in-the-loop run without a device plan")?;
             let readings = |i: usize| ipc.inlet::<SensorMsg>(&node, &names::sensor(i)).map_err(String::from);
-            Some(Hil::start(&scenario, &plan, &scenario.io_plan(IoMode::Hil), readings, &plant, args.lockstep)?)
+            Some(Hil::start(scenario, plan, &scenario.io_plan(IoMode::Hil), readings, &plant, args.lockstep)?)
         }
         _ => None,
     };
@@ -41,8 +37,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let plant_out: Outlet<PlantMsg> = ipc.outlet(&node, names::PLANT)?;
     let ready = ipc.notifier(&node, names::READY)?;
 
-    let mut metrics = Metrics::new(&scenario);
-    let mut recorder = Recorder::new(&scenario, 1);
+    let mut metrics = Metrics::new(scenario);
+    let mut recorder = Recorder::new(scenario, 1);
     let mut held: Vec<Option<Command>> = vec![None; n];
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
     let mut safe = vec![false; n];

@@ -12,6 +12,7 @@ use nalgebra::{Vector2, Vector3, Vector4};
 use serde::Deserialize;
 
 use super::model::PlantModel;
+use super::CommandKind;
 
 /// Which physical system a scenario simulates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -23,6 +24,17 @@ pub enum PlantKind {
     Unicycles,
     /// One fixed-base 2R arm, optionally against a wall.
     Arm,
+}
+
+impl PlantKind {
+    /// The command kind every agent of such a plant must send.
+    pub fn command_kind(self) -> CommandKind {
+        match self {
+            PlantKind::Collective => CommandKind::WmmTorques,
+            PlantKind::Unicycles => CommandKind::UnicycleVelocity,
+            PlantKind::Arm => CommandKind::ArmTorques,
+        }
+    }
 }
 
 /// Which arm inverse-kinematics branch closes a robot's pin.

@@ -15,7 +15,7 @@ pub struct IoSpec {
 }
 
 /// Who stands behind the devices of the robots with an `[agents.io]` table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum IoMode {
     /// No IO process: the plant serves every agent directly.

@@ -92,6 +92,70 @@ impl Scenario {
         Ok(s)
     }
 
+    /// A scenario the supervisor has already validated (the run plan carries its text):
+    /// parsed, not built again, so that each process builds only what it runs.
+    pub fn from_validated(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| ScenarioError {
+            file: file.to_string(),
+            line: None,
+            field: None,
+            message: e.message().trim().to_string(),
+        })?;
+        Ok(Scenario { spec, file: file.to_string(), text: text.to_string() })
+    }
+
+    /// The file's text, as read.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    /// The plant and its sensors alone (the plant process).
+    pub fn build_plant(&self) -> Result<(PlantModel, Vec<Sensors>), ScenarioError> {
+        let s = &self.spec;
+        let robots: Vec<_> = s.agents.iter().map(|a| a.robot.clone()).collect();
+        let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot")).map_err(|e| self.error(e))?;
+        Ok((plant, (0..s.agents.len()).map(|i| Sensors::new(s.plant.noise, i)).collect()))
+    }
+
+    /// Agent `i`'s controller behind its guard, alone (agent process `i`).
+    pub fn build_agent(&self, i: usize) -> Result<Agent, ScenarioError> {
+        let n = self.spec.agents.len();
+        if i >= n {
+            return Err(ScenarioError {
+                file: self.file.clone(),
+                line: None,
+                field: None,
+                message: format!("no agent {i} in a scenario of {n}"),
+            });
+        }
+        let payload = self.payload().map_err(|e| self.error(e))?;
+        self.agent(i, payload.as_ref()).map_err(|e| self.error(e))
+    }
+
+    fn payload(&self) -> Result<Option<cohort_plant::collective::PayloadParams>, ParamError> {
+        match (&self.spec.plant.payload, self.spec.plant.kind) {
+            (Some(p), PlantKind::Collective) => Ok(Some(p.params(self.spec.agents.len())?)),
+            _ => Ok(None),
+        }
+    }
+
+    fn agent(&self, i: usize, payload: Option<&cohort_plant::collective::PayloadParams>) -> Result<Agent, ParamError> {
+        let s = &self.spec;
+        let a = &s.agents[i];
+        let kind = s.plant.kind.command_kind();
+        let at = format!("agents[{i}].controller");
+        let limits = limits(a.limits.as_deref(), kind.len(), &format!("agents[{i}].limits"))?;
+        let ctx = BuildContext { index: i, agents: s.agents.len(), period: s.period, payload, obstacles: &s.obstacles, at: &at, limits };
+        let controller = a.controller.build(&ctx)?;
+        if controller.kind() != kind {
+            return Err(ParamError {
+                field: format!("{at}.kind"),
+                message: format!("produces {:?} commands but the plant takes {kind:?}", controller.kind()),
+            });
+        }
+        Ok(Agent::new(controller, limits))
+    }
+
     /// Turns a validation error into one that points into the file.
     pub fn error(&self, e: ParamError) -> ScenarioError {
         ScenarioError { file: self.file.clone(), line: locate(&self.text, &e.field), field: Some(e.field), message: e.message }
@@ -114,10 +178,7 @@ impl Scenario {
         }
         let robots: Vec<_> = s.agents.iter().map(|a| a.robot.clone()).collect();
         let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot"))?;
-        let payload = match (&s.plant.payload, s.plant.kind) {
-            (Some(p), PlantKind::Collective) => Some(p.params(s.agents.len())?),
-            _ => None,
-        };
+        let payload = self.payload()?;
         for (k, o) in s.obstacles.iter().enumerate() {
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[0])?;
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[1])?;
@@ -129,29 +190,8 @@ impl Scenario {
                 });
             }
         }
-        let kind = plant.command_kind();
-        let mut agents = Vec::with_capacity(s.agents.len());
-        for (i, a) in s.agents.iter().enumerate() {
-            let at = format!("agents[{i}].controller");
-            let limits = limits(a.limits.as_deref(), kind.len(), &format!("agents[{i}].limits"))?;
-            let ctx = BuildContext {
-                index: i,
-                agents: s.agents.len(),
-                period: s.period,
-                payload: payload.as_ref(),
-                obstacles: &s.obstacles,
-                at: &at,
-                limits,
-            };
-            let controller = a.controller.build(&ctx)?;
-            if controller.kind() != kind {
-                return Err(ParamError {
-                    field: format!("{at}.kind"),
-                    message: format!("produces {:?} commands but the plant takes {kind:?}", controller.kind()),
-                });
-            }
-            agents.push(Agent::new(controller, limits));
-        }
+        debug_assert_eq!(plant.command_kind(), s.plant.kind.command_kind());
+        let agents = (0..s.agents.len()).map(|i| self.agent(i, payload.as_ref())).collect::<Result<Vec<_>, _>>()?;
         for (k, f) in s.faults.iter().enumerate() {
             if f.agent >= s.agents.len() {
                 return Err(ParamError {
