@@ -2,10 +2,8 @@
 //! `#[repr(C)]` data with stable type names: no heap, no `nalgebra` types (converted at the
 //! edge, here), so processes built separately still agree on the layout.
 
-use cohort_plant::hosted::{Command, CommandKind, Sensing};
-use cohort_plant::sensors::{ArmObservation, WmmObservation};
+use cohort_plant::hosted::{Command, CommandKind, PlantKind, Sensing};
 use iceoryx2::prelude::ZeroCopySend;
-use nalgebra::{SVector, Vector2, Vector3, Vector4};
 
 /// The scheduler's release of tick `tick`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -120,36 +118,35 @@ pub fn kind_from_code(c: u32) -> Option<CommandKind> {
     }
 }
 
-/// Packs a sensing into message values (bit-exact copies).
+/// The message code of a robot kind's sensing.
+pub fn sensing_code(kind: PlantKind) -> u32 {
+    match kind {
+        PlantKind::Collective => SENSE_WMM,
+        PlantKind::Arm => SENSE_ARM,
+        PlantKind::Unicycles => SENSE_UNICYCLE,
+    }
+}
+
+fn sensing_kind(code: u32) -> Option<PlantKind> {
+    match code {
+        SENSE_WMM => Some(PlantKind::Collective),
+        SENSE_ARM => Some(PlantKind::Arm),
+        SENSE_UNICYCLE => Some(PlantKind::Unicycles),
+        _ => None,
+    }
+}
+
+/// Packs a sensing into message values (bit-exact copies, in the robot kind's layout).
 pub fn pack_sensing(s: &Sensing) -> (u32, [f64; 16]) {
     let (values, len) = s.values();
     let mut v = [0.0; 16];
     v[..len].copy_from_slice(&values[..len]);
-    let kind = match s {
-        Sensing::Wmm(_) => SENSE_WMM,
-        Sensing::Arm(_) => SENSE_ARM,
-        Sensing::Unicycle(_) => SENSE_UNICYCLE,
-    };
-    (kind, v)
+    (sensing_code(s.kind()), v)
 }
 
 /// The inverse of [`pack_sensing`]; `None` for an unknown kind (a malformed message).
 pub fn unpack_sensing(kind: u32, v: &[f64; 16]) -> Option<Sensing> {
-    match kind {
-        SENSE_WMM => Some(Sensing::Wmm(WmmObservation {
-            q: SVector::<f64, 7>::from_column_slice(&v[..7]),
-            zd: Vector4::from_column_slice(&v[7..11]),
-            pin_force_world: Vector2::new(v[11], v[12]),
-            pin_force_link2: Vector2::new(v[13], v[14]),
-        })),
-        SENSE_ARM => Some(Sensing::Arm(ArmObservation {
-            q: Vector2::new(v[0], v[1]),
-            qd: Vector2::new(v[2], v[3]),
-            contact_force: Vector2::new(v[4], v[5]),
-        })),
-        SENSE_UNICYCLE => Some(Sensing::Unicycle(Vector3::new(v[0], v[1], v[2]))),
-        _ => None,
-    }
+    Sensing::from_values(sensing_kind(kind)?, v)
 }
 
 impl CommandMsg {
@@ -165,6 +162,8 @@ impl CommandMsg {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cohort_plant::sensors::{ArmObservation, WmmObservation};
+    use nalgebra::{SVector, Vector2, Vector3, Vector4};
 
     #[test]
     fn sensing_round_trips_bit_for_bit() {

@@ -2,7 +2,8 @@
 //! references, the commands applied and the forces (the plant process writes the same columns).
 
 use crate::closed_loop::{Observer, TickView};
-use crate::criteria::{BasePoint, References};
+use crate::criteria::References;
+use crate::record_schema::{self, PUBLISHED_LEN};
 use crate::Scenario;
 use cohort_agents::payload::GraspMatrix;
 use cohort_plant::geometry::rotation;
@@ -21,8 +22,6 @@ pub struct Recorder {
     /// Keep one tick in `every` (1: all).
     every: u64,
     row: Vec<f64>,
-    /// Rows reserved up front, so recording a run of the scenario's length never allocates.
-    capacity: usize,
 }
 
 impl Recorder {
@@ -31,41 +30,42 @@ impl Recorder {
         let n = s.agents.len();
         let grasp = s.plant.payload.as_ref().and_then(|p| p.params(n).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok());
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
+        let refs: Vec<References> = s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect();
+        let names = record_schema::columns(s, &refs, grasp.as_ref().map_or(&[][..], |g| g.links()));
+        // Rows reserved up front, so recording a run of the scenario's length never allocates.
+        let rows = (scenario.ticks() / every.max(1)) as usize + 2;
+        let columns = names.iter().map(|_| Vec::with_capacity(rows)).collect();
         Recorder {
-            record: Record::default(),
-            refs: s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect(),
+            record: Record { names, columns },
+            refs,
             grasp,
             internal: vec![0.0; links],
             applied: vec![Vector2::zeros(); n],
             every: every.max(1),
             row: Vec::new(),
-            capacity: (scenario.ticks() / every.max(1)) as usize + 2,
         }
     }
 
-    fn push(&mut self, first: bool, name: impl FnOnce() -> String, value: f64) {
-        if first {
-            self.record.names.push(name());
-            self.record.columns.push(Vec::new());
-        }
+    /// The next value of the row being built, in [`record_schema::columns`] order.
+    fn push(&mut self, value: f64) {
         self.row.push(value);
     }
 
-    fn collect(&mut self, v: &TickView<'_>, first: bool) {
+    fn collect(&mut self, v: &TickView<'_>) {
         let t = v.time;
-        self.push(first, || "time".into(), t);
+        self.push(t);
         match v.plant {
             PlantModel::Collective { plant, .. } => {
                 let st = plant.state();
                 let cfg = plant.config();
                 if let Some(p) = st.payload {
-                    self.push(first, || "payload.x".into(), p.pose.x);
-                    self.push(first, || "payload.y".into(), p.pose.y);
-                    self.push(first, || "payload.psi".into(), p.pose.z);
+                    self.push(p.pose.x);
+                    self.push(p.pose.y);
+                    self.push(p.pose.z);
                     if let Some(r) = self.refs.first().and_then(|r| r.payload.as_ref()).map(|path| path.pose(t)) {
-                        self.push(first, || "payload_ref.x".into(), r.x);
-                        self.push(first, || "payload_ref.y".into(), r.y);
-                        self.push(first, || "payload_ref.psi".into(), r.z);
+                        self.push(r.x);
+                        self.push(r.y);
+                        self.push(r.z);
                     }
                     if let Some(g) = self.grasp.as_ref() {
                         for (a, f) in self.applied.iter_mut().zip(&plant.report().pin_force_world) {
@@ -74,80 +74,64 @@ impl Recorder {
                         g.decompose(p.pose.z, &self.applied, &mut self.internal);
                     }
                     for l in 0..self.internal.len() {
-                        let f = self.internal[l];
-                        let links = self.grasp.as_ref().map(|g| g.links()[l]).unwrap_or((0, 0));
-                        self.push(first, || format!("internal.{}-{}", links.0, links.1), f);
+                        self.push(self.internal[l]);
                     }
                 }
                 for (i, a) in st.agents.iter().enumerate() {
                     let pts = positions(&cfg.agents[i], &a.q);
-                    for (name, val) in [("x", a.q[0]), ("y", a.q[1]), ("phi", a.q[2]), ("theta1", a.q[5]), ("theta2", a.q[6])] {
-                        self.push(first, || format!("agent{i}.{name}"), val);
+                    for val in [a.q[0], a.q[1], a.q[2], a.q[5], a.q[6]] {
+                        self.push(val);
                     }
-                    for (name, p) in [("ee", pts.ee), ("shoulder", pts.shoulder), ("axle", pts.axle)] {
-                        self.push(first, || format!("agent{i}.{name}.x"), p.x);
-                        self.push(first, || format!("agent{i}.{name}.y"), p.y);
+                    for p in [pts.ee, pts.shoulder, pts.axle] {
+                        self.push(p.x);
+                        self.push(p.y);
                     }
-                    if let Some((r, point)) = self.refs[i].base.as_ref().map(|(path, point)| (path.position(t), *point)) {
-                        let label = if point == BasePoint::Shoulder { "shoulder" } else { "axle" };
-                        self.push(first, || format!("agent{i}.{label}_ref.x"), r.x);
-                        self.push(first, || format!("agent{i}.{label}_ref.y"), r.y);
+                    if let Some(r) = self.refs[i].base.as_ref().map(|(path, _)| path.position(t)) {
+                        self.push(r.x);
+                        self.push(r.y);
                     }
                     if let (Some(r), Some(pl)) = (self.refs[i].payload.as_ref().map(|path| path.pose(t)), cfg.payload.as_ref()) {
                         let ee = Vector2::new(r.x, r.y) + rotation(r.z) * pl.grasp[i];
-                        self.push(first, || format!("agent{i}.ee_ref.x"), ee.x);
-                        self.push(first, || format!("agent{i}.ee_ref.y"), ee.y);
+                        self.push(ee.x);
+                        self.push(ee.y);
                     }
                     if cfg.payload.is_none() {
                         if let Some(r) = self.refs[i].ee.as_ref().map(|path| path.position(t)) {
-                            self.push(first, || format!("agent{i}.ee_ref.x"), r.x);
-                            self.push(first, || format!("agent{i}.ee_ref.y"), r.y);
+                            self.push(r.x);
+                            self.push(r.y);
                         }
                     }
                     let f = plant.report().pin_force_world[i];
-                    self.push(first, || format!("agent{i}.pin_force.x"), f.x);
-                    self.push(first, || format!("agent{i}.pin_force.y"), f.y);
+                    self.push(f.x);
+                    self.push(f.y);
                 }
             }
             PlantModel::Unicycles { robots, .. } => {
                 for (i, r) in robots.iter().enumerate() {
                     let p = r.pose();
-                    self.push(first, || format!("agent{i}.x"), p.x);
-                    self.push(first, || format!("agent{i}.y"), p.y);
-                    self.push(first, || format!("agent{i}.phi"), p.phi);
+                    self.push(p.x);
+                    self.push(p.y);
+                    self.push(p.phi);
                     if let Some(r) = self.refs[i].tracking.as_ref().map(|path| path.position(t)) {
-                        self.push(first, || format!("agent{i}.ref.x"), r.x);
-                        self.push(first, || format!("agent{i}.ref.y"), r.y);
+                        self.push(r.x);
+                        self.push(r.y);
                     }
                 }
             }
             PlantModel::Arm { arm, .. } => {
-                let q = arm.q();
-                let qd = arm.qd();
-                let ee = arm.points().ee;
-                let f = arm.contact_force();
-                for (name, val) in [
-                    ("q1", q.x),
-                    ("q2", q.y),
-                    ("qd1", qd.x),
-                    ("qd2", qd.y),
-                    ("ee.x", ee.x),
-                    ("ee.y", ee.y),
-                    ("contact.x", f.x),
-                    ("contact.y", f.y),
-                ] {
-                    self.push(first, || format!("agent0.{name}"), val);
+                let (q, qd, ee, f) = (arm.q(), arm.qd(), arm.points().ee, arm.contact_force());
+                for val in [q.x, q.y, qd.x, qd.y, ee.x, ee.y, f.x, f.y] {
+                    self.push(val);
                 }
             }
         }
-        // What each agent observed, so `cohort replay` can feed it to the controllers again.
         for (i, sensing) in v.sensing.iter().enumerate() {
             let (values, len) = sensing.values();
-            for (k, &val) in values.iter().take(len).enumerate() {
-                self.push(first, || format!("agent{i}.sensed[{k}]"), val);
+            for &val in values.iter().take(len) {
+                self.push(val);
             }
             let p = v.seen[i];
-            let pv = p.map_or([f64::NAN; 11], |p| {
+            let pv = p.map_or([f64::NAN; PUBLISHED_LEN], |p| {
                 [
                     p.tick as f64,
                     p.pose[0],
@@ -162,17 +146,16 @@ impl Recorder {
                     f64::from(u8::from(p.healthy)),
                 ]
             });
-            for (k, &val) in pv.iter().enumerate() {
-                self.push(first, || format!("agent{i}.published[{k}]"), val);
+            for val in pv {
+                self.push(val);
             }
         }
         for (i, c) in v.applied.iter().enumerate() {
             for k in 0..v.plant.command_kind().len() {
-                let val = c.map_or(0.0, |c| c.values[k]);
-                self.push(first, || format!("agent{i}.command[{k}]"), val);
+                self.push(c.map_or(0.0, |c| c.values[k]));
             }
-            self.push(first, || format!("agent{i}.safe"), if v.safe[i] { 1.0 } else { 0.0 });
-            self.push(first, || format!("agent{i}.fresh"), if v.fresh[i] { 1.0 } else { 0.0 });
+            self.push(if v.safe[i] { 1.0 } else { 0.0 });
+            self.push(if v.fresh[i] { 1.0 } else { 0.0 });
         }
     }
 }
@@ -182,14 +165,10 @@ impl Observer for Recorder {
         if !v.tick.is_multiple_of(self.every) {
             return;
         }
-        let first = self.record.names.is_empty();
         self.row.clear();
-        self.collect(v, first);
-        if first {
-            for col in self.record.columns.iter_mut() {
-                col.reserve(self.capacity);
-            }
-        }
+        self.collect(v);
+        // The schema was named from the scenario; a row that does not fit it is a bug here.
+        assert_eq!(self.row.len(), self.record.names.len(), "a record row does not match the record's schema");
         for (col, val) in self.record.columns.iter_mut().zip(&self.row) {
             col.push(*val);
         }

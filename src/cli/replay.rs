@@ -5,10 +5,8 @@
 
 use clap::Args;
 use cohort_agents::interface::{Observation, Publication};
-use cohort_plant::hosted::{PlantKind, Sensing};
-use cohort_plant::sensors::{ArmObservation, WmmObservation};
+use cohort_plant::hosted::Sensing;
 use cohort_scenario::Scenario;
-use nalgebra::{SVector, Vector2, Vector3, Vector4};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -16,23 +14,6 @@ use std::process::ExitCode;
 pub struct ReplayArgs {
     /// The run's directory (record.mcap and scenario.toml).
     pub run: PathBuf,
-}
-
-fn sensing(kind: PlantKind, v: &[f64]) -> Sensing {
-    match kind {
-        PlantKind::Collective => Sensing::Wmm(WmmObservation {
-            q: SVector::<f64, 7>::from_column_slice(&v[..7]),
-            zd: Vector4::from_column_slice(&v[7..11]),
-            pin_force_world: Vector2::new(v[11], v[12]),
-            pin_force_link2: Vector2::new(v[13], v[14]),
-        }),
-        PlantKind::Arm => Sensing::Arm(ArmObservation {
-            q: Vector2::new(v[0], v[1]),
-            qd: Vector2::new(v[2], v[3]),
-            contact_force: Vector2::new(v[4], v[5]),
-        }),
-        PlantKind::Unicycles => Sensing::Unicycle(Vector3::new(v[0], v[1], v[2])),
-    }
 }
 
 fn publication(v: &[f64]) -> Option<Publication> {
@@ -65,11 +46,7 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
     let n = setup.agents.len();
     let rows = record.rows();
     let col = |name: String| record.column(&name).ok_or(format!("record has no column {name}"));
-    let sensed_len = match kind {
-        PlantKind::Collective => 15,
-        PlantKind::Arm => 6,
-        PlantKind::Unicycles => 3,
-    };
+    let sensed_len = kind.sensing_len();
     let cmd_len = setup.plant.command_kind().len();
     let mut sensed = Vec::new();
     let mut published = Vec::new();
@@ -100,7 +77,7 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
             for (b, c) in buf.iter_mut().zip(&sensed[i]) {
                 *b = c[k];
             }
-            let own = sensing(kind, &buf);
+            let own = Sensing::from_values(kind, &buf).ok_or("a sensed row shorter than its robot kind's")?;
             let out = setup.agents[i].tick(&Observation { tick: k as u64, time: k as f64 * period, own: &own, neighbours: &seen });
             let values = out.command.map_or([0.0; 4], |c| c.values);
             compared += 1;

@@ -27,6 +27,7 @@ mod tests;
 
 use clearances::distance_panels;
 use cohort_agents::controllers::ControllerSpec;
+use cohort_plant::hosted::PlantKind;
 use cohort_scenario::recorder::Record;
 use cohort_scenario::{Bound, FaultKind, ScenarioSpec};
 use plot::{Dash, Event, Line, Panel, Zone};
@@ -37,12 +38,11 @@ use std::path::{Path, PathBuf};
 /// criteria bounds are read from `scenario`.
 pub fn write_figures(record: &Record, scenario: &ScenarioSpec, dir: &Path) -> Result<Vec<PathBuf>, String> {
     let data = Data::new(record, scenario)?;
-    let figures = if data.has("agent0.q1") {
-        arm::figures(&data)?
-    } else if data.has("agent0.theta1") || data.has("payload.x") {
-        collective::figures(&data)?
-    } else {
-        unicycle::figures(&data)?
+    // The scenario's plant kind says which figures apply; the record's columns only which of them.
+    let figures = match scenario.plant.kind {
+        PlantKind::Arm => arm::figures(&data)?,
+        PlantKind::Collective => collective::figures(&data)?,
+        PlantKind::Unicycles => unicycle::figures(&data)?,
     };
     if figures.is_empty() {
         return Ok(Vec::new());

@@ -137,8 +137,9 @@ fn collective_figures_from_a_synthetic_record() {
     done(dir);
 }
 
+/// A unicycle scenario's spec (the plant kind chooses the figures), with the bounds the record is drawn against.
 fn unicycle_spec() -> ScenarioSpec {
-    let mut spec = scenario("s05_two_wmm_bar.toml").spec;
+    let mut spec = scenario("s03_unicycles_head_on.toml").spec;
     spec.id = "S3".into();
     spec.obstacles = vec![ObstacleZone { centre: [5.0, 10.0], detection: 4.0, avoidance: 2.0 }];
     spec.criteria.tracking_error = Some(cohort_scenario::Bound { max: 0.05, after: 30.0 });

@@ -8,12 +8,15 @@
 use super::devices::station_config;
 use cohort_io::cia402::MasterEvent;
 use cohort_io::station::{fault_names, ArmSample, ArmStation};
-use cohort_msgs::{CommandMsg, PlantMsg, SensorMsg, TickMsg, SENSE_ARM};
+use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use cohort_plant::hosted::CommandKind;
+use cohort_plant::hosted::Sensing;
+use cohort_plant::sensors::ArmObservation;
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::tick::{AgentSet, Intake};
 use cohort_scenario::IoMode;
+use nalgebra::Vector2;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
@@ -134,9 +137,12 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                         m.tick = k;
                         m.stamp_ns = now_ns();
                         m.agent = s.agent as u32;
-                        m.kind = SENSE_ARM;
-                        let v = [sample.q[0], sample.q[1], sample.qd[0], sample.qd[1], sample.force[0], sample.force[1]];
-                        m.sensed[..6].copy_from_slice(&v);
+                        // The arm's one sensing codec, as the plant's own readings would be sent.
+                        (m.kind, m.sensed) = pack_sensing(&Sensing::Arm(ArmObservation {
+                            q: Vector2::from(sample.q),
+                            qd: Vector2::from(sample.qd),
+                            contact_force: Vector2::from(sample.force),
+                        }));
                         m.fresh_mask = t.apply_mask;
                         m.faults = sample.faults;
                     })?;

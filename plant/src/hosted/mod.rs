@@ -8,7 +8,7 @@ pub use model::{PlantModel, PlantStatus};
 pub use spec::{ArmSpec, Elbow as ElbowSpec, PayloadSpec, PlantKind, PlantSpec, RobotSpec};
 
 use crate::sensors::{ArmObservation, WmmObservation};
-use nalgebra::Vector3;
+use nalgebra::{SVector, Vector2, Vector3, Vector4};
 
 /// What a command drives; it fixes how many of [`Command::values`] are used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,6 +73,37 @@ pub enum Sensing {
 }
 
 impl Sensing {
+    /// The inverse of [`Sensing::values`]: `kind`'s readings from the first
+    /// [`PlantKind::sensing_len`] values (`None` when there are fewer).
+    pub fn from_values(kind: PlantKind, v: &[f64]) -> Option<Sensing> {
+        if v.len() < kind.sensing_len() {
+            return None;
+        }
+        Some(match kind {
+            PlantKind::Collective => Sensing::Wmm(WmmObservation {
+                q: SVector::<f64, 7>::from_column_slice(&v[..7]),
+                zd: Vector4::from_column_slice(&v[7..11]),
+                pin_force_world: Vector2::new(v[11], v[12]),
+                pin_force_link2: Vector2::new(v[13], v[14]),
+            }),
+            PlantKind::Arm => Sensing::Arm(ArmObservation {
+                q: Vector2::new(v[0], v[1]),
+                qd: Vector2::new(v[2], v[3]),
+                contact_force: Vector2::new(v[4], v[5]),
+            }),
+            PlantKind::Unicycles => Sensing::Unicycle(Vector3::new(v[0], v[1], v[2])),
+        })
+    }
+
+    /// The kind of plant whose robots sense this.
+    pub fn kind(&self) -> PlantKind {
+        match self {
+            Sensing::Wmm(_) => PlantKind::Collective,
+            Sensing::Arm(_) => PlantKind::Arm,
+            Sensing::Unicycle(_) => PlantKind::Unicycles,
+        }
+    }
+
     /// The readings as plain values in message order (`q, ż, F_world, F_link2` for a WMM;
     /// `q, q̇, F` for the arm; the pose for a unicycle) and how many are used.
     pub fn values(&self) -> ([f64; 15], usize) {

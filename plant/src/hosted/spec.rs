@@ -27,6 +27,15 @@ pub enum PlantKind {
 }
 
 impl PlantKind {
+    /// How many values one robot's sensing has ([`super::Sensing::values`]).
+    pub fn sensing_len(self) -> usize {
+        match self {
+            PlantKind::Collective => 15,
+            PlantKind::Arm => 6,
+            PlantKind::Unicycles => 3,
+        }
+    }
+
     /// The command kind every agent of such a plant must send.
     pub fn command_kind(self) -> CommandKind {
         match self {
