@@ -20,8 +20,9 @@ started=$(date +%s)
 step() { echo; echo "== $* ($(($(date +%s) - started)) s)"; }
 
 step "build (release)"
-cargo build --release --quiet
+cargo build --release --quiet --bin cohort --bin cohort-tools
 BIN="$CARGO_TARGET_DIR/release/cohort"
+TOOLS="$CARGO_TARGET_DIR/release/cohort-tools"
 
 step "machine"
 {
@@ -56,8 +57,8 @@ step "one IPC hop, back to back (bench ipc)"
 step "the full tick per agent count (bench chain)"
 "$BIN" bench chain --seconds 3 --out "$RESULTS/chain" | tee "$RESULTS/chain.txt"
 
-step "lock-step profile (bench profile)"
-"$BIN" bench profile --seconds 2 --repeats 3 --out "$RESULTS/profile" | tee "$RESULTS/profile.txt"
+step "lock-step profile (cohort-tools profile)"
+"$TOOLS" profile --cohort "$BIN" --seconds 2 --repeats 3 --out "$RESULTS/profile" | tee "$RESULTS/profile.txt"
 
 step "plant step (criterion, short settings)"
 rm -rf "$CARGO_TARGET_DIR/criterion/plant_step" "$CARGO_TARGET_DIR/criterion/free_wmm_step"
@@ -67,5 +68,5 @@ step "controller step"
 cargo bench --quiet --bench controller_step 2>&1 | tee "$RESULTS/controller_step.txt"
 
 step "report"
-"$BIN" bench report --results "$RESULTS" --criterion "$CARGO_TARGET_DIR/criterion" --out docs/benchmarks.md --figures docs/figures --command benches/report.sh
+"$TOOLS" report --results "$RESULTS" --criterion "$CARGO_TARGET_DIR/criterion" --out docs/benchmarks.md --figures docs/figures --command benches/report.sh
 echo "done in $(($(date +%s) - started)) s"

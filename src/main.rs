@@ -65,14 +65,6 @@ enum BenchCommand {
     /// The echo process of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcEcho(bench::ipc::EchoArgs),
-    /// Where a lock-step tick's time goes: placements, scheduler events, instructions.
-    Profile(bench::profile::ProfileArgs),
-    /// docs/benchmarks.md from a results directory (for benches/report.sh).
-    #[command(hide = true)]
-    Report(bench::report::ReportArgs),
-    /// Latency-percentile SVG of .hgrm files (for the report).
-    #[command(hide = true)]
-    Plot(bench::plot::PlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -100,8 +92,5 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),
         Command::Bench(BenchCommand::Ipc(args)) => bench::ipc::run(&args),
         Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
-        Command::Bench(BenchCommand::Plot(args)) => bench::plot::run(&args),
-        Command::Bench(BenchCommand::Profile(args)) => bench::profile::run(&args),
-        Command::Bench(BenchCommand::Report(args)) => bench::report::run(&args),
     }
 }

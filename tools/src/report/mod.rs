@@ -1,4 +1,4 @@
-//! `cohort bench report` (hidden; `benches/report.sh` calls it): `docs/benchmarks.md` and its
+//! `cohort-tools report` (hidden; `benches/report.sh` calls it): `docs/benchmarks.md` and its
 //! figures from one run's result files. Every number, and every sentence that depends on one,
 //! is generated from those files; fixed prose says only what holds whatever the numbers.
 
@@ -125,7 +125,7 @@ pub fn fmt_ratio(r: Option<f64>) -> String {
 pub fn run(args: &ReportArgs) -> ExitCode {
     let inputs = Inputs::load(args);
     if let Err(e) = std::fs::create_dir_all(&args.figures) {
-        eprintln!("cohort bench report: {}: {e}", args.figures.display());
+        eprintln!("cohort-tools report: {}: {e}", args.figures.display());
         return ExitCode::from(1);
     }
     let rel = pathdiff(&args.figures, args.out.parent().unwrap_or(Path::new(".")));
@@ -136,7 +136,7 @@ pub fn run(args: &ReportArgs) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("cohort bench report: {}: {e}", args.out.display());
+            eprintln!("cohort-tools report: {}: {e}", args.out.display());
             ExitCode::from(1)
         }
     }

@@ -1,4 +1,4 @@
-//! `cohort bench profile`: why lock-step runs at the speed it does. Three views of the same
+//! `cohort-tools profile`: why lock-step runs at the speed it does. Three views of the same
 //! lock-step scenario (S5 by default), each robust in its own way on a noisy machine:
 //!
 //! 1. **placements**: the scenario's lock-step speed under a few process placements, in
@@ -22,6 +22,9 @@ use std::process::{Command, ExitCode, Stdio};
 
 #[derive(Args)]
 pub struct ProfileArgs {
+    /// The `cohort` binary to profile (default: the one beside this tool).
+    #[arg(long)]
+    pub cohort: Option<PathBuf>,
     /// The lock-step scenario.
     #[arg(long, default_value = "scenarios/s05_two_wmm_bar.toml")]
     pub scenario: PathBuf,
@@ -195,10 +198,11 @@ fn works(cmd: &str, args: &[&str]) -> bool {
 }
 
 pub fn run(args: &ProfileArgs) -> ExitCode {
-    let exe = match std::env::current_exe() {
-        Ok(e) => e,
-        Err(e) => {
-            eprintln!("cohort bench profile: {e}");
+    // The runtime binary to profile: --cohort, or the one built beside this tool.
+    let exe = match args.cohort.clone().or_else(|| std::env::current_exe().ok().and_then(|e| Some(e.parent()?.join("cohort")))) {
+        Some(e) if e.is_file() => e,
+        other => {
+            eprintln!("cohort-tools profile: no cohort binary at {other:?} (build it: cargo build --release, or pass --cohort PATH)");
             return ExitCode::from(2);
         }
     };
@@ -273,7 +277,7 @@ syscalls per tick, all processes (strace -c, difference of two run lengths): {:.
         if let Err(e) = std::fs::create_dir_all(dir)
             .and_then(|_| std::fs::write(dir.join("profile.json"), serde_json::to_string_pretty(&v).unwrap_or_default()))
         {
-            eprintln!("cohort bench profile: {}: {e}", dir.display());
+            eprintln!("cohort-tools profile: {}: {e}", dir.display());
             return ExitCode::from(1);
         }
     }

@@ -2,7 +2,7 @@
 //! leaves its section saying so, never a stale number.
 
 use super::{fmt_ratio, fmt_us, ratio, us, Inputs};
-use crate::bench::plot::{bars, draw, read_hgrm};
+use crate::plot::{bars, draw, read_hgrm};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::Path;

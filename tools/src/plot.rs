@@ -1,4 +1,4 @@
-//! `cohort bench plot` (hidden; the report script calls it): latency-percentile plots of
+//! `cohort-tools plot` (hidden; the report script calls it): latency-percentile plots of
 //! HdrHistogram percentile-distribution files (`.hgrm`, as the runtime writes them). The x axis
 //! counts "nines" (90 %, 99 %, 99.9 %, … evenly spaced, i.e. log₁₀ 1/(1−p)), the y axis is the
 //! latency on a log scale, so a distribution's body and its tail read on one figure.
@@ -148,7 +148,7 @@ pub fn run(args: &PlotArgs) -> ExitCode {
     match go() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("cohort bench plot: {e}");
+            eprintln!("cohort-tools plot: {e}");
             ExitCode::from(1)
         }
     }

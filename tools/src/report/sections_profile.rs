@@ -1,5 +1,5 @@
 //! The profiling section: why lock-step N = 2 runs at the speed it does, from
-//! `cohort bench profile` (placements, perf sched, strace, callgrind) and the plant-step bench.
+//! `cohort-tools profile` (placements, perf sched, strace, callgrind) and the plant-step bench.
 
 use super::sections::{bars_figure, profile_bars};
 use super::{fmt_us, Inputs};
@@ -12,7 +12,7 @@ fn row(cells: &[String]) -> String {
 }
 
 pub fn profile(inp: &Inputs, dir: &Path, rel: &str) -> String {
-    let mut s = String::from("## Lock-step: where the time goes (`cohort bench profile`)\n\n");
+    let mut s = String::from("## Lock-step: where the time goes (`cohort-tools profile`)\n\n");
     let Some(p) = &inp.profile else { return s + "Not measured in this run.\n\n" };
     let _ = writeln!(
         s,
