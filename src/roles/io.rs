@@ -64,7 +64,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     for e in &plan.agents {
         let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
         let cfg = station_config(&spec, e, args.lockstep)?;
-        let mut station = ArmStation::open(&cfg)?;
+        let mut station = ArmStation::open(&cfg).map_err(|why| format!("agent {}: {why}", e.agent))?;
         station.bring_up(period, Duration::from_secs_f64(spec.startup_timeout)).map_err(|why| format!("agent {}: {why}", e.agent))?;
         if args.lockstep {
             station.set_answer_timeout(LOCKSTEP_WAIT);

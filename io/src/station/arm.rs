@@ -63,26 +63,51 @@ pub struct ArmStation {
     armed: bool,
 }
 
+/// Why a robot's devices could not be opened or brought up.
+#[derive(Debug, thiserror::Error)]
+pub enum StationError {
+    #[error("an arm needs 2 drives, one per joint; got {0}")]
+    DriveCount(usize),
+    #[error("drives: {0:?}")]
+    Master(crate::cia402::ConfigError),
+    #[error("{interface}: {source}")]
+    SocketCan { interface: String, source: crate::can::TransportError },
+    #[error("cannelloni {local} → {remote}: {source}")]
+    Cannelloni { local: std::net::SocketAddr, remote: std::net::SocketAddr, source: std::io::Error },
+    #[error("Net F/T {sensor}: {source}")]
+    NetFt { sensor: std::net::SocketAddr, source: std::io::Error },
+    #[error("drive node {node} failed during start-up: {phase}")]
+    NodeFailed { node: u8, phase: String },
+    #[error("devices not up within {timeout_s:.1} s ({states}; {force})")]
+    NotUp { timeout_s: f64, states: String, force: &'static str },
+}
+
 /// Frames read per drain at most.
 pub const MAX_FRAMES_PER_READ: usize = 256;
 
 impl ArmStation {
     /// Opens the transport and the sensor socket; nothing is sent yet.
-    pub fn open(cfg: &ArmStationConfig) -> Result<ArmStation, String> {
+    pub fn open(cfg: &ArmStationConfig) -> Result<ArmStation, StationError> {
         if cfg.drives.joints.len() != 2 || cfg.drives.master.drives.len() != 2 {
-            return Err(format!("an arm needs 2 drives, one per joint; got {}", cfg.drives.master.drives.len()));
+            return Err(StationError::DriveCount(cfg.drives.master.drives.len()));
         }
-        let master = Master::new(cfg.drives.master.clone()).map_err(|e| format!("drives: {e:?}"))?;
+        let master = Master::new(cfg.drives.master.clone()).map_err(StationError::Master)?;
         let transport: Box<dyn CanTransport + Send> = match &cfg.drives.transport {
-            TransportConfig::SocketCan { interface } => {
-                Box::new(SocketCanTransport::open(interface).map_err(|e| format!("{interface}: {e}"))?)
-            }
+            TransportConfig::SocketCan { interface } => Box::new(
+                SocketCanTransport::open(interface).map_err(|source| StationError::SocketCan { interface: interface.clone(), source })?,
+            ),
             TransportConfig::Cannelloni { local, remote } => {
-                Box::new(CannelloniUdp::bind(*local, *remote).map_err(|e| format!("cannelloni {local} → {remote}: {e}"))?)
+                Box::new(CannelloniUdp::bind(*local, *remote).map_err(|source| StationError::Cannelloni {
+                    local: *local,
+                    remote: *remote,
+                    source,
+                })?)
             }
         };
         let force = match &cfg.force {
-            Some(f) => Some((NetFtClient::new(f.client).map_err(|e| format!("Net F/T {}: {e}", f.client.sensor))?, f.mount)),
+            Some(f) => {
+                Some((NetFtClient::new(f.client).map_err(|source| StationError::NetFt { sensor: f.client.sensor, source })?, f.mount))
+            }
             None => None,
         };
         Ok(ArmStation {
@@ -107,7 +132,7 @@ impl ArmStation {
 
     /// Configures and enables the drives and starts the force stream, one step per `period`,
     /// until all are up or `timeout` passes (then: why not).
-    pub fn bring_up(&mut self, period: Duration, timeout: Duration) -> Result<(), String> {
+    pub fn bring_up(&mut self, period: Duration, timeout: Duration) -> Result<(), StationError> {
         let begin = Instant::now();
         if let Some((c, _)) = &mut self.force {
             let _ = c.start(begin);
@@ -127,13 +152,13 @@ impl ArmStation {
                 return Ok(());
             }
             if let Some(n) = self.master.nodes().find(|n| matches!(n.phase, NodePhase::Failed(_))) {
-                return Err(format!("drive node {} failed during start-up: {:?}", n.node_id, n.phase));
+                return Err(StationError::NodeFailed { node: n.node_id, phase: format!("{:?}", n.phase) });
             }
             if now.duration_since(begin) > timeout {
                 let states: Vec<String> =
                     self.master.nodes().map(|n| format!("node {}: {:?}, {:?}", n.node_id, n.phase, n.feedback.state)).collect();
                 let force = if force_up { "force sensor streaming" } else { "no data from the force sensor" };
-                return Err(format!("devices not up within {:.1} s ({}; {force})", timeout.as_secs_f64(), states.join("; ")));
+                return Err(StationError::NotUp { timeout_s: timeout.as_secs_f64(), states: states.join("; "), force });
             }
             let next = now + period;
             let left = next.saturating_duration_since(Instant::now());

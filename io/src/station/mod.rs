@@ -12,7 +12,7 @@ mod config;
 mod mapping;
 mod wait;
 
-pub use arm::{ArmSample, ArmStation, StationCounters};
+pub use arm::{ArmSample, ArmStation, StationCounters, StationError};
 pub use config::{ArmStationConfig, DrivesConfig, ForceSensorConfig, TransportConfig};
 pub use mapping::{JointMap, SensorMount};
 pub use wait::wait_readable;
