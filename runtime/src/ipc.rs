@@ -5,6 +5,7 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -218,11 +219,27 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
         Ok(self.subscriber.receive().map_err(|e| err("receive", e))?.map(|s| *s.payload()))
     }
 
-    /// Waits for a notification (at most `timeout`), then clears pending ones.
+    /// Waits for a notification (at most `timeout`), then clears pending ones. A wait cut
+    /// short by a signal (a stop and continue, or the supervisor's Ctrl-C handler) is resumed
+    /// to the same deadline: a signal never ends a role.
     pub fn wait(&self, timeout: Option<Duration>) -> Result<(), IpcError> {
-        match timeout {
-            Some(t) => self.listener.timed_wait(|_| {}, t).map(|_| ()).map_err(|e| err("wait", e)),
-            None => self.listener.blocking_wait(|_| {}).map(|_| ()).map_err(|e| err("wait", e)),
+        let deadline = timeout.map(|t| std::time::Instant::now() + t);
+        loop {
+            let woke = match deadline {
+                Some(d) => {
+                    let left = d.saturating_duration_since(std::time::Instant::now());
+                    if left.is_zero() {
+                        return Ok(());
+                    }
+                    self.listener.timed_wait(|_| {}, left)
+                }
+                None => self.listener.blocking_wait(|_| {}),
+            };
+            match woke {
+                Ok(_) => return Ok(()),
+                Err(ListenerWaitError::InterruptSignal) => continue,
+                Err(e) => return Err(err("wait", e)),
+            }
         }
     }
 
@@ -251,6 +268,9 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
 
     /// Clears pending notifications without blocking.
     pub fn clear(&self) -> Result<(), IpcError> {
-        self.listener.try_wait(|_| {}).map(|_| ()).map_err(|e| err("try_wait", e))
+        match self.listener.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(err("try_wait", e)),
+        }
     }
 }

@@ -33,3 +33,19 @@ pub const CORE_FINISH_WAIT: Duration = Duration::from_secs(10);
 pub const AGENT_FINISH_WAIT: Duration = Duration::from_secs(2);
 /// How long a role may take to start and say it is ready (plus the devices' start-up time).
 pub const READY_WAIT: Duration = Duration::from_secs(20);
+/// How long one wait on an event lasts at most before a loop looks at its deadline again
+/// (waits for device readings and for the plant's state).
+pub const WAIT_SLICE: Duration = Duration::from_millis(10);
+/// Lock-step: how long the plant and the IO process wait for a device's answer; as long as the
+/// scheduler waits for an agent. Device supervision timeouts are at least this long too.
+pub const LOCKSTEP_DEVICE_WAIT: Duration = LOCKSTEP_SILENCE;
+/// How long reading a Net F/T's calibration (HTTP or TCP) may take at start-up.
+pub const CALIBRATION_WAIT: Duration = Duration::from_secs(2);
+/// The supervisor's look at its children while they start: each wait on the ready event.
+pub const READY_SLICE: Duration = Duration::from_millis(20);
+/// Time for a child's stderr forwarder to catch its last words before they are reported.
+pub const LAST_WORDS_WAIT: Duration = Duration::from_millis(50);
+/// How often a child that was asked to finish is looked at.
+pub const FINISH_POLL: Duration = Duration::from_millis(5);
+/// Lock-step: how often a killed process is looked at while it is reaped.
+pub const REAP_POLL: Duration = Duration::from_micros(200);

@@ -15,6 +15,7 @@ use cohort_runtime::scheduler::{self, LoopConfig, Mode, Progress};
 use cohort_runtime::supervise::{signals, ChildProc, RunProcesses, SchedulerPorts};
 use cohort_runtime::timeouts::{AGENT_FINISH_WAIT, CORE_FINISH_WAIT, READY_WAIT};
 use cohort_scenario::{FaultKind, IoMode};
+use iceoryx2::port::listener::ListenerWaitError;
 use roles::devices::DevicePlan;
 use roles::{Placement, RunPlan};
 use std::path::PathBuf;
@@ -323,14 +324,18 @@ fn await_ready(
 ) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     while *count < want {
-        ready.timed_wait(|a| *count += a.count.max(1) as usize, Duration::from_millis(20)).map_err(|e| format!("ready: {e:?}"))?;
+        match ready.timed_wait(|a| *count += a.count.max(1) as usize, cohort_runtime::timeouts::READY_SLICE) {
+            // A signal (Ctrl-C, a stop and continue) cuts the wait short: look, then wait again.
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(format!("ready: {e:?}")),
+        }
         let failed = core
             .iter_mut()
             .chain(agents.iter_mut())
             .find_map(|c| (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words())));
         if let Some(why) = failed {
             // Give the stderr forwarder a moment to catch the child's last words.
-            std::thread::sleep(Duration::from_millis(50));
+            std::thread::sleep(cohort_runtime::timeouts::LAST_WORDS_WAIT);
             stop_all(tick_out, core, agents);
             return Err(why);
         }

@@ -102,7 +102,7 @@ fn counts(spec: &AgentIoSpec) -> Result<CountsPerUnit, String> {
 
 /// Device supervision in a lock-step run: ticks are not physical time, so a heartbeat, a
 /// TPDO or a force record is late only after as long as the scheduler waits for an agent.
-pub const LOCKSTEP_SUPERVISION: Duration = Duration::from_secs(2);
+pub const LOCKSTEP_SUPERVISION: Duration = cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT;
 
 /// The IO process's view of one robot. The sensor's calibration is read from it here when
 /// the scenario says so (bounded by a 2 s timeout). In a lock-step run (`lockstep`) the
@@ -145,7 +145,7 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
                 CalibrationKind::Http => CalibrationSource::Http(e.netft_http.ok_or("no Net F/T web address")?),
                 CalibrationKind::Tcp => CalibrationSource::Tcp(e.netft_calinfo.ok_or("no Net F/T calibration address")?),
             };
-            let calibration = source.resolve(Duration::from_secs(2)).map_err(|e| format!("Net F/T {sensor}: {e}"))?;
+            let calibration = source.resolve(cohort_runtime::timeouts::CALIBRATION_WAIT).map_err(|e| format!("Net F/T {sensor}: {e}"))?;
             let mut client = NetFtConfig::new(sensor, calibration);
             client.silence_timeout = floor(n.timeout);
             Some(ForceSensorConfig { client, mount: SensorMount { angle: n.mount_angle }, tare: n.tare })

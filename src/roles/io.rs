@@ -21,8 +21,7 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 /// Lock-step waits for devices and the plant are bounded by this, not by the period.
-/// Lock-step: device answers are waited for as long as the scheduler waits for an agent.
-const LOCKSTEP_WAIT: Duration = cohort_runtime::timeouts::LOCKSTEP_SILENCE;
+use cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT as LOCKSTEP_WAIT;
 
 /// One served robot.
 struct Served {
@@ -189,7 +188,7 @@ fn await_plant(p: &Inlet<PlantMsg>, k: u64, seen: &mut Option<u64>, deadline: In
         if now >= deadline {
             return Ok(false);
         }
-        p.wait(Some((deadline - now).min(Duration::from_millis(10))))?;
+        p.wait(Some((deadline - now).min(cohort_runtime::timeouts::WAIT_SLICE)))?;
     }
 }
 

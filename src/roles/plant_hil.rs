@@ -99,7 +99,7 @@ impl Hil {
     /// Waits for the IO process's reading of tick `k` of every robot (bounded), and puts it
     /// and the torque the drives now apply into the tick's view.
     pub fn collect(&mut self, k: u64, sensing: &mut [Sensing], applied: &mut [Option<Command>]) -> Result<(), String> {
-        let limit = if self.lockstep { Duration::from_secs(2) } else { self.period };
+        let limit = if self.lockstep { cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT } else { self.period };
         let deadline = Instant::now() + limit;
         for r in self.robots.iter_mut() {
             loop {
@@ -117,7 +117,7 @@ impl Hil {
                     self.late += 1;
                     break;
                 }
-                r.readings.wait(Some((deadline - now).min(Duration::from_millis(10))))?;
+                r.readings.wait(Some((deadline - now).min(cohort_runtime::timeouts::WAIT_SLICE)))?;
             }
             if let Some(s) = r.latest.and_then(|m| unpack_sensing(m.kind, &m.sensed)) {
                 sensing[r.agent] = s;

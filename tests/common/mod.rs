@@ -70,3 +70,17 @@ impl Serial {
         self.0.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
+
+/// The pid of the child of the run in `run` (its directory) whose role arguments contain all of
+/// `role` (e.g. `["plant"]`, `["agent", "--index", "0"]`): children are
+/// `cohort role … --plan RUN/plan.json`.
+pub fn role_pid(run: &Path, role: &[&str]) -> Option<i32> {
+    let plan = run.join("plan.json").display().to_string();
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_string_lossy().parse().ok()?;
+        let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        let has = |w: &str| args.iter().any(|a| a == w);
+        (has("role") && args.contains(&plan) && role.iter().all(|w| has(w))).then_some(pid)
+    })
+}

@@ -11,7 +11,8 @@ use crate::clock::WaitStrategy;
 use crate::stats::Latency;
 use crate::tick::{FaultCause, TickLedger, TooManyAgents};
 use crate::timeouts::{
-    CHILD_LOOK_INTERVAL, FAULT_GRACE_TICKS, KILL_REAP_WAIT, LOCKSTEP_SILENCE, LOCKSTEP_WAKE_LIMIT, OVERRUN, WARMUP_OVERRUN, WARMUP_TICKS,
+    CHILD_LOOK_INTERVAL, FAULT_GRACE_TICKS, KILL_REAP_WAIT, LOCKSTEP_SILENCE, LOCKSTEP_WAKE_LIMIT, OVERRUN, REAP_POLL, WARMUP_OVERRUN,
+    WARMUP_TICKS,
 };
 use cohort_msgs::{CommandMsg, TickMsg};
 use ports::{Clock, Processes, Schedule, TickPorts};
@@ -190,7 +191,7 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
         if self.cfg.mode == Mode::Lockstep && sig == libc::SIGKILL {
             let t0 = self.clock.now_ns();
             while self.procs.agent_alive(agent) && self.clock.now_ns() - t0 < KILL_REAP_WAIT.as_nanos() as u64 {
-                self.clock.sleep(Duration::from_micros(200));
+                self.clock.sleep(REAP_POLL);
             }
         }
     }
@@ -225,6 +226,10 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
         let spin = self.cfg.wait == WaitStrategy::Spinning;
         let mut quiet_since = self.clock.now_ns();
         loop {
+            if self.procs.stop_requested() {
+                // Ctrl-C or SIGTERM while waiting (an agent may be stopped): end between ticks.
+                return Ok(());
+            }
             self.collect(k, None)?;
             let pending = self.ledger.pending();
             if pending.is_empty() {

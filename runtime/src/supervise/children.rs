@@ -87,7 +87,7 @@ impl ChildProc {
     pub fn finish(&mut self, timeout: std::time::Duration) {
         let start = std::time::Instant::now();
         while self.alive() && start.elapsed() < timeout {
-            std::thread::sleep(std::time::Duration::from_millis(5));
+            std::thread::sleep(crate::timeouts::FINISH_POLL);
         }
         if self.alive() {
             self.signal(libc::SIGCONT);
