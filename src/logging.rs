@@ -9,13 +9,19 @@ use std::io::Write;
 /// The environment variable that sets the level (and carries `--log` to the children).
 pub const ENV: &str = "COHORT_LOG";
 
-/// `--log LEVEL`: one of `off error warn info debug trace`, or `env_logger` directives.
+/// `--log LEVEL`: comma-separated directives, each a level (`off error warn info debug trace`),
+/// a module (all of its logs), or `module=level`.
 pub fn parse_level(s: &str) -> Result<String, String> {
-    let first = s.split(',').next().unwrap_or_default();
-    let level = first.rsplit('=').next().unwrap_or_default();
-    match level.to_ascii_lowercase().as_str() {
-        "off" | "error" | "warn" | "info" | "debug" | "trace" => Ok(s.to_string()),
-        _ => Err(format!("`{s}`: expected one of off, error, warn, info, debug, trace (optionally as module=level)")),
+    const LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
+    let module = |m: &str| !m.is_empty() && m.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':');
+    let directive_ok = |d: &str| match d.split_once('=') {
+        Some((m, level)) => module(m) && LEVELS.contains(&level.to_ascii_lowercase().as_str()),
+        None => LEVELS.contains(&d.to_ascii_lowercase().as_str()) || module(d),
+    };
+    if !s.is_empty() && s.split(',').all(directive_ok) {
+        Ok(s.to_string())
+    } else {
+        Err(format!("`{s}`: expected levels (off, error, warn, info, debug, trace), modules, or module=level, comma-separated"))
     }
 }
 
@@ -51,10 +57,10 @@ mod tests {
 
     #[test]
     fn levels_are_checked() {
-        for ok in ["warn", "INFO", "cohort=debug", "off", "iceoryx2=error,cohort=trace"] {
+        for ok in ["warn", "INFO", "cohort=debug", "off", "iceoryx2=error,cohort=trace", "cohort", "cohort::roles=info"] {
             assert!(parse_level(ok).is_ok(), "{ok}");
         }
-        for bad in ["loud", "", "cohort=", "7"] {
+        for bad in ["", "cohort=", "warn,foo=bogus", "a b", "=warn", "cohort=loud"] {
             assert!(parse_level(bad).is_err(), "{bad}");
         }
     }

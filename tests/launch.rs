@@ -372,3 +372,57 @@ fn process_loops_allocate_only_what_iceoryx2_does_per_sample() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// Lock-step never skips a tick: with every agent killed early, the plant alone paces the run,
+/// and the record has one row per tick, each at its own time (once, 3 378 rows were recorded
+/// for 30 000 ticks, row times wrong).
+#[test]
+fn lockstep_keeps_every_tick_when_every_agent_is_dead() {
+    let _serial = serial();
+    let dir = std::env::temp_dir().join(format!("cohort-launch-{}-all-dead", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut toml = std::fs::read_to_string(scenario("s05_two_wmm_bar.toml")).unwrap();
+    toml.push_str("\n[[faults]]\nagent = 0\nat = 0.2\nkind = \"kill\"\n\n[[faults]]\nagent = 1\nat = 0.2\nkind = \"kill\"\n");
+    let file = dir.join("all_dead.toml");
+    std::fs::write(&file, toml).unwrap();
+    let run = dir.join("run");
+    let o = cohort(&["launch", file.to_str().unwrap(), "--mode", "lockstep", "--duration", "6", "--record", run.to_str().unwrap()]);
+    let timing = json(&run.join("timing.json"));
+    assert_eq!(timing["ticks"].as_u64(), Some(6000), "{}", text(&o));
+    let csv = std::fs::read_to_string(run.join("record.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 6000, "one row per tick");
+    for (k, row) in rows.iter().enumerate() {
+        let t: f64 = row.split(',').next().unwrap().parse().unwrap();
+        assert_eq!(t, k as f64 * 1e-3, "row {k} is at its tick's time");
+    }
+    let agents = timing["agents"].as_array().unwrap();
+    assert!(agents.iter().all(|a| a["fault"]["tick"].as_u64() == Some(200)), "{timing}");
+}
+
+/// A run's tools use the scenario as the run used it: after `--period 0.002` a lock-step run
+/// still replays bit for bit (replay once read the file's 1 ms period and differed from tick 49).
+#[test]
+fn replay_follows_the_run_plan_overrides() {
+    let _serial = serial();
+    let run = std::env::temp_dir().join(format!("cohort-launch-{}-period", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run);
+    let r = run.to_str().unwrap();
+    let o = cohort(&[
+        "launch",
+        &scenario("s01_unicycle_circle.toml"),
+        "--mode",
+        "lockstep",
+        "--period",
+        "0.002",
+        "--duration",
+        "2",
+        "--record",
+        r,
+    ]);
+    assert!(run.join("plan.json").exists(), "{}", text(&o));
+    let o = cohort(&["replay", r]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(text(&o).contains("every command reproduced bit for bit"), "{}", text(&o));
+}

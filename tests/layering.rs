@@ -66,7 +66,8 @@ fn every_dependency_points_down() {
             assert!(!deps(infra).contains(above), "{infra} must not depend on {above}");
         }
     }
-    // Every crate that talks iceoryx2 stays clear of the controller trait's crate.
+    // Every library crate that talks iceoryx2 stays clear of the controller trait's crate. The
+    // binary (`cohort`) sits above all of them by design: it wires the layers together.
     for (c, _) in g.iter().filter(|(c, _)| c.starts_with("cohort-") && deps(c).contains("iceoryx2")) {
         assert!(!deps(c).contains("cohort-agents"), "{c} talks iceoryx2 and depends on cohort-agents");
     }

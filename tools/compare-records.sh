@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Runs every shipped scenario in lock-step with two builds of `cohort` and compares the
-# records byte for byte (a refactor must not change one bit of any lock-step run).
+# Runs every shipped scenario in lock-step with two builds of `cohort` and compares what each
+# run wrote byte for byte: record.csv, record.mcap and criteria.json (a refactor must not change
+# one bit of any lock-step run). Prints one line per scenario with the digests.
 # Usage: tools/compare-records.sh OLD_COHORT NEW_COHORT [SCENARIO…]
 set -uo pipefail
 old=$1 new=$2; shift 2
@@ -17,11 +18,13 @@ for f in "${files[@]}"; do
     "$bin" launch "$f" --mode lockstep --record "$work/$side/$id" >"$work/$id.$side.log" 2>&1
     echo $? >"$work/$id.$side.rc"
   done
-  a=$(sha256sum <"$work/old/$id/record.csv" 2>/dev/null | cut -c1-16)
-  b=$(sha256sum <"$work/new/$id/record.csv" 2>/dev/null | cut -c1-16)
-  rows=$(($(wc -l <"$work/new/$id/record.csv" 2>/dev/null || echo 1) - 1))
-  verdict=identical
-  if [ -z "$a" ] || [ "$a" != "$b" ]; then verdict=DIFFERENT; status=1; fi
-  echo "$id: rows $rows, exit $(cat "$work/$id.old.rc")/$(cat "$work/$id.new.rc"), sha256 $a / $b: $verdict"
+  line="$id: exit $(cat "$work/$id.old.rc")/$(cat "$work/$id.new.rc")"
+  for out in record.csv record.mcap criteria.json; do
+    a=$(sha256sum <"$work/old/$id/$out" 2>/dev/null | cut -c1-16)
+    b=$(sha256sum <"$work/new/$id/$out" 2>/dev/null | cut -c1-16)
+    if [ -n "$a" ] && [ "$a" = "$b" ]; then line="$line, $out $a"; else line="$line, $out DIFFERENT ($a / $b)"; status=1; fi
+  done
+  echo "$line"
+  rm -rf "$work/old/$id" "$work/new/$id"
 done
 exit $status

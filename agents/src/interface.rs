@@ -80,6 +80,33 @@ pub struct Publication {
     pub healthy: bool,
 }
 
+/// How many plain values a [`Publication`] has ([`Publication::values`]).
+pub const PUBLICATION_LEN: usize = 11;
+
+impl Publication {
+    /// The one plain layout of a publication, as the record keeps it and replay reads it:
+    /// tick, pose (3), velocity (2), EE (2), EE velocity (2), healthy (1 or 0).
+    pub fn values(&self) -> [f64; PUBLICATION_LEN] {
+        let [x, y, phi] = self.pose;
+        let ([vx, vy], [ex, ey], [evx, evy]) = (self.velocity, self.ee, self.ee_velocity);
+        [self.tick as f64, x, y, phi, vx, vy, ex, ey, evx, evy, f64::from(u8::from(self.healthy))]
+    }
+
+    /// The inverse of [`Publication::values`]; `None` for a row that holds no publication
+    /// (a NaN tick: nothing heard yet) or is too short.
+    pub fn from_values(v: &[f64]) -> Option<Publication> {
+        let v: &[f64; PUBLICATION_LEN] = v.get(..PUBLICATION_LEN)?.try_into().ok()?;
+        (!v[0].is_nan()).then(|| Publication {
+            tick: v[0] as u64,
+            pose: [v[1], v[2], v[3]],
+            velocity: [v[4], v[5]],
+            ee: [v[6], v[7]],
+            ee_velocity: [v[8], v[9]],
+            healthy: v[10] != 0.0,
+        })
+    }
+}
+
 /// Everything an agent may use at tick `tick`: its own sensors and its neighbours' latest
 /// publications (indexed by agent; `None` until first heard; its own slot is ignored).
 #[derive(Debug, Clone, Copy)]
@@ -180,5 +207,21 @@ impl Agent {
 
     pub fn controller(&self) -> &dyn Controller {
         self.controller.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod publication_tests {
+    use super::*;
+
+    #[test]
+    fn publications_round_trip_through_their_values() {
+        let p =
+            Publication { tick: 9, pose: [1.0, 2.0, 3.0], velocity: [4.0, -5.0], ee: [6.0, 7.0], ee_velocity: [8.0, 9.5], healthy: true };
+        assert_eq!(Publication::from_values(&p.values()), Some(p));
+        let sick = Publication { healthy: false, ..p };
+        assert_eq!(Publication::from_values(&sick.values()), Some(sick));
+        assert_eq!(Publication::from_values(&[f64::NAN; PUBLICATION_LEN]), None, "nothing heard yet");
+        assert_eq!(Publication::from_values(&p.values()[..10]), None, "too short");
     }
 }

@@ -20,10 +20,12 @@ pub const REALTIME_SEEN_SAMPLE_WAIT: Duration = Duration::from_millis(5);
 pub const CHILD_LOOK_INTERVAL: Duration = Duration::from_millis(10);
 /// Lock-step: the longest the scheduler sleeps on an event before looking after its children.
 pub const LOCKSTEP_WAKE_LIMIT: Duration = Duration::from_millis(50);
-/// A scheduler wake-up this late shifts the schedule instead of bursting to catch up: during
-/// the warm-up, and afterwards.
-pub const WARMUP_OVERRUN: Duration = Duration::from_millis(50);
-pub const OVERRUN: Duration = Duration::from_millis(5);
+/// Real time: the first paced tick is released this long after the warm-up, so the first
+/// wait is a whole one. (A wake-up later than one period shifts the schedule by its lateness
+/// instead of bursting to catch up: `Pacer::shift_after_overrun`.)
+pub const SCHEDULE_LEAD: Duration = Duration::from_millis(5);
+/// How often the launch's progress line is refreshed on a terminal.
+pub const PROGRESS_INTERVAL: Duration = Duration::from_millis(500);
 /// Lock-step: a process killed by the scenario is reaped for at most this long before the
 /// next tick is released, so it cannot answer it.
 pub const KILL_REAP_WAIT: Duration = Duration::from_secs(1);

@@ -318,7 +318,9 @@ impl Metrics {
             if self.detection[k].is_some() || v.lost_as_of < at {
                 continue;
             }
-            let everyone = (0..v.safe.len()).filter(|&i| i != dead && !v.safe[i]).all(|i| v.lost[i] & (1 << dead) != 0);
+            let everyone = (0..v.safe.len())
+                .filter(|&i| i != dead && !v.safe[i])
+                .all(|i| v.lost[i].checked_shr(dead as u32).is_some_and(|m| m & 1 != 0));
             if everyone {
                 self.detection[k] = Some(v.lost_as_of - at);
             }

@@ -7,8 +7,8 @@ use crate::criteria::{BasePoint, References};
 use crate::ScenarioSpec;
 use cohort_plant::hosted::PlantKind;
 
-/// Published values per agent: tick, pose (3), velocity (2), EE (2), EE velocity (2), healthy.
-pub const PUBLISHED_LEN: usize = 11;
+/// Published values per agent, in the layout of `Publication::values`.
+pub use cohort_agents::interface::PUBLICATION_LEN as PUBLISHED_LEN;
 
 /// Every column of a run of `spec`, in row order. `links`: the payload's grasp links
 /// (internal-force pairs), `refs`: each agent's references.

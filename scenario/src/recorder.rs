@@ -32,6 +32,7 @@ impl Recorder {
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
         let refs: Vec<References> = s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect();
         let names = record_schema::columns(s, &refs, grasp.as_ref().map_or(&[][..], |g| g.links()));
+        let width = names.len();
         // Rows reserved up front, so recording a run of the scenario's length never allocates.
         let rows = (scenario.ticks() / every.max(1)) as usize + 2;
         let columns = names.iter().map(|_| Vec::with_capacity(rows)).collect();
@@ -42,7 +43,7 @@ impl Recorder {
             internal: vec![0.0; links],
             applied: vec![Vector2::zeros(); n],
             every: every.max(1),
-            row: Vec::new(),
+            row: Vec::with_capacity(width),
         }
     }
 
@@ -130,22 +131,7 @@ impl Recorder {
             for &val in values.iter().take(len) {
                 self.push(val);
             }
-            let p = v.seen[i];
-            let pv = p.map_or([f64::NAN; PUBLISHED_LEN], |p| {
-                [
-                    p.tick as f64,
-                    p.pose[0],
-                    p.pose[1],
-                    p.pose[2],
-                    p.velocity[0],
-                    p.velocity[1],
-                    p.ee[0],
-                    p.ee[1],
-                    p.ee_velocity[0],
-                    p.ee_velocity[1],
-                    f64::from(u8::from(p.healthy)),
-                ]
-            });
+            let pv = v.seen[i].map_or([f64::NAN; PUBLISHED_LEN], |p| p.values());
             for val in pv {
                 self.push(val);
             }

@@ -4,27 +4,15 @@
 //! a real-time run shows where misses made the run differ from its controllers' intent.
 
 use clap::Args;
-use cohort_agents::interface::{Observation, Publication};
-use cohort_plant::hosted::Sensing;
-use cohort_scenario::Scenario;
+use cohort_agents::interface::{Observation, Publication, PUBLICATION_LEN};
+use cohort_plant::hosted::{Sensing, MAX_SENSING_LEN};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct ReplayArgs {
-    /// The run's directory (record.mcap and scenario.toml).
+    /// The run's directory (record.mcap, and plan.json or scenario.toml).
     pub run: PathBuf,
-}
-
-fn publication(v: &[f64]) -> Option<Publication> {
-    (!v[0].is_nan()).then(|| Publication {
-        tick: v[0] as u64,
-        pose: [v[1], v[2], v[3]],
-        velocity: [v[4], v[5]],
-        ee: [v[6], v[7]],
-        ee_velocity: [v[8], v[9]],
-        healthy: v[10] != 0.0,
-    })
 }
 
 pub fn replay(args: &ReplayArgs) -> ExitCode {
@@ -40,7 +28,7 @@ pub fn replay(args: &ReplayArgs) -> ExitCode {
 
 fn run(args: &ReplayArgs) -> Result<bool, String> {
     let record = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
-    let scenario = Scenario::load(&args.run.join("scenario.toml")).map_err(|e| e.to_string())?;
+    let scenario = crate::roles::plan::scenario_of_run(&args.run)?;
     let mut setup = scenario.setup().map_err(|e| e.to_string())?;
     let kind = scenario.spec.plant.kind;
     let n = setup.agents.len();
@@ -54,7 +42,7 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
     let mut safe = Vec::new();
     for i in 0..n {
         sensed.push((0..sensed_len).map(|k| col(format!("agent{i}.sensed[{k}]"))).collect::<Result<Vec<_>, _>>()?);
-        published.push((0..11).map(|k| col(format!("agent{i}.published[{k}]"))).collect::<Result<Vec<_>, _>>()?);
+        published.push((0..PUBLICATION_LEN).map(|k| col(format!("agent{i}.published[{k}]"))).collect::<Result<Vec<_>, _>>()?);
         applied.push((0..cmd_len).map(|k| col(format!("agent{i}.command[{k}]"))).collect::<Result<Vec<_>, _>>()?);
         safe.push(col(format!("agent{i}.safe"))?);
     }
@@ -63,12 +51,15 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
     let mut first = vec![None; n];
     let mut worst = vec![0.0f64; n];
     let mut compared = 0u64;
-    let mut buf = [0.0; 15];
+    let mut buf = [0.0; MAX_SENSING_LEN];
+    let mut pub_buf = [0.0; PUBLICATION_LEN];
     let mut seen: Vec<Option<Publication>> = vec![None; n];
     for k in 0..rows.saturating_sub(1) {
         for j in 0..n {
-            let p: Vec<f64> = published[j].iter().map(|c| c[k]).collect();
-            seen[j] = publication(&p);
+            for (b, c) in pub_buf.iter_mut().zip(&published[j]) {
+                *b = c[k];
+            }
+            seen[j] = Publication::from_values(&pub_buf);
         }
         for i in 0..n {
             if safe[i][k] != 0.0 || safe[i][k + 1] != 0.0 {

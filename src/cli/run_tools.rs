@@ -2,7 +2,6 @@
 //! reading the MCAP record (not the CSV the plant also wrote), so they work on any copy.
 
 use clap::Args;
-use cohort_scenario::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -19,7 +18,7 @@ pub struct ExportArgs {
 
 #[derive(Args)]
 pub struct PlotArgs {
-    /// The run's directory (holding record.mcap and scenario.toml).
+    /// The run's directory (holding record.mcap, and plan.json or scenario.toml).
     pub run: PathBuf,
     /// Where the figures go (default RUN/figures).
     #[arg(long)]
@@ -56,7 +55,7 @@ pub fn export(args: &ExportArgs) -> ExitCode {
 pub fn plot(args: &PlotArgs) -> ExitCode {
     let run = || -> Result<Vec<PathBuf>, String> {
         let record = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
-        let scenario = Scenario::load(&args.run.join("scenario.toml")).map_err(|e| e.to_string())?;
+        let scenario = crate::roles::plan::scenario_of_run(&args.run)?;
         let out = args.out.clone().unwrap_or_else(|| args.run.join("figures"));
         crate::figures::write_figures(&record, &scenario.spec, &out)
     };

@@ -7,7 +7,7 @@ mod summary;
 
 use crate::roles;
 use clap::{Args, ValueEnum};
-use cohort_msgs::{CommandMsg, TickMsg};
+use cohort_msgs::{CommandMsg, PlantMsg, TickMsg};
 use cohort_runtime::clock::WaitStrategy;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::scheduler::ports::MonotonicClock;
@@ -271,7 +271,9 @@ fn supervise(
         println!("warning: --wait spinning with {} busy-polling processes on {cores} CPUs: they will take turns (ms each) or, under SCHED_FIFO, starve each other; spinning is for one isolated core per process", n + 2);
     }
     let started = std::time::Instant::now();
-    let ports = SchedulerPorts { ticks: &tick_out, commands: &commands };
+    // Lock-step waits for the plant as well as the agents (none with real devices only).
+    let plant_state: Option<Inlet<PlantMsg>> = if io != IoMode::Hardware { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
+    let ports = SchedulerPorts { ticks: &tick_out, commands: &commands, plant: plant_state.as_ref(), plant_seen: Default::default() };
     let result = scheduler::run(&cfg, &ports, &mut RunProcesses { core: &mut core, agents: &mut agents }, &MonotonicClock, &progress);
     let wall = started.elapsed();
     show.store(false, Ordering::Relaxed);

@@ -27,7 +27,7 @@ pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicB
             );
             let _ = std::io::stdout().flush();
             printed = true;
-            std::thread::sleep(Duration::from_millis(500));
+            std::thread::sleep(cohort_runtime::timeouts::PROGRESS_INTERVAL);
         }
         if printed {
             println!();
@@ -72,6 +72,13 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
             "scheduler overruns (woke > 1 period late, schedule shifted): {} ({:.1} ms in all)",
             r.overruns,
             r.shifted_ns as f64 / 1e6
+        );
+    }
+    if r.plant_stalls > 0 {
+        println!(
+            "plant stalls (a tick not taken within {} s, stopped?): {}",
+            cohort_runtime::timeouts::LOCKSTEP_SILENCE.as_secs(),
+            r.plant_stalls
         );
     }
     let budget_ok = r.end_to_end.summary().max < (spec.period * 1e9) as u64;
@@ -120,6 +127,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         "interrupted": r.interrupted,
         "overruns": r.overruns,
         "shifted_ns": r.shifted_ns,
+        "plant_stalls": r.plant_stalls,
     });
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
         .map_err(|e| format!("timing.json: {e}"))?;

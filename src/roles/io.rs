@@ -14,7 +14,7 @@ use cohort_plant::hosted::Sensing;
 use cohort_plant::sensors::ArmObservation;
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_runtime::tick::{AgentSet, Intake};
+use cohort_runtime::tick::{AgentSet, Applied, Intake};
 use cohort_scenario::IoMode;
 use nalgebra::Vector2;
 use std::io::Write;
@@ -214,15 +214,14 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
         |(intake, _)| intake.complete(mine),
     )?;
     for s in served.iter_mut() {
-        if intake.applies(s.agent) {
-            if let Some(c) = &s.fresh {
-                // A refused or malformed command holds zero torque (the drives stay enabled).
-                s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]);
+        match intake.apply(s.agent, s.fresh) {
+            // A refused or malformed command holds zero torque (the drives stay enabled).
+            Applied::Fresh(c) => s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]),
+            Applied::Held => {}
+            Applied::Safe => {
+                s.safe = false;
+                s.held = None;
             }
-        }
-        if intake.safe(s.agent) {
-            s.safe = false;
-            s.held = None;
         }
     }
     Ok(())

@@ -93,6 +93,18 @@ impl RunPlan {
     }
 }
 
+/// The scenario of a finished run, for the tools that read it: the `scenario.toml` beside its
+/// record (a copy the user may edit, e.g. to replay the observations through other gains), with
+/// the launch's overrides from its plan (e.g. `--period`), when it has one.
+pub fn scenario_of_run(dir: &Path) -> Result<Scenario, String> {
+    let mut s = Scenario::load(&dir.join("scenario.toml")).map_err(|e| e.to_string())?;
+    let plan = dir.join(PLAN_FILE);
+    if plan.is_file() {
+        s.spec.period = RunPlan::read(&plan)?.period;
+    }
+    Ok(s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,7 +7,7 @@ use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
-use cohort_runtime::tick::{AgentSet, Intake};
+use cohort_runtime::tick::{AgentSet, Applied, Intake};
 use cohort_scenario::closed_loop::{Observer, TickView};
 use cohort_scenario::criteria::Metrics;
 use cohort_scenario::recorder::{Both, Recorder};
@@ -89,18 +89,19 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 |(intake, _)| intake.complete(everyone),
             )?;
             for i in 0..n {
-                if !intake.applies(i) {
-                    fresh[i] = None;
-                }
-                is_fresh[i] = fresh[i].is_some() && !intake.safe(i);
-                if let Some(c) = &fresh[i] {
-                    held[i] = c.command();
-                    lost[i] = c.lost_mask;
-                    seen[i] = Some(super::publication::from_msg(&c.publication));
-                }
-                if intake.safe(i) {
-                    held[i] = None;
-                    safe[i] = true;
+                is_fresh[i] = false;
+                match intake.apply(i, fresh[i]) {
+                    Applied::Fresh(c) => {
+                        is_fresh[i] = true;
+                        held[i] = c.command();
+                        lost[i] = c.lost_mask;
+                        seen[i] = Some(super::publication::from_msg(&c.publication));
+                    }
+                    Applied::Held => {}
+                    Applied::Safe => {
+                        held[i] = None;
+                        safe[i] = true;
+                    }
                 }
             }
             for i in 0..n {

@@ -229,7 +229,8 @@ impl Controller for CooperativeController {
     }
 
     fn lost_neighbours(&self) -> u64 {
-        self.alive.iter().enumerate().filter(|(_, &a)| !a).fold(0, |m, (j, _)| m | (1u64 << j))
+        // Agent j is bit j of 64 (a scenario has at most 64 agents); none is folded onto another.
+        self.alive.iter().enumerate().filter(|(_, &a)| !a).fold(0, |m, (j, _)| m | 1u64.checked_shl(j as u32).unwrap_or(0))
     }
 
     fn diagnostics(&self) -> Diagnostics {

@@ -75,7 +75,7 @@ fn publish(tick: u64, pose: Vector3<f64>, last: &Publication, period: f64) -> Pu
     Publication { tick, pose: pose.into(), velocity, healthy: true, ..Publication::default() }
 }
 
-/// Law 4 on a path known in advance (S1–S3).
+/// The tracking law on a path known in advance (S1–S3).
 pub struct UnicycleTracking {
     index: usize,
     period: f64,

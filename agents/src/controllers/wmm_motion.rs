@@ -23,7 +23,7 @@ pub struct WmmMotionSpec {
     pub base_reference: PathSpec,
     /// Path of the end effector.
     pub ee_reference: PathSpec,
-    /// Law 4's gains and options (`k`, `k_theta`, Assumption 1, tie-break …).
+    /// The tracking law's gains and options (`k`, `k_theta`, Assumption 1, tie-break …).
     pub law: LawSpec,
     /// Static obstacles; empty: the scenario's `[[obstacles]]` (round, α = β = 1).
     #[serde(default)]

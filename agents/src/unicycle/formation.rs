@@ -55,7 +55,7 @@ enum Anchor {
     Path { path: PosePath, tangent: bool },
 }
 
-/// Law 4 on a formation slot.
+/// The tracking law on a formation slot.
 #[derive(Debug, Clone)]
 pub struct FormationController {
     anchor: Anchor,

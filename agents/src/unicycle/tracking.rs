@@ -25,7 +25,7 @@ pub struct TrackingConfig {
     pub neighbours: Option<AvoidanceSpec>,
 }
 
-/// Law 4 on a path known in advance.
+/// The tracking law on a path known in advance.
 #[derive(Debug, Clone)]
 pub struct TrackingController {
     path: PointPath,

@@ -72,7 +72,7 @@ pub struct MotionGains {
     #[serde(default = "default_damping")]
     pub damping: f64,
     /// Bound on each component of `z̈_d`, rad/s² (`[θ̈_R, θ̈_L, θ̈_1, θ̈_2]`): the torque budget.
-    /// The wheel-rate references are slew-limited to the same bound. Law 4's `ω` swings fast
+    /// The wheel-rate references are slew-limited to the same bound. The tracking law's `ω` swings fast
     /// and has corners (Assumption 1, the tie-break) that would otherwise spike `τ`.
     #[serde(default = "unbounded4")]
     pub accel_max: [f64; 4],
@@ -247,7 +247,7 @@ impl MotionLaw {
         &self.gains
     }
 
-    /// Law 4 on the axle point, with its trace (θ_d, e_θ, detecting …).
+    /// The tracking law on the axle point, with its trace (θ_d, e_θ, detecting …).
     pub fn base_law(&self) -> &TrackingLaw {
         &self.base
     }

@@ -63,6 +63,9 @@ impl Command {
     }
 }
 
+/// The most plain values any robot kind's sensing has ([`Sensing::values`]).
+pub const MAX_SENSING_LEN: usize = 15;
+
 /// An agent's own sensor readings at one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sensing {
@@ -106,8 +109,8 @@ impl Sensing {
 
     /// The readings as plain values in message order (`q, ż, F_world, F_link2` for a WMM;
     /// `q, q̇, F` for the arm; the pose for a unicycle) and how many are used.
-    pub fn values(&self) -> ([f64; 15], usize) {
-        let mut v = [0.0; 15];
+    pub fn values(&self) -> ([f64; MAX_SENSING_LEN], usize) {
+        let mut v = [0.0; MAX_SENSING_LEN];
         match self {
             Sensing::Wmm(o) => {
                 v[..7].copy_from_slice(o.q.as_slice());

@@ -11,8 +11,7 @@ use crate::clock::WaitStrategy;
 use crate::stats::Latency;
 use crate::tick::{FaultCause, TickLedger, TooManyAgents};
 use crate::timeouts::{
-    CHILD_LOOK_INTERVAL, FAULT_GRACE_TICKS, KILL_REAP_WAIT, LOCKSTEP_SILENCE, LOCKSTEP_WAKE_LIMIT, OVERRUN, REAP_POLL, WARMUP_OVERRUN,
-    WARMUP_TICKS,
+    CHILD_LOOK_INTERVAL, FAULT_GRACE_TICKS, KILL_REAP_WAIT, LOCKSTEP_SILENCE, LOCKSTEP_WAKE_LIMIT, REAP_POLL, SCHEDULE_LEAD, WARMUP_TICKS,
 };
 use cohort_msgs::{CommandMsg, TickMsg};
 use ports::{Clock, Processes, Schedule, TickPorts};
@@ -66,6 +65,8 @@ pub struct LoopResult {
     /// time the schedule was shifted by for them.
     pub overruns: u64,
     pub shifted_ns: u64,
+    /// Lock-step ticks the plant took longer than the silence limit to take (stopped?).
+    pub plant_stalls: u64,
 }
 
 /// Why the loop could not run.
@@ -75,6 +76,12 @@ pub enum LoopError<E: std::fmt::Debug + std::fmt::Display> {
     TooManyAgents(#[from] TooManyAgents),
     #[error("{0}")]
     Port(E),
+}
+
+/// Real time: the run of misses that faults an agent at the release of tick `k` — none during
+/// the warm-up and the grace after it (misses are counted, nobody is faulted).
+pub fn fault_threshold(k: u64, fault_after: u32) -> Option<u32> {
+    (k > FAULT_GRACE_TICKS + WARMUP_TICKS).then_some(fault_after)
 }
 
 /// The loop's own state between ticks.
@@ -111,6 +118,7 @@ where
         interrupted: false,
         overruns: 0,
         shifted_ns: 0,
+        plant_stalls: 0,
     };
     let mut run = Run { cfg, ports, procs, clock, progress, ledger, res, last_look: 0 };
     run.ticks().map_err(LoopError::Port)?;
@@ -123,7 +131,8 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
         let mut injections = cfg.injections.clone();
         injections.sort();
         injections.reverse();
-        let mut schedule: Box<dyn Schedule> = self.clock.schedule(cfg.period, WARMUP_OVERRUN, cfg.wait);
+        // Made when pacing begins, after the warm-up (lock-step: never).
+        let mut schedule: Option<Box<dyn Schedule>> = None;
         let warmup = if cfg.mode == Mode::Realtime { WARMUP_TICKS.min(cfg.ticks) } else { 0 };
         let mut release_prev = 0u64;
         for k in 0..cfg.ticks {
@@ -135,11 +144,9 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                 let Some((_, j, sig)) = injections.pop() else { break };
                 self.inject(j, sig);
             }
-            if cfg.mode == Mode::Realtime && k == warmup {
-                schedule = self.clock.schedule(cfg.period, OVERRUN, cfg.wait);
-            }
             let paced = cfg.mode == Mode::Realtime && k >= warmup;
             let release = if paced {
+                let schedule = schedule.get_or_insert_with(|| self.clock.schedule(cfg.period, SCHEDULE_LEAD, cfg.wait));
                 let late = schedule.wait(k - warmup);
                 self.res.wake.record(late);
                 if schedule.shift_after_overrun(late) {
@@ -152,7 +159,7 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
             };
             if paced && k > warmup {
                 self.collect(k - 1, Some(release))?;
-                let fault_after = (k > FAULT_GRACE_TICKS + WARMUP_TICKS).then_some(cfg.fault_after);
+                let fault_after = fault_threshold(k, cfg.fault_after);
                 self.deadline(k - 1, fault_after, release_prev);
             }
             if self.clock.now_ns().saturating_sub(self.last_look) > CHILD_LOOK_INTERVAL.as_nanos() as u64 {
@@ -220,11 +227,16 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
         }
     }
 
-    /// Lock-step: waits until every live agent answered tick `k`; a dead process is faulted,
-    /// a silent one (stopped) after [`LOCKSTEP_SILENCE`] without progress.
+    /// Lock-step: waits until every live agent answered tick `k` and the plant has taken it.
+    /// A dead process is faulted; an agent silent for [`LOCKSTEP_SILENCE`] after its sensing
+    /// was out is faulted as silent (its own clock: others' answers do not restart it); a
+    /// plant that has not taken the tick for that long is reported as stalled, not blamed on
+    /// the agents.
     fn lockstep_wait(&mut self, k: u64, release: u64) -> Result<(), P::Error> {
         let spin = self.cfg.wait == WaitStrategy::Spinning;
-        let mut quiet_since = self.clock.now_ns();
+        let limit = LOCKSTEP_SILENCE.as_nanos() as u64;
+        let mut sensing_out: Option<u64> = None;
+        let mut stall_counted = false;
         loop {
             if self.procs.stop_requested() {
                 // Ctrl-C or SIGTERM while waiting (an agent may be stopped): end between ticks.
@@ -232,12 +244,20 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
             }
             self.collect(k, None)?;
             let pending = self.ledger.pending();
-            if pending.is_empty() {
+            // The plant has taken the tick (and sent the agents their sensing): with every
+            // agent faulted, the plant alone paces the run, so no tick is ever dropped.
+            let plant_has_it = self.ports.plant_reached(k)?;
+            if plant_has_it && sensing_out.is_none() {
+                sensing_out = Some(self.clock.now_ns());
+            }
+            if pending.is_empty() && plant_has_it {
                 let last = self.ledger.last_stamp().unwrap_or(release);
                 self.res.end_to_end.record(last.saturating_sub(release));
                 return Ok(());
             }
-            if spin {
+            if !plant_has_it {
+                self.ports.wait_plant(self.cfg.poll, LOCKSTEP_WAKE_LIMIT)?;
+            } else if spin {
                 for _ in 0..4096 {
                     std::hint::spin_loop();
                 }
@@ -259,13 +279,16 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                     }
                 }
             }
-            if !self.ledger.answered().is_empty() {
-                quiet_since = now;
-            }
-            if now.saturating_sub(quiet_since) > LOCKSTEP_SILENCE.as_nanos() as u64 {
-                for i in self.ledger.pending().iter() {
-                    self.ledger.fault(i, k, FaultCause::Silent);
+            match sensing_out {
+                Some(t0) => {
+                    self.ledger.fault_silent(k, now.saturating_sub(t0), limit);
                 }
+                None if !stall_counted && now.saturating_sub(release) > limit => {
+                    // Counted (and reported at the end), never logged from the loop.
+                    stall_counted = true;
+                    self.res.plant_stalls += 1;
+                }
+                None => {}
             }
         }
     }

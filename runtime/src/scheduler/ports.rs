@@ -27,6 +27,11 @@ pub trait TickPorts {
     fn drain_commands(&self, each: &mut dyn FnMut(&CommandMsg)) -> Result<(), Self::Error>;
     /// Lock-step: waits for commands, polling for `poll` first, at most `limit`.
     fn wait_commands(&self, poll: Duration, limit: Duration) -> Result<(), Self::Error>;
+    /// Whether the plant has published its state of `tick` (always, when the run has no plant:
+    /// real devices only). Lock-step releases no tick before the plant has taken the last.
+    fn plant_reached(&self, tick: u64) -> Result<bool, Self::Error>;
+    /// Lock-step: waits for the plant's state, polling for `poll` first, at most `limit`.
+    fn wait_plant(&self, poll: Duration, limit: Duration) -> Result<(), Self::Error>;
 }
 
 /// The time the scheduler runs on.

@@ -25,6 +25,10 @@ struct World {
     stop_at: Option<u64>,
     /// `(tick, ns)`: the clock jumps by `ns` right after `tick` is released.
     stall: Option<(u64, u64)>,
+    /// The plant publishes its state of a tick this long after the tick's release.
+    plant_lag: u64,
+    /// `(tick, ns)`: the plant takes this much longer for one tick (it was stopped).
+    plant_stall: Option<(u64, u64)>,
 }
 
 impl World {
@@ -41,11 +45,17 @@ impl World {
             core_dies_at: None,
             stop_at: None,
             stall: None,
+            plant_lag: 0,
+            plant_stall: None,
         }
     }
 
     fn last_tick(&self) -> u64 {
         self.released.borrow().last().map_or(0, |t| t.tick)
+    }
+
+    fn lag(&self, tick: u64) -> u64 {
+        self.plant_lag + self.plant_stall.filter(|s| s.0 == tick).map_or(0, |s| s.1)
     }
 
     fn masks(&self, k: u64) -> (u64, u64) {
@@ -94,7 +104,8 @@ impl TickPorts for World {
                 continue;
             }
             if let Some(delay) = answer(t.tick) {
-                let stamp = t.release_ns + delay;
+                // An agent answers after its sensing, which the plant sends once it has the tick.
+                let stamp = t.release_ns + self.lag(t.tick) + delay;
                 self.inbox.borrow_mut().push(CommandMsg {
                     tick: t.tick,
                     sensor_stamp_ns: t.release_ns,
@@ -118,6 +129,16 @@ impl TickPorts for World {
         let (ready, later): (Vec<_>, Vec<_>) = self.inbox.borrow_mut().drain(..).partition(|c| c.stamp_ns <= now);
         *self.inbox.borrow_mut() = later;
         ready.iter().for_each(each);
+        Ok(())
+    }
+    fn plant_reached(&self, tick: u64) -> Result<bool, String> {
+        let released = self.released.borrow();
+        Ok(released.get(tick as usize).is_some_and(|t| self.now.get() >= t.release_ns + self.lag(t.tick)))
+    }
+    fn wait_plant(&self, _: Duration, limit: Duration) -> Result<(), String> {
+        let due = self.released.borrow().last().map_or(0, |t| t.release_ns + self.lag(t.tick));
+        let until = self.now.get() + limit.as_nanos() as u64;
+        self.now.set(due.min(until).max(self.now.get()));
         Ok(())
     }
     fn wait_commands(&self, _: Duration, limit: Duration) -> Result<(), String> {
@@ -315,4 +336,55 @@ fn more_agents_than_the_tick_can_name_are_refused() {
     let e = run(&config(Mode::Lockstep, 65, 1), &w, &mut Procs(&w), &clock, &Progress::default()).unwrap_err();
     assert!(matches!(e, LoopError::TooManyAgents(_)));
     assert!(w.released.borrow().is_empty());
+}
+
+#[test]
+fn lockstep_with_every_agent_faulted_is_paced_by_the_plant() {
+    // Both agents die at tick 3; the plant takes 3 ms per tick. No tick may be released before
+    // the plant has taken the one before (a tick buffer would otherwise overflow and drop ticks).
+    let mut w = World::new(vec![prompt(), prompt()]);
+    w.deaths = vec![(3, 0), (3, 1)];
+    w.plant_lag = 3_000_000;
+    let r = go(&config(Mode::Lockstep, 2, 50), &w);
+    assert_eq!(r.ticks_done, 50);
+    assert!(r.faults.iter().all(|f| f.as_ref().is_some_and(|f| f.0 == 3)));
+    let released = w.released.borrow();
+    for k in 1..released.len() {
+        assert!(
+            released[k].release_ns >= released[k - 1].release_ns + w.plant_lag,
+            "tick {k} released before the plant took tick {}",
+            k - 1
+        );
+    }
+}
+
+#[test]
+fn lockstep_faults_a_frozen_agent_though_the_others_answer() {
+    // Agent 1 freezes at tick 3 (alive, silent); agent 0 keeps answering. Before, the others'
+    // answers restarted the silence clock, and the run waited for ever.
+    let w = World::new(vec![prompt(), Box::new(|k| (k < 3).then_some(10))]);
+    let r = go(&config(Mode::Lockstep, 2, 8), &w);
+    assert_eq!(r.ticks_done, 8);
+    assert_eq!(r.faults[1], Some((3, "no command for 2 s (stopped?)".into())));
+    assert!(r.faults[0].is_none());
+    assert_eq!(w.masks(5), (0b01, 0b10));
+}
+
+#[test]
+fn a_stalled_plant_is_counted_and_the_agents_are_not_blamed() {
+    // The plant takes 3 s for tick 4: the agents cannot answer before their sensing is out.
+    let mut w = World::new(vec![prompt(), prompt()]);
+    w.plant_stall = Some((4, 3_000_000_000));
+    let r = go(&config(Mode::Lockstep, 2, 8), &w);
+    assert_eq!(r.ticks_done, 8);
+    assert!(r.faults.iter().all(Option::is_none), "{:?}", r.faults);
+    assert_eq!(r.plant_stalls, 1);
+}
+
+#[test]
+fn faults_wait_for_the_warmup_and_the_grace() {
+    let edge = WARMUP_TICKS + crate::timeouts::FAULT_GRACE_TICKS;
+    for (k, threshold) in [(0, None), (WARMUP_TICKS, None), (edge, None), (edge + 1, Some(3)), (u64::MAX, Some(3))] {
+        assert_eq!(fault_threshold(k, 3), threshold, "tick {k}");
+    }
 }

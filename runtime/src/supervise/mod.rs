@@ -8,7 +8,7 @@ pub use children::{ChildProc, SpawnError};
 
 use crate::ipc::{Inlet, IpcError, Outlet};
 use crate::scheduler::ports::{Processes, TickPorts};
-use cohort_msgs::{CommandMsg, TickMsg};
+use cohort_msgs::{CommandMsg, PlantMsg, TickMsg};
 use std::time::Duration;
 
 /// The plant/IO processes (`core`: the run cannot go on without them) and the agents.
@@ -40,6 +40,9 @@ impl Processes for RunProcesses<'_> {
 pub struct SchedulerPorts<'a> {
     pub ticks: &'a Outlet<TickMsg>,
     pub commands: &'a Inlet<CommandMsg>,
+    /// The plant's state, when the run has a plant: lock-step waits for it too.
+    pub plant: Option<&'a Inlet<PlantMsg>>,
+    pub plant_seen: std::cell::Cell<Option<u64>>,
 }
 
 impl TickPorts for SchedulerPorts<'_> {
@@ -52,5 +55,18 @@ impl TickPorts for SchedulerPorts<'_> {
     }
     fn wait_commands(&self, poll: Duration, limit: Duration) -> Result<(), IpcError> {
         self.commands.wait_polling_first(poll, Some(limit))
+    }
+    fn wait_plant(&self, poll: Duration, limit: Duration) -> Result<(), IpcError> {
+        match self.plant {
+            Some(p) => p.wait_polling_first(poll, Some(limit)),
+            None => Ok(()),
+        }
+    }
+    fn plant_reached(&self, tick: u64) -> Result<bool, IpcError> {
+        let Some(p) = self.plant else { return Ok(true) };
+        let mut seen = self.plant_seen.get();
+        p.drain(|m| seen = Some(seen.map_or(m.tick, |s| s.max(m.tick))))?;
+        self.plant_seen.set(seen);
+        Ok(seen.is_some_and(|s| s >= tick))
     }
 }

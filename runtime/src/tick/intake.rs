@@ -4,6 +4,17 @@
 
 use super::agent_set::AgentSet;
 
+/// What a role does with one agent's actuators at one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Applied<T> {
+    /// Apply this answer (of the previous tick).
+    Fresh(T),
+    /// Keep the previous command.
+    Held,
+    /// Put the actuators into their safe state.
+    Safe,
+}
+
 /// What one role takes in for one released tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Intake {
@@ -48,9 +59,16 @@ impl Intake {
         self.apply.contains(i)
     }
 
-    /// Agent `i`'s answer arrived, is to be used and is not overruled by its safe state.
-    pub fn fresh(&self, i: usize) -> bool {
-        self.have.contains(i) && self.apply.contains(i) && !self.safe.contains(i)
+    /// What becomes of agent `i`'s actuators this tick, given the answer that `arrived` for it
+    /// (if any): the safe state overrules everything; an answer the scheduler declared in is
+    /// applied; anything else — nothing arrived, or an answer the scheduler did not count —
+    /// holds the previous command (zero-order hold).
+    pub fn apply<T>(&self, i: usize, arrived: Option<T>) -> Applied<T> {
+        match arrived {
+            _ if self.safe(i) => Applied::Safe,
+            Some(a) if self.applies(i) => Applied::Fresh(a),
+            _ => Applied::Held,
+        }
     }
 
     /// Agent `i` is held in its safe state.
@@ -105,9 +123,28 @@ mod tests {
             i.offer(a, 2);
         }
         assert!(i.applies(0) && !i.applies(1) && i.applies(2));
-        assert!(i.fresh(0));
-        assert!(!i.fresh(1), "arrived but not declared in by the scheduler");
-        assert!(!i.fresh(2), "declared in but held safe");
+        assert_eq!(i.apply(0, Some(())), Applied::Fresh(()));
+        assert_eq!(i.apply(1, Some(())), Applied::Held, "arrived but not declared in by the scheduler");
+        assert_eq!(i.apply(2, Some(())), Applied::Safe, "declared in but held safe");
         assert!(i.safe(2) && !i.safe(0));
+    }
+
+    #[test]
+    fn apply_is_fresh_held_or_safe() {
+        // (declared in, held safe, arrived, outcome)
+        let cases: &[(bool, bool, bool, Applied<u8>)] = &[
+            (true, false, true, Applied::Fresh(7)),
+            (true, false, false, Applied::Held), // declared in but not here (yet): hold
+            (false, false, true, Applied::Held), // here but not declared in: never applied
+            (false, false, false, Applied::Held),
+            (false, true, false, Applied::Safe),
+            (true, true, true, Applied::Safe), // the safe state overrules everything
+        ];
+        for &(declared, safe, arrived, outcome) in cases {
+            let apply = if declared { AgentSet::only(0) } else { AgentSet::EMPTY };
+            let held_safe = if safe { AgentSet::only(0) } else { AgentSet::EMPTY };
+            let i = Intake::new(2, apply, held_safe);
+            assert_eq!(i.apply(0, arrived.then_some(7u8)), outcome, "declared {declared} safe {safe} arrived {arrived}");
+        }
     }
 }

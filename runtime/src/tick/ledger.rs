@@ -12,6 +12,8 @@
 //! 3. **Release.** Tick `k` applies the answers that are in (none at tick 0), except those of
 //!    faulted agents, which are held in their safe state. Then collection starts afresh.
 //! 4. **Faults latch**: the first fault of an agent is kept, with its tick and cause.
+//! 5. **Silence** (lock-step): a live agent that has not answered a tick within the silence
+//!    limit of having its sensing is faulted; others answering does not restart its clock.
 
 use super::agent_set::AgentSet;
 
@@ -128,6 +130,20 @@ impl TickLedger {
             }
         }
         report
+    }
+
+    /// Rule 5 (lock-step): the live agents still without an answer to `tick` once they have
+    /// had their sensing for `waited_ns` are faulted as silent when that exceeds `limit_ns`.
+    /// Each agent's wait starts when its sensing was out, never reset by another's answer.
+    pub fn fault_silent(&mut self, tick: u64, waited_ns: u64, limit_ns: u64) -> AgentSet {
+        if waited_ns <= limit_ns {
+            return AgentSet::EMPTY;
+        }
+        let silent = self.pending();
+        for i in silent.iter() {
+            self.fault(i, tick, FaultCause::Silent);
+        }
+        silent
     }
 
     /// Lock-step: the live agents whose answer is not yet in.

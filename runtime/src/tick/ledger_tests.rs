@@ -163,3 +163,19 @@ fn more_agents_than_bits_are_refused() {
     let e = TickLedger::new(65).unwrap_err();
     assert_eq!(e.to_string(), "65 agents: a run has at most 64 (one bit each in the tick message)");
 }
+
+#[test]
+fn silence_faults_only_the_pending_and_only_past_the_limit() {
+    // (waited, limit, faulted)
+    let cases: &[(u64, u64, bool)] = &[(0, 10, false), (10, 10, false), (11, 10, true), (u64::MAX, 10, true)];
+    for &(waited, limit, faulted) in cases {
+        let mut l = TickLedger::new(3).unwrap();
+        l.offer(0, 5, 5, 1, None); // agent 0 answered: it is not silent, whoever else is
+        l.fault(2, 1, FaultCause::Exited);
+        let s = l.fault_silent(5, waited, limit);
+        assert_eq!(s.contains(1), faulted, "waited {waited} of {limit}");
+        assert!(!s.contains(0) && !s.contains(2));
+        assert_eq!(l.fault_of(1).is_some(), faulted);
+        assert_eq!(l.fault_of(2).map(|f| f.cause), Some(FaultCause::Exited), "the first fault stays");
+    }
+}

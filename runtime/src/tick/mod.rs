@@ -7,5 +7,5 @@ mod intake;
 mod ledger;
 
 pub use agent_set::AgentSet;
-pub use intake::Intake;
+pub use intake::{Applied, Intake};
 pub use ledger::{DeadlineReport, Fault, FaultCause, TickLedger, TooManyAgents, Verdict};
