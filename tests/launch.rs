@@ -426,3 +426,35 @@ fn replay_follows_the_run_plan_overrides() {
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert!(text(&o).contains("every command reproduced bit for bit"), "{}", text(&o));
 }
+
+/// Over-limit torques are saturated at the limit and counted, as a drive does, never refused:
+/// S5 with a 2 m/s payload reference needs more than the 40 N·m limit for a few ticks, and
+/// moves, tracks and passes (it used to refuse every command from tick 1 on and never move).
+/// `simulate` and `launch` give the same verdict.
+#[test]
+fn saturated_commands_still_apply_and_both_runners_agree() {
+    let _serial = serial();
+    let dir = tmp("fast-s5");
+    let toml = std::fs::read_to_string(scenario("s05_two_wmm_bar.toml")).unwrap().replace("rate = 0.1", "rate = 2.0");
+    let file = dir.join("s05_fast.toml");
+    std::fs::write(&file, toml).unwrap();
+    let run = dir.join("run");
+    let o = cohort(&["launch", file.to_str().unwrap(), "--mode", "lockstep", "--record", run.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let verdict = json(&run.join("criteria.json"));
+    for a in verdict["agents"].as_array().unwrap() {
+        let saturated = a["saturated"].as_u64().unwrap();
+        assert!((1..100).contains(&saturated), "saturated briefly: {verdict}");
+        assert_eq!(a["refused"].as_u64(), Some(0));
+    }
+    let csv = std::fs::read_to_string(run.join("record.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "agent0.saturated").expect("a saturated column");
+    let marked = csv.lines().skip(1).filter(|l| l.split(',').nth(col) == Some("1.0")).count();
+    assert_eq!(marked as u64, verdict["agents"][0]["saturated"].as_u64().unwrap(), "the record marks each saturated tick");
+    let moved: f64 =
+        csv.lines().last().unwrap().split(',').nth(header.iter().position(|h| *h == "payload.x").unwrap()).unwrap().parse().unwrap();
+    assert!(moved > 35.0, "the payload moved 2 m/s for 20 s: x = {moved}");
+    let s = cohort(&["simulate", file.to_str().unwrap(), "--out", dir.join("sim").to_str().unwrap()]);
+    assert_eq!(s.status.code(), o.status.code(), "simulate and launch agree: {}", text(&s));
+}

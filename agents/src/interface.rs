@@ -1,6 +1,8 @@
 //! The one interface every controller presents to the runtime (state vs command, as in
 //! ros2_control): an [`Observation`] in, a fixed-size [`Command`] out, plus a [`Publication`]
-//! for the neighbours. Commands are checked by [`CommandGuard`] before they may leave.
+//! for the neighbours. Commands are checked by [`CommandGuard`] before they may leave: a value
+//! over its limit is saturated at the limit and counted, as a drive does; only what cannot be
+//! applied at all (not finite, the wrong kind, none) is refused.
 
 pub use cohort_plant::hosted::{Command, CommandKind, Sensing};
 use std::fmt;
@@ -10,11 +12,6 @@ use std::fmt;
 pub enum Refusal {
     NotFinite {
         index: usize,
-    },
-    OverLimit {
-        index: usize,
-        value: f64,
-        limit: f64,
     },
     WrongKind {
         expected: CommandKind,
@@ -28,7 +25,6 @@ impl fmt::Display for Refusal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Refusal::NotFinite { index } => write!(f, "command value {index} is not finite"),
-            Refusal::OverLimit { index, value, limit } => write!(f, "command value {index} = {value} exceeds the limit {limit}"),
             Refusal::WrongKind { expected, got } => write!(f, "command of kind {got:?} where {expected:?} is expected"),
             Refusal::NoCommand => write!(f, "the controller produced no command"),
         }
@@ -39,8 +35,15 @@ impl fmt::Display for Refusal {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandGuard {
     pub kind: CommandKind,
-    /// `|values[i]| <= limits[i]`; `f64::INFINITY` for none.
+    /// `|values[i]| <= limits[i]` after the guard; `f64::INFINITY` for none.
     pub limits: [f64; 4],
+}
+
+/// A command the guard let through, and which of its values it saturated (bit `i`: value `i`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Guarded {
+    pub command: Command,
+    pub saturated: u8,
 }
 
 impl CommandGuard {
@@ -48,19 +51,25 @@ impl CommandGuard {
         CommandGuard { kind, limits }
     }
 
-    pub fn check(&self, c: &Command) -> Result<Command, Refusal> {
+    /// Refuses a command of the wrong kind or with a non-finite value; saturates each value
+    /// over its limit at the limit (keeping its sign).
+    pub fn check(&self, c: &Command) -> Result<Guarded, Refusal> {
         if c.kind != self.kind {
             return Err(Refusal::WrongKind { expected: self.kind, got: c.kind });
         }
-        for (index, (&value, &limit)) in c.as_slice().iter().zip(&self.limits).enumerate() {
+        let mut out = *c;
+        let mut saturated = 0u8;
+        for index in 0..c.kind.len() {
+            let (value, limit) = (c.values[index], self.limits[index]);
             if !value.is_finite() {
                 return Err(Refusal::NotFinite { index });
             }
             if value.abs() > limit {
-                return Err(Refusal::OverLimit { index, value, limit });
+                out.values[index] = limit.copysign(value);
+                saturated |= 1 << index;
             }
         }
-        Ok(*c)
+        Ok(Guarded { command: out, saturated })
     }
 }
 
@@ -158,12 +167,14 @@ impl Diagnostics {
     }
 }
 
-/// The outcome of one agent tick: what may be sent, and what was refused.
+/// The outcome of one agent tick: what may be sent, and what was refused or saturated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickOutcome {
     /// The checked command; `None` when refused (the actuator then takes its safe state).
     pub command: Option<Command>,
     pub refusal: Option<Refusal>,
+    /// Bit `i`: value `i` of the command was saturated at its limit.
+    pub saturated: u8,
     pub publication: Publication,
 }
 
@@ -172,12 +183,13 @@ pub struct Agent {
     controller: Box<dyn Controller>,
     guard: CommandGuard,
     refusals: u64,
+    saturations: u64,
 }
 
 impl Agent {
     pub fn new(controller: Box<dyn Controller>, limits: [f64; 4]) -> Self {
         let guard = CommandGuard::new(controller.kind(), limits);
-        Agent { controller, guard, refusals: 0 }
+        Agent { controller, guard, refusals: 0, saturations: 0 }
     }
 
     /// Steps the controller and checks its command; a refusal is counted and reported.
@@ -188,10 +200,13 @@ impl Agent {
         };
         let publication = self.controller.publication();
         match checked {
-            Ok(c) => TickOutcome { command: Some(c), refusal: None, publication },
+            Ok(g) => {
+                self.saturations += u64::from(g.saturated != 0);
+                TickOutcome { command: Some(g.command), refusal: None, saturated: g.saturated, publication }
+            }
             Err(r) => {
                 self.refusals += 1;
-                TickOutcome { command: None, refusal: Some(r), publication }
+                TickOutcome { command: None, refusal: Some(r), saturated: 0, publication }
             }
         }
     }
@@ -199,6 +214,11 @@ impl Agent {
     /// Commands refused so far.
     pub fn refusals(&self) -> u64 {
         self.refusals
+    }
+
+    /// Commands with a value saturated at its limit so far.
+    pub fn saturations(&self) -> u64 {
+        self.saturations
     }
 
     pub fn guard(&self) -> &CommandGuard {
@@ -223,5 +243,62 @@ mod publication_tests {
         assert_eq!(Publication::from_values(&sick.values()), Some(sick));
         assert_eq!(Publication::from_values(&[f64::NAN; PUBLICATION_LEN]), None, "nothing heard yet");
         assert_eq!(Publication::from_values(&p.values()[..10]), None, "too short");
+    }
+}
+
+#[cfg(test)]
+mod guard_tests {
+    use super::*;
+
+    fn torques(v: [f64; 4]) -> Command {
+        Command { kind: CommandKind::WmmTorques, values: v }
+    }
+
+    #[test]
+    fn over_limit_values_are_saturated_with_their_sign_and_flagged() {
+        let g = CommandGuard::new(CommandKind::WmmTorques, [40.0, 40.0, 10.0, f64::INFINITY]);
+        let out = g.check(&torques([53.0, -41.0, 10.0, -1e9])).unwrap();
+        assert_eq!(out.command.values, [40.0, -40.0, 10.0, -1e9], "at the limit, never zeroed");
+        assert_eq!(out.saturated, 0b0011, "exactly at the limit is not saturated");
+        let calm = g.check(&torques([1.0, -2.0, 3.0, 4.0])).unwrap();
+        assert_eq!((calm.command, calm.saturated), (torques([1.0, -2.0, 3.0, 4.0]), 0));
+    }
+
+    #[test]
+    fn only_what_cannot_be_applied_is_refused() {
+        let g = CommandGuard::new(CommandKind::WmmTorques, [40.0; 4]);
+        for (bad, index) in [(f64::NAN, 0), (f64::INFINITY, 2), (f64::NEG_INFINITY, 3)] {
+            let mut v = [1.0; 4];
+            v[index] = bad;
+            assert_eq!(g.check(&torques(v)), Err(Refusal::NotFinite { index }), "{bad}");
+        }
+        let wrong = Command { kind: CommandKind::ArmTorques, values: [0.0; 4] };
+        assert!(matches!(g.check(&wrong), Err(Refusal::WrongKind { .. })));
+    }
+
+    #[test]
+    fn an_agent_counts_saturations_and_refusals_apart() {
+        struct Fixed(Vec<Option<Command>>);
+        impl Controller for Fixed {
+            fn step(&mut self, _: &Observation<'_>) -> Option<Command> {
+                self.0.pop().flatten()
+            }
+            fn publication(&self) -> Publication {
+                Publication::default()
+            }
+            fn kind(&self) -> CommandKind {
+                CommandKind::WmmTorques
+            }
+        }
+        // Popped from the end: fine, saturated, non-finite, none.
+        let script = vec![None, Some(torques([f64::NAN; 4])), Some(torques([99.0, 0.0, 0.0, 0.0])), Some(torques([1.0; 4]))];
+        let mut a = Agent::new(Box::new(Fixed(script)), [40.0; 4]);
+        let own = Sensing::Unicycle(nalgebra::Vector3::zeros());
+        let obs = Observation { tick: 0, time: 0.0, own: &own, neighbours: &[] };
+        let outcomes: Vec<TickOutcome> = (0..4).map(|_| a.tick(&obs)).collect();
+        assert_eq!(outcomes[1].saturated, 1);
+        assert_eq!(outcomes[1].command.map(|c| c.values[0]), Some(40.0));
+        assert!(outcomes[2].command.is_none() && outcomes[3].refusal == Some(Refusal::NoCommand));
+        assert_eq!((a.saturations(), a.refusals()), (1, 2));
     }
 }

@@ -81,7 +81,8 @@ pub struct CommandMsg {
     pub values: [f64; 4],
     /// 1: the guard refused the command; the actuators go to their safe state.
     pub refused: u32,
-    pub _pad: u32,
+    /// Bit `i`: value `i` was saturated at its limit by the guard (the command still applies).
+    pub saturated: u32,
     /// Neighbours this agent has given up on (bit per agent).
     pub lost_mask: u64,
     pub publication: PublicationMsg,

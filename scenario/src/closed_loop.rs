@@ -39,6 +39,10 @@ pub struct TickView<'a> {
     /// `true`: agent `i`'s command of tick `k−1` arrived and is the one applied (`false` at
     /// tick 0, for the dead, and for a real-time deadline miss, when the previous one holds).
     pub fresh: &'a [bool],
+    /// `true`: the command applied was refused by agent `i`'s guard (so its actuators are in
+    /// their safe state), or had a value saturated at its limit.
+    pub refused: &'a [bool],
+    pub saturated: &'a [bool],
 }
 
 /// Anything that watches a run tick by tick.
@@ -63,6 +67,8 @@ pub struct ClosedLoop {
     lost_next: Vec<u64>,
     safe: Vec<bool>,
     fresh: Vec<bool>,
+    refused: Vec<bool>,
+    saturated: Vec<bool>,
     tick: u64,
 }
 
@@ -96,6 +102,8 @@ impl ClosedLoop {
             lost_next: vec![0; n],
             safe: vec![false; n],
             fresh: vec![false; n],
+            refused: vec![false; n],
+            saturated: vec![false; n],
             tick: 0,
         })
     }
@@ -156,6 +164,8 @@ impl ClosedLoop {
             lost_as_of: k.saturating_sub(1),
             seen: &self.seen,
             fresh: &self.fresh,
+            refused: &self.refused,
+            saturated: &self.saturated,
         });
         self.plant.step(&self.held)?;
         for i in 0..self.agents.len() {
@@ -164,10 +174,14 @@ impl ClosedLoop {
                 Some(o) => {
                     self.held[i] = o.command;
                     self.seen[i] = Some(o.publication);
+                    self.refused[i] = o.command.is_none();
+                    self.saturated[i] = o.saturated != 0;
                 }
                 None => {
                     self.held[i] = None;
                     self.safe[i] = true;
+                    self.refused[i] = false;
+                    self.saturated[i] = false;
                 }
             }
         }

@@ -55,9 +55,22 @@ impl std::fmt::Display for CriterionResult {
     }
 }
 
+/// What one agent's actuators held over a run, tick by tick: the degraded states every run
+/// reports. `held`: the previous command again (none arrived in time); `safe`: the safe state
+/// (faulted or dead); `refused`: a refused command (safe state); `saturated`: a command with a
+/// value at its limit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Degradation {
+    pub held: u64,
+    pub safe: u64,
+    pub refused: u64,
+    pub saturated: u64,
+}
+
 /// Running maxima and minima of every configured criterion.
 pub struct Metrics {
     spec: CriteriaSpec,
+    degradation: Vec<Degradation>,
     refs: Vec<References>,
     obstacles: Vec<ObstacleZone>,
     grasp: Option<GraspMatrix>,
@@ -111,6 +124,7 @@ impl Metrics {
         kills.sort();
         Metrics {
             spec: s.criteria.clone(),
+            degradation: vec![Degradation::default(); s.agents.len()],
             refs,
             obstacles: s.obstacles.clone(),
             grasp,
@@ -327,12 +341,19 @@ impl Metrics {
         }
     }
 
-    /// Every configured criterion with its measured value and verdict.
+    /// Each agent's degraded ticks so far.
+    pub fn degradation(&self) -> &[Degradation] {
+        &self.degradation
+    }
+
+    /// Every configured criterion with its measured value and verdict, and, always, the
+    /// refused commands (none may be: a refusal puts a robot into its safe state unplanned).
     pub fn results(&self) -> Vec<CriterionResult> {
         let mut out = Vec::new();
         let mut upper = |name, measured: f64, bound: f64, unit| {
             out.push(CriterionResult { name, measured, bound, upper: true, passed: measured <= bound, unit });
         };
+        upper("commands_refused", self.degradation.iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
         let s = &self.spec;
         // Not reached: reported as NaN, which passes no bound.
         let reached = |b: crate::Bound, v: f64| if self.last_t >= b.after { v } else { f64::NAN };
@@ -412,6 +433,16 @@ impl Observer for Metrics {
         self.mobile(v, t);
         self.arm(v, t);
         self.faults(v);
+        for (i, d) in self.degradation.iter_mut().enumerate() {
+            if v.safe[i] {
+                d.safe += 1;
+            } else if v.refused[i] {
+                d.refused += 1;
+            } else if v.tick > 0 && !v.fresh[i] {
+                d.held += 1;
+            }
+            d.saturated += u64::from(v.saturated[i]);
+        }
     }
 }
 

@@ -60,7 +60,9 @@ pub fn columns(spec: &ScenarioSpec, refs: &[References], links: &[(usize, usize)
     }
     for i in 0..n {
         c.extend((0..spec.plant.kind.command_kind().len()).map(|k| format!("agent{i}.command[{k}]")));
-        c.extend([format!("agent{i}.safe"), format!("agent{i}.fresh")]);
+        // Per tick, what the actuators hold: their safe state; a fresh command (else the
+        // previous one holds); a refused one (safe state); one saturated at its limits.
+        c.extend(["safe", "fresh", "refused", "saturated"].map(|f| format!("agent{i}.{f}")));
     }
     c
 }

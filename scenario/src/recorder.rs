@@ -142,6 +142,8 @@ impl Recorder {
             }
             self.push(if v.safe[i] { 1.0 } else { 0.0 });
             self.push(if v.fresh[i] { 1.0 } else { 0.0 });
+            self.push(if v.refused[i] { 1.0 } else { 0.0 });
+            self.push(if v.saturated[i] { 1.0 } else { 0.0 });
         }
     }
 }

@@ -51,8 +51,9 @@ fn commands_act_one_period_late() {
     let mut sim = ClosedLoop::new(&s).unwrap();
     let mut z = Recorder::new(&s, 1);
     sim.run(3, &mut z).unwrap();
-    // Every command is refused there (over the tiny limit), so the actuators stay safe.
-    assert!(sim.agents().iter().all(|a| a.refusals() == 3));
+    // Every command is saturated there at the tiny limit (never refused): the actuators stay
+    // (all but) at zero, as a drive at its torque limit would.
+    assert!(sim.agents().iter().all(|a| a.refusals() == 0 && a.saturations() == 3));
     let x = |rec: &Record, k: usize| rec.column("agent0.phi").unwrap()[k];
     assert_eq!(x(&r, 1).to_bits(), x(&z.record, 1).to_bits(), "tick 1 must not feel command 0");
     assert_ne!(x(&r, 2).to_bits(), x(&z.record, 2).to_bits(), "tick 2 must feel command 0");

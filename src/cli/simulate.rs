@@ -97,8 +97,9 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     if let Some(f) = &fault {
         println!("plant fault at t = {simulated:.3} s: {f}");
     }
-    let refused: u64 = sim.agents().iter().map(|a| a.refusals()).sum();
-    println!("commands refused: {refused}");
+    for (i, (a, d)) in sim.agents().iter().zip(metrics.degradation()).enumerate() {
+        println!("agent {i}: {} refused, {} saturated (commands); {} held, {} safe (ticks)", a.refusals(), a.saturations(), d.held, d.safe);
+    }
     println!("\ncriterion                        measured    bound");
     let results = metrics.results();
     for r in &results {
@@ -111,7 +112,8 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         Ok(paths) => paths.iter().for_each(|p| println!("figure: {}", p.display())),
         Err(e) => eprintln!("figures: {e}"),
     }
-    let passed = fault.is_none() && refused == 0 && results.iter().all(|r| r.passed);
+    // The same rule as `cohort launch`: no plant fault, every criterion held (refusals included).
+    let passed = fault.is_none() && results.iter().all(|r| r.passed);
     println!("{}", if passed { "PASS" } else { "FAIL" });
     Ok(passed)
 }

@@ -97,19 +97,39 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         write_histogram(out, &format!("agent{i}_compute.hgrm"), &r.compute[i])?;
         write_histogram(out, &format!("agent{i}_state_to_command.hgrm"), &r.state_to_command[i])?;
     }
-    let planned: Vec<usize> = spec.faults.iter().map(|f| f.agent).collect();
+    // The plant judged the criteria on the true state, and counted what each robot's actuators
+    // held; hardware runs have no plant, so neither.
+    let verdict: Option<serde_json::Value> =
+        if with_model { std::fs::read_to_string(out.join("criteria.json")).ok().and_then(|t| serde_json::from_str(&t).ok()) } else { None };
+    let degraded = |i: usize| verdict.as_ref().map(|v| v["agents"][i].clone()).filter(|d| !d.is_null());
+    for i in 0..r.compute.len() {
+        if let Some(d) = degraded(i) {
+            let n = |k: &str| d[k].as_u64().unwrap_or(0);
+            if n("held") + n("safe") + n("refused") + n("saturated") > 0 {
+                println!(
+                    "agent {i}: {} ticks held (previous command), {} safe, {} refused, {} saturated",
+                    n("held"),
+                    n("safe"),
+                    n("refused"),
+                    n("saturated")
+                );
+            }
+        }
+    }
+    // A fault is the scenario's when it injected one into that agent no later than it came.
+    let planned = |i: usize, k: u64| spec.faults.iter().any(|f| f.agent == i && ((f.at / spec.period).round() as u64) <= k);
     let unexpected: Vec<String> = r
         .faults
         .iter()
         .enumerate()
-        .filter_map(|(i, f)| f.as_ref().filter(|_| !planned.contains(&i)).map(|(k, why)| format!("agent {i} faulted at tick {k}: {why}")))
+        .filter_map(|(i, f)| f.as_ref().filter(|(k, _)| !planned(i, *k)).map(|(k, why)| format!("agent {i} faulted at tick {k}: {why}")))
         .collect();
     for (i, f) in r.faults.iter().enumerate() {
         if let Some((k, why)) = f {
             println!(
                 "fault: agent {i} at tick {k} (t = {:.3} s): {why}; its actuators held safe{}",
                 *k as f64 * spec.period,
-                if planned.contains(&i) { " (injected by the scenario)" } else { "" }
+                if planned(i, *k) { " (injected by the scenario)" } else { "" }
             );
         }
     }
@@ -123,7 +143,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         "period_s": spec.period,
         "wake_up_ns": (mode == Mode::Realtime).then(|| r.wake.summary()),
         "end_to_end_ns": r.end_to_end.summary(),
-        "agents": (0..r.compute.len()).map(|i| serde_json::json!({"compute_ns": r.compute[i].summary(), "state_to_command_ns": r.state_to_command[i].summary(), "misses": r.misses[i], "fault": r.faults[i].as_ref().map(|(k, w)| serde_json::json!({"tick": k, "why": w}))})).collect::<Vec<_>>(),
+        "agents": (0..r.compute.len()).map(|i| serde_json::json!({"compute_ns": r.compute[i].summary(), "state_to_command_ns": r.state_to_command[i].summary(), "misses": r.misses[i], "fault": r.faults[i].as_ref().map(|(k, w)| serde_json::json!({"tick": k, "why": w})), "actuators": degraded(i)})).collect::<Vec<_>>(),
         "interrupted": r.interrupted,
         "overruns": r.overruns,
         "shifted_ns": r.shifted_ns,
@@ -142,11 +162,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         println!("{}", if ok { "COMPLETED" } else { "FAIL" });
         return Ok(ok);
     }
-    // The plant judged the criteria on the true state.
-    let verdict: serde_json::Value = std::fs::read_to_string(out.join("criteria.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or("the plant wrote no criteria.json")?;
+    let verdict = verdict.ok_or("the plant wrote no criteria.json")?;
     println!("\ncriterion                        measured    bound");
     let mut all = true;
     for c in verdict["criteria"].as_array().cloned().unwrap_or_default() {

@@ -122,6 +122,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
                 }
                 None => m.refused = 1,
             }
+            m.saturated = u32::from(outcome.saturated);
             m.lost_mask = lost;
             m.publication = super::publication::to_msg(&outcome.publication);
             m.stamp_ns = now_ns();

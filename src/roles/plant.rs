@@ -45,6 +45,9 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut lost = vec![0u64; n];
     let mut seen: Vec<Option<cohort_agents::interface::Publication>> = vec![None; n];
     let mut is_fresh = vec![false; n];
+    // Flags of the command each agent's actuators hold (a held command keeps its own).
+    let mut refused = vec![false; n];
+    let mut saturated = vec![false; n];
     let mut sensing: Vec<Sensing> =
         (0..n).map(|i| plant.sense(i, &mut cohort_plant::sensors::Sensors::new(Default::default(), i))).collect();
     let report = cohort_runtime::realtime::apply(&args.realtime);
@@ -94,6 +97,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     Applied::Fresh(c) => {
                         is_fresh[i] = true;
                         held[i] = c.command();
+                        refused[i] = c.refused != 0;
+                        saturated[i] = c.saturated != 0;
                         lost[i] = c.lost_mask;
                         seen[i] = Some(super::publication::from_msg(&c.publication));
                     }
@@ -101,6 +106,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     Applied::Safe => {
                         held[i] = None;
                         safe[i] = true;
+                        refused[i] = false;
+                        saturated[i] = false;
                     }
                 }
             }
@@ -148,6 +155,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 lost_as_of: k.saturating_sub(1),
                 seen: &seen,
                 fresh: &is_fresh,
+                refused: &refused,
+                saturated: &saturated,
             };
             Both(&mut metrics, &mut recorder).on_tick(&view);
             if let Err(e) = plant.step(&held) {
@@ -188,7 +197,7 @@ fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, t
         .iter()
         .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit}))
         .collect();
-    let verdict = serde_json::json!({"ticks": ticks, "fault": fault, "criteria": results});
+    let verdict = serde_json::json!({"ticks": ticks, "fault": fault, "criteria": results, "agents": metrics.degradation()});
     std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())
         .map_err(|e| format!("criteria.json: {e}"))?;
     Ok(())

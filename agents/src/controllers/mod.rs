@@ -44,8 +44,8 @@ pub struct BuildContext<'a> {
     pub obstacles: &'a [ObstacleZone],
     /// Where this controller's table is, for error messages (e.g. `agents[1].controller`).
     pub at: &'a str,
-    /// The agent's command limits (its guard refuses anything beyond them): velocity
-    /// controllers saturate to them, torque controllers leave a refusal to report a fault.
+    /// The agent's command limits: its guard saturates anything beyond them (and counts it);
+    /// velocity controllers also shape their own commands to them.
     pub limits: [f64; 4],
 }
 

@@ -115,7 +115,7 @@ impl TickPorts for World {
                     kind: 0,
                     values: [0.0; 4],
                     refused: 0,
-                    _pad: 0,
+                    saturated: 0,
                     lost_mask: 0,
                     publication: Default::default(),
                 });

@@ -47,8 +47,8 @@ pub struct AgentSpec {
     pub name: Option<String>,
     pub robot: RobotSpec,
     pub controller: ControllerSpec,
-    /// Per-value command magnitude limits (torques N·m, or v m/s and ω rad/s); beyond them a
-    /// command is refused and the actuator goes to its safe state.
+    /// Per-value command magnitude limits (torques N·m, or v m/s and ω rad/s); a value beyond
+    /// its limit is saturated at it and counted, as a drive does.
     #[serde(default)]
     pub limits: Option<Vec<f64>>,
     /// `[agents.io]`: this robot's devices, used when the run's IO mode is not `off`.
