@@ -354,7 +354,7 @@ fn drives_stop_themselves_when_the_io_process_dies() {
     std::thread::sleep(std::time::Duration::from_millis(200));
     let report = finish(drive_proc);
     // The supervisor saw the IO process die and ended the run.
-    assert!(text(&o).contains("io process exited"), "{}", text(&o));
+    assert!(text(&o).contains("io process killed by SIGKILL"), "{}", text(&o));
     // No quick stop came from the master (it was killed): the drives stopped themselves, one
     // heartbeat EMCY each, power off the motors, zero torque.
     assert_eq!(report["enabled"], serde_json::json!([false, false]), "{report}");

@@ -39,7 +39,7 @@ fn launch_with_stop(dir: &Path, extra: &[&str], role: &[&str], pause: Duration) 
     let status = child.wait().unwrap();
     let took = stopped.elapsed();
     let lines = rest.join().unwrap();
-    assert!(!lines.iter().any(|l| l.contains("process exited")), "a role ended: {lines:?}");
+    assert!(!lines.iter().any(|l| l.contains("process exited") || l.contains("process killed")), "a role ended: {lines:?}");
     (status.code().unwrap_or(-1), took)
 }
 
@@ -94,7 +94,7 @@ fn realtime_roles_carry_on_after_a_stop() {
         assert_eq!(timing["ticks"].as_u64(), Some(2000), "{name}: every tick released: {timing}");
         for a in timing["agents"].as_array().unwrap() {
             let why = a["fault"]["why"].as_str().unwrap_or("");
-            assert!(!why.contains("exited"), "{name}: {why}");
+            assert!(!why.contains("exited") && !why.contains("killed"), "{name}: {why}");
         }
         assert!(dir.join("record.csv").exists(), "{name}: the plant wrote its record");
     }

@@ -50,7 +50,8 @@ impl Latency {
     }
 
     pub fn summary(&self) -> Summary {
-        let q = |p: f64| if self.hist.is_empty() { 0 } else { self.hist.value_at_quantile(p) };
+        // HDR buckets report a bucket's upper edge: never above the exact maximum recorded.
+        let q = |p: f64| if self.hist.is_empty() { 0 } else { self.hist.value_at_quantile(p).min(self.max) };
         Summary {
             count: self.hist.len(),
             p50: q(0.5),
@@ -144,5 +145,19 @@ mod tests {
         l.record(u64::MAX);
         assert_eq!(l.count(), 2);
         assert_eq!(l.summary().max, u64::MAX);
+    }
+
+    #[test]
+    fn no_percentile_is_above_the_maximum() {
+        let mut l = Latency::new("t");
+        // Values whose HDR buckets' upper edges lie above them.
+        for v in [7_931_548u64, 695_800, 12_345_678, 1_000_001] {
+            l.record(v);
+        }
+        let s = l.summary();
+        for p in [s.p50, s.p90, s.p99, s.p999, s.p9999] {
+            assert!(p <= s.max, "{p} > max {}", s.max);
+        }
+        assert_eq!(s.max, 12_345_678);
     }
 }

@@ -45,10 +45,16 @@ pub struct CriterionResult {
     pub upper: bool,
     pub passed: bool,
     pub unit: &'static str,
+    /// Why the criterion could not be judged (its window lies beyond the run's end): then it
+    /// neither passes nor fails the run, and says so.
+    pub not_judged: Option<String>,
 }
 
 impl std::fmt::Display for CriterionResult {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some(why) = &self.not_judged {
+            return write!(f, "{:<28} not judged: {why}", self.name);
+        }
         let op = if self.upper { "<=" } else { ">=" };
         let verdict = if self.passed { "pass" } else { "FAIL" };
         write!(f, "{:<28} {:>12.4e} {op} {:<10.4e} {:<4} {verdict}", self.name, self.measured, self.bound, self.unit)
@@ -350,12 +356,13 @@ impl Metrics {
     /// refused commands (none may be: a refusal puts a robot into its safe state unplanned).
     pub fn results(&self) -> Vec<CriterionResult> {
         let mut out = Vec::new();
+        let last_t = self.last_t;
         let mut upper = |name, measured: f64, bound: f64, unit| {
-            out.push(CriterionResult { name, measured, bound, upper: true, passed: measured <= bound, unit });
+            out.push(CriterionResult { name, measured, bound, upper: true, passed: measured <= bound, unit, not_judged: None });
         };
         upper("commands_refused", self.degradation.iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
         let s = &self.spec;
-        // Not reached: reported as NaN, which passes no bound.
+        // A window the run never reached: NaN here, then reported as not judged (below).
         let reached = |b: crate::Bound, v: f64| if self.last_t >= b.after { v } else { f64::NAN };
         if let Some(b) = s.payload_error {
             upper("payload_error", reached(b, self.payload_error), b.max, "m");
@@ -404,6 +411,7 @@ impl Metrics {
                 upper: false,
                 passed: self.obstacle_distance >= d,
                 unit: "m",
+                not_judged: None,
             });
         }
         if let Some(d) = s.robot_distance {
@@ -414,7 +422,28 @@ impl Metrics {
                 upper: false,
                 passed: self.robot_distance >= d,
                 unit: "m",
+                not_judged: None,
             });
+        }
+        // A criterion whose window the run never reached is not judged, with the reason
+        // (not a NaN that fails): it neither passes nor fails the run.
+        let recovery_from = |r: &crate::FaultCriteria| self.first_fault_time().map(|tf| tf + r.recovery.within);
+        let windows = [
+            ("payload_error", s.payload_error.map(|b| b.after)),
+            ("base_error", s.base_error.map(|b| b.after)),
+            ("ee_error", s.ee_error.map(|b| b.after)),
+            ("internal_force_deviation", s.internal_force.map(|b| b.after)),
+            ("tracking_error", s.tracking_error.map(|b| b.after)),
+            ("formation_error", s.formation_error.map(|b| b.after)),
+            ("payload_error_recovered", s.fault.as_ref().and_then(recovery_from)),
+        ];
+        for r in out.iter_mut() {
+            if let Some(&(_, Some(from))) = windows.iter().find(|w| w.0 == r.name) {
+                if last_t < from {
+                    r.not_judged = Some(format!("its window starts at {from} s; the run ended at {last_t:.3} s"));
+                    r.passed = true;
+                }
+            }
         }
         out
     }

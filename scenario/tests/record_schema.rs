@@ -38,3 +38,25 @@ fn every_shipped_scenario_fills_its_named_columns() {
     }
     assert!(seen >= 16, "only {seen} scenarios found");
 }
+
+/// A criterion whose window the run never reaches is reported as not judged, with the reason,
+/// never as a NaN that fails; the criteria it could judge still count.
+#[test]
+fn a_window_beyond_the_run_is_not_judged() {
+    use cohort_scenario::criteria::Metrics;
+    let s = Scenario::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/s05_two_wmm_bar.toml")).unwrap();
+    let mut sim = ClosedLoop::new(&s).unwrap();
+    let mut m = Metrics::new(&s);
+    sim.run(3000, &mut m).unwrap(); // 3 s; base_error is judged from 4 s on, payload_error from 2 s
+    let results = m.results();
+    let get = |name: &str| results.iter().find(|r| r.name == name).unwrap().clone();
+    let base = get("base_error");
+    assert!(base.not_judged.as_deref().is_some_and(|w| w.contains("starts at 4 s")), "{base}");
+    assert!(base.passed && base.to_string().contains("not judged"));
+    let payload = get("payload_error");
+    assert!(payload.not_judged.is_none() && payload.measured.is_finite() && payload.passed, "{payload}");
+    assert!(m.passed());
+    // Run on past 4 s: now it is judged.
+    sim.run(1500, &mut m).unwrap();
+    assert!(m.results().iter().all(|r| r.not_judged.is_none()));
+}

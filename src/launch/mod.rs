@@ -331,10 +331,12 @@ fn await_ready(
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
             Err(e) => return Err(format!("ready: {e:?}")),
         }
-        let failed = core
-            .iter_mut()
-            .chain(agents.iter_mut())
-            .find_map(|c| (!c.alive()).then(|| format!("{} failed to start ({:?}): {}", c.role, c.exited, c.last_words())));
+        let failed = core.iter_mut().chain(agents.iter_mut()).find_map(|c| {
+            (!c.alive()).then(|| {
+                let how = c.exited.map_or("ended".into(), |s| cohort_runtime::supervise::describe_exit(&s));
+                format!("{} failed to start ({how}): {}", c.role, c.last_words())
+            })
+        });
         if let Some(why) = failed {
             // Give the stderr forwarder a moment to catch the child's last words.
             std::thread::sleep(cohort_runtime::timeouts::LAST_WORDS_WAIT);

@@ -81,12 +81,21 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
             r.plant_stalls
         );
     }
-    let budget_ok = r.end_to_end.summary().max < (spec.period * 1e9) as u64;
-    println!(
-        "control budget {:.1} ms: {}",
-        spec.period * 1e3,
-        if budget_ok { "every measured tick's end-to-end latency was below it" } else { "exceeded (see max)" }
-    );
+    let measured = r.end_to_end.count();
+    match (mode, r.worst_tick) {
+        (Mode::Lockstep, _) => println!("control budget {:.1} ms: not judged (lock-step has no deadlines)", spec.period * 1e3),
+        (Mode::Realtime, None) => println!("control budget {:.1} ms: not judged (no real-time tick was measured)", spec.period * 1e3),
+        (Mode::Realtime, Some(_)) if r.over_budget == 0 => {
+            println!("control budget {:.1} ms: met by every one of the {measured} measured real-time ticks", spec.period * 1e3)
+        }
+        (Mode::Realtime, Some((k, worst))) => println!(
+            "control budget {:.1} ms: exceeded by {} of {measured} measured real-time {}; worst at tick {k}: {:.3} ms",
+            spec.period * 1e3,
+            r.over_budget,
+            if measured == 1 { "tick" } else { "ticks" },
+            worst as f64 / 1e6
+        ),
+    }
 
     // Histograms and a JSON summary beside the record.
     write_histogram(out, "end_to_end.hgrm", &r.end_to_end)?;
@@ -148,6 +157,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         "overruns": r.overruns,
         "shifted_ns": r.shifted_ns,
         "plant_stalls": r.plant_stalls,
+        "budget": serde_json::json!({"period_ns": (spec.period * 1e9) as u64, "measured_ticks": measured, "over": r.over_budget, "worst": r.worst_tick.map(|(k, ns)| serde_json::json!({"tick": k, "ns": ns}))}),
     });
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
         .map_err(|e| format!("timing.json: {e}"))?;
@@ -168,6 +178,10 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     for c in verdict["criteria"].as_array().cloned().unwrap_or_default() {
         let passed = c["passed"].as_bool().unwrap_or(false);
         all &= passed;
+        if let Some(why) = c["not_judged"].as_str() {
+            println!("{:<28} not judged: {why}", c["name"].as_str().unwrap_or("?"));
+            continue;
+        }
         println!(
             "{:<28} {:>12.4e} {} {:<10.4e} {:<4} {}",
             c["name"].as_str().unwrap_or("?"),

@@ -195,7 +195,7 @@ fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, t
     let results: Vec<serde_json::Value> = metrics
         .results()
         .iter()
-        .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit}))
+        .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit, "judged": r.not_judged.is_none(), "not_judged": r.not_judged}))
         .collect();
     let verdict = serde_json::json!({"ticks": ticks, "fault": fault, "criteria": results, "agents": metrics.degradation()});
     std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())

@@ -67,6 +67,10 @@ pub struct LoopResult {
     pub shifted_ns: u64,
     /// Lock-step ticks the plant took longer than the silence limit to take (stopped?).
     pub plant_stalls: u64,
+    /// Real time: paced ticks whose end-to-end latency exceeded the period, and the worst
+    /// paced tick with its latency (the warm-up's lock-step ticks are not measured).
+    pub over_budget: u64,
+    pub worst_tick: Option<(u64, u64)>,
 }
 
 /// Why the loop could not run.
@@ -119,6 +123,8 @@ where
         overruns: 0,
         shifted_ns: 0,
         plant_stalls: 0,
+        over_budget: 0,
+        worst_tick: None,
     };
     let mut run = Run { cfg, ports, procs, clock, progress, ledger, res, last_look: 0 };
     run.ticks().map_err(LoopError::Port)?;
@@ -224,6 +230,10 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
             let e2e = last.saturating_sub(release);
             self.res.end_to_end.record(e2e);
             self.progress.worst_ns.fetch_max(e2e, Ordering::Relaxed);
+            self.res.over_budget += u64::from(e2e > self.cfg.period.as_nanos() as u64);
+            if self.res.worst_tick.is_none_or(|(_, w)| e2e > w) {
+                self.res.worst_tick = Some((tick, e2e));
+            }
         }
     }
 
@@ -251,8 +261,11 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                 sensing_out = Some(self.clock.now_ns());
             }
             if pending.is_empty() && plant_has_it {
-                let last = self.ledger.last_stamp().unwrap_or(release);
-                self.res.end_to_end.record(last.saturating_sub(release));
+                // Timed in lock-step runs only: a real-time run's warm-up is not measured.
+                if self.cfg.mode == Mode::Lockstep {
+                    let last = self.ledger.last_stamp().unwrap_or(release);
+                    self.res.end_to_end.record(last.saturating_sub(release));
+                }
                 return Ok(());
             }
             if !plant_has_it {

@@ -11,6 +11,35 @@ use crate::scheduler::ports::{Processes, TickPorts};
 use cohort_msgs::{CommandMsg, PlantMsg, TickMsg};
 use std::time::Duration;
 
+/// How a process ended, in words: `killed by SIGKILL`, `exited with status 3`.
+pub fn describe_exit(status: &std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exited with status {code}"),
+        (None, Some(sig)) => format!("killed by {}", signal_name(sig)),
+        _ => format!("{status}"),
+    }
+}
+
+/// The usual name of a signal number (`SIGKILL`), or its number.
+pub fn signal_name(sig: i32) -> String {
+    let name = match sig {
+        libc::SIGHUP => "SIGHUP",
+        libc::SIGINT => "SIGINT",
+        libc::SIGQUIT => "SIGQUIT",
+        libc::SIGILL => "SIGILL",
+        libc::SIGABRT => "SIGABRT",
+        libc::SIGBUS => "SIGBUS",
+        libc::SIGFPE => "SIGFPE",
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGPIPE => "SIGPIPE",
+        libc::SIGTERM => "SIGTERM",
+        _ => return format!("signal {sig}"),
+    };
+    name.to_string()
+}
+
 /// The plant/IO processes (`core`: the run cannot go on without them) and the agents.
 pub struct RunProcesses<'a> {
     pub core: &'a mut [ChildProc],
@@ -25,11 +54,12 @@ impl Processes for RunProcesses<'_> {
         self.agents[i].signal(signal);
     }
     fn agent_exit(&mut self, i: usize) -> String {
-        format!("{:?}", self.agents[i].exited)
+        self.agents[i].exited.map_or("status unknown".into(), |s| describe_exit(&s))
     }
     fn core_exited(&mut self, tick: u64) -> Option<String> {
         let c = self.core.iter_mut().find_map(|c| (!c.alive()).then_some(c))?;
-        Some(format!("{} process exited at tick {tick}: {}", c.role, c.last_words()))
+        let how = c.exited.map_or("ended".into(), |s| describe_exit(&s));
+        Some(format!("{} process {how} at tick {tick}: {}", c.role, c.last_words()))
     }
     fn stop_requested(&self) -> bool {
         signals::stop_requested()
@@ -68,5 +98,19 @@ impl TickPorts for SchedulerPorts<'_> {
         p.drain(|m| seen = Some(seen.map_or(m.tick, |s| s.max(m.tick))))?;
         self.plant_seen.set(seen);
         Ok(seen.is_some_and(|s| s >= tick))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::process::ExitStatusExt;
+
+    #[test]
+    fn exits_are_described_in_words() {
+        assert_eq!(describe_exit(&std::process::ExitStatus::from_raw(9)), "killed by SIGKILL");
+        assert_eq!(describe_exit(&std::process::ExitStatus::from_raw(7)), "killed by SIGBUS");
+        assert_eq!(describe_exit(&std::process::ExitStatus::from_raw(3 << 8)), "exited with status 3");
+        assert_eq!(signal_name(64), "signal 64");
     }
 }
