@@ -80,7 +80,8 @@ impl Latency {
                 total += v.count_since_last_iteration();
                 let p = v.quantile_iterated_to();
                 let inv = if p < 1.0 { format!("{:14.2}", 1.0 / (1.0 - p)) } else { String::new() };
-                let _ = writeln!(s, "{:12.3} {:2.12} {:10} {inv}", v.value_iterated_to() as f64 / 1000.0, p, total);
+                let value = v.value_iterated_to().min(self.max);
+                let _ = writeln!(s, "{:12.3} {:2.12} {:10} {inv}", value as f64 / 1000.0, p, total);
             }
         }
         let m = self.summary();

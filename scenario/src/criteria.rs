@@ -436,6 +436,8 @@ impl Metrics {
             ("tracking_error", s.tracking_error.map(|b| b.after)),
             ("formation_error", s.formation_error.map(|b| b.after)),
             ("payload_error_recovered", s.fault.as_ref().and_then(recovery_from)),
+            // Detection needs the run to reach the injected fault.
+            ("fault_detection_periods", s.fault.as_ref().and_then(|_| self.first_fault_time())),
         ];
         for r in out.iter_mut() {
             if let Some(&(_, Some(from))) = windows.iter().find(|w| w.0 == r.name) {
@@ -446,6 +448,11 @@ impl Metrics {
             }
         }
         out
+    }
+
+    /// How many criteria the run could not judge (their windows lie beyond its end).
+    pub fn not_judged(&self) -> usize {
+        self.results().iter().filter(|r| r.not_judged.is_some()).count()
     }
 
     /// `true` when every configured criterion held.

@@ -97,8 +97,8 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     if let Some(f) = &fault {
         println!("plant fault at t = {simulated:.3} s: {f}");
     }
-    for (i, (a, d)) in sim.agents().iter().zip(metrics.degradation()).enumerate() {
-        println!("agent {i}: {} refused, {} saturated (commands); {} held, {} safe (ticks)", a.refusals(), a.saturations(), d.held, d.safe);
+    for (i, d) in metrics.degradation().iter().enumerate() {
+        println!("agent {i}: {} ticks held (previous command), {} safe, {} refused, {} saturated", d.held, d.safe, d.refused, d.saturated);
     }
     println!("\ncriterion                        measured    bound");
     let results = metrics.results();
@@ -114,6 +114,17 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     }
     // The same rule as `cohort launch`: no plant fault, every criterion held (refusals included).
     let passed = fault.is_none() && results.iter().all(|r| r.passed);
-    println!("{}", if passed { "PASS" } else { "FAIL" });
+    let partial = results.iter().filter(|r| r.not_judged.is_some()).count();
+    println!("{}", verdict_line(passed, partial));
     Ok(passed)
+}
+
+/// The verdict a person reads: PASS, FAIL, or a pass that says how much went unjudged.
+pub fn verdict_line(passed: bool, not_judged: usize) -> String {
+    match (passed, not_judged) {
+        (false, _) => "FAIL".into(),
+        (true, 0) => "PASS".into(),
+        (true, 1) => "PASS (partial: 1 criterion not judged, its window lies beyond the run)".into(),
+        (true, n) => format!("PASS (partial: {n} criteria not judged, their windows lie beyond the run)"),
+    }
 }

@@ -81,19 +81,16 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
             r.plant_stalls
         );
     }
-    let measured = r.end_to_end.count();
-    match (mode, r.worst_tick) {
-        (Mode::Lockstep, _) => println!("control budget {:.1} ms: not judged (lock-step has no deadlines)", spec.period * 1e3),
-        (Mode::Realtime, None) => println!("control budget {:.1} ms: not judged (no real-time tick was measured)", spec.period * 1e3),
-        (Mode::Realtime, Some(_)) if r.over_budget == 0 => {
-            println!("control budget {:.1} ms: met by every one of the {measured} measured real-time ticks", spec.period * 1e3)
-        }
-        (Mode::Realtime, Some((k, worst))) => println!(
-            "control budget {:.1} ms: exceeded by {} of {measured} measured real-time {}; worst at tick {k}: {:.3} ms",
-            spec.period * 1e3,
-            r.over_budget,
-            if measured == 1 { "tick" } else { "ticks" },
-            worst as f64 / 1e6
+    let measured = r.budget_ticks;
+    let budget = spec.period * 1e3;
+    let worst = r.worst_tick.map_or(String::new(), |(k, ns)| format!("; slowest complete tick {k}: {:.3} ms", ns as f64 / 1e6));
+    match (mode, r.first_over) {
+        (Mode::Lockstep, _) => println!("control budget {budget:.1} ms: not judged (lock-step has no deadlines)"),
+        (Mode::Realtime, _) if measured == 0 => println!("control budget {budget:.1} ms: not judged (no real-time tick was measured)"),
+        (Mode::Realtime, None) => println!("control budget {budget:.1} ms: met by every one of the {measured} measured real-time ticks{worst}"),
+        (Mode::Realtime, Some(first)) => println!(
+            "control budget {budget:.1} ms: exceeded by {} of {measured} measured real-time ticks (a deadline missed, or end-to-end above the period), first at tick {first}{worst}",
+            r.over_budget
         ),
     }
 
@@ -157,7 +154,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         "overruns": r.overruns,
         "shifted_ns": r.shifted_ns,
         "plant_stalls": r.plant_stalls,
-        "budget": serde_json::json!({"period_ns": (spec.period * 1e9) as u64, "measured_ticks": measured, "over": r.over_budget, "worst": r.worst_tick.map(|(k, ns)| serde_json::json!({"tick": k, "ns": ns}))}),
+        "budget": serde_json::json!({"period_ns": (spec.period * 1e9) as u64, "measured_ticks": measured, "over": r.over_budget, "first_over": r.first_over, "slowest_complete": r.worst_tick.map(|(k, ns)| serde_json::json!({"tick": k, "ns": ns}))}),
     });
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
         .map_err(|e| format!("timing.json: {e}"))?;
@@ -175,11 +172,13 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     let verdict = verdict.ok_or("the plant wrote no criteria.json")?;
     println!("\ncriterion                        measured    bound");
     let mut all = true;
+    let mut partial = 0;
     for c in verdict["criteria"].as_array().cloned().unwrap_or_default() {
         let passed = c["passed"].as_bool().unwrap_or(false);
         all &= passed;
         if let Some(why) = c["not_judged"].as_str() {
             println!("{:<28} not judged: {why}", c["name"].as_str().unwrap_or("?"));
+            partial += 1;
             continue;
         }
         println!(
@@ -195,7 +194,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     println!("\nrecord: {0}/record.mcap, {0}/record.csv; histograms: {0}/*.hgrm; summary: {0}/timing.json", out.display());
     let completed = !r.interrupted && r.plant_died.is_none() && verdict["fault"].is_null() && r.ticks_done > 0;
     let ok = completed && unexpected.is_empty() && all;
-    println!("{}", if ok { "PASS" } else { "FAIL" });
+    println!("{}", crate::cli::simulate::verdict_line(ok, partial));
     Ok(ok)
 }
 

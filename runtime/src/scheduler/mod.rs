@@ -67,9 +67,13 @@ pub struct LoopResult {
     pub shifted_ns: u64,
     /// Lock-step ticks the plant took longer than the silence limit to take (stopped?).
     pub plant_stalls: u64,
-    /// Real time: paced ticks whose end-to-end latency exceeded the period, and the worst
-    /// paced tick with its latency (the warm-up's lock-step ticks are not measured).
+    /// Real time: measured (paced) ticks over budget — a deadline missed by any agent, or an
+    /// end-to-end latency above the period — the first of them, and the slowest tick whose
+    /// answers were all in, with its latency (the warm-up's lock-step ticks are not measured).
     pub over_budget: u64,
+    /// Real time: paced ticks whose deadline was judged.
+    pub budget_ticks: u64,
+    pub first_over: Option<u64>,
     pub worst_tick: Option<(u64, u64)>,
 }
 
@@ -124,6 +128,8 @@ where
         shifted_ns: 0,
         plant_stalls: 0,
         over_budget: 0,
+        budget_ticks: 0,
+        first_over: None,
         worst_tick: None,
     };
     let mut run = Run { cfg, ports, procs, clock, progress, ledger, res, last_look: 0 };
@@ -226,14 +232,20 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
         let procs = &mut *self.procs;
         let report = self.ledger.deadline(tick, fault_after, |i| procs.agent_alive(i));
         self.progress.misses.fetch_add(report.missed.len() as u64, Ordering::Relaxed);
+        self.res.budget_ticks += 1;
+        let mut over = !report.missed.is_empty();
         if let Some(last) = report.last_stamp.filter(|&s| s > 0) {
             let e2e = last.saturating_sub(release);
             self.res.end_to_end.record(e2e);
             self.progress.worst_ns.fetch_max(e2e, Ordering::Relaxed);
-            self.res.over_budget += u64::from(e2e > self.cfg.period.as_nanos() as u64);
-            if self.res.worst_tick.is_none_or(|(_, w)| e2e > w) {
+            over |= e2e > self.cfg.period.as_nanos() as u64;
+            if report.missed.is_empty() && self.res.worst_tick.is_none_or(|(_, w)| e2e > w) {
                 self.res.worst_tick = Some((tick, e2e));
             }
+        }
+        if over {
+            self.res.over_budget += 1;
+            self.res.first_over.get_or_insert(tick);
         }
     }
 

@@ -288,6 +288,8 @@ fn realtime_counts_late_answers_as_misses_and_faults_after_a_run() {
     let r = go(&config(Mode::Realtime, 2, 300), &w);
     assert_eq!(r.faults[1], Some((252, "3 deadline misses in a row".into())));
     assert_eq!(r.misses[1], 3);
+    // Every tick with a miss is over budget, whatever the answers that did come in say.
+    assert_eq!((r.over_budget, r.first_over), (3, Some(250)));
     assert!(r.faults[0].is_none());
     assert_eq!(r.misses[0], 0);
     // Its late answers never applied; once faulted it is held safe.
@@ -304,6 +306,7 @@ fn realtime_misses_in_the_grace_are_counted_but_fault_nobody() {
     let r = go(&config(Mode::Realtime, 1, 400), &w);
     assert!(r.faults[0].is_none());
     assert_eq!(r.misses[0], 41);
+    assert_eq!(r.over_budget, 41);
     assert_eq!(w.masks(399).0, 1);
 }
 
