@@ -470,12 +470,13 @@ impl Observer for Metrics {
         self.arm(v, t);
         self.faults(v);
         for (i, d) in self.degradation.iter_mut().enumerate() {
+            // One class per tick: a command held over a miss counts as held, whatever it was.
             if v.safe[i] {
                 d.safe += 1;
-            } else if v.refused[i] {
-                d.refused += 1;
             } else if v.tick > 0 && !v.fresh[i] {
                 d.held += 1;
+            } else if v.refused[i] {
+                d.refused += 1;
             }
             d.saturated += u64::from(v.saturated[i]);
         }

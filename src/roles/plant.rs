@@ -97,7 +97,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     Applied::Fresh(c) => {
                         is_fresh[i] = true;
                         held[i] = c.command();
-                        refused[i] = c.refused != 0;
+                        // Refused by the guard, or of a kind the plant cannot apply: safe state.
+                        refused[i] = held[i].is_none();
                         saturated[i] = c.saturated != 0;
                         lost[i] = c.lost_mask;
                         seen[i] = Some(super::publication::from_msg(&c.publication));
