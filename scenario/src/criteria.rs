@@ -357,51 +357,54 @@ impl Metrics {
     pub fn results(&self) -> Vec<CriterionResult> {
         let mut out = Vec::new();
         let last_t = self.last_t;
-        let mut upper = |name, measured: f64, bound: f64, unit| {
-            out.push(CriterionResult { name, measured, bound, upper: true, passed: measured <= bound, unit, not_judged: None });
+        // An upper bound, judged from `from` on (`None`: from the start). A window the run never
+        // reached is not judged, with the reason (not a NaN that fails): it neither passes nor
+        // fails the run.
+        let mut upper = |name, from: Option<f64>, measured: f64, bound: f64, unit| {
+            let not_judged = from.filter(|&f| last_t < f).map(|f| format!("its window starts at {f} s; the run ended at {last_t:.3} s"));
+            let measured = if not_judged.is_some() { f64::NAN } else { measured };
+            let passed = not_judged.is_some() || measured <= bound;
+            out.push(CriterionResult { name, measured, bound, upper: true, passed, unit, not_judged });
         };
-        upper("commands_refused", self.degradation.iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
+        upper("commands_refused", None, self.degradation.iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
         let s = &self.spec;
-        // A window the run never reached: NaN here, then reported as not judged (below).
-        let reached = |b: crate::Bound, v: f64| if self.last_t >= b.after { v } else { f64::NAN };
         if let Some(b) = s.payload_error {
-            upper("payload_error", reached(b, self.payload_error), b.max, "m");
+            upper("payload_error", Some(b.after), self.payload_error, b.max, "m");
         }
         if let Some(b) = s.base_error {
-            upper("base_error", reached(b, self.base_error), b.max, "m");
+            upper("base_error", Some(b.after), self.base_error, b.max, "m");
         }
         if let Some(b) = s.ee_error {
-            upper("ee_error", reached(b, self.ee_error), b.max, "m");
+            upper("ee_error", Some(b.after), self.ee_error, b.max, "m");
         }
         if let Some(b) = s.internal_force {
-            upper("internal_force_deviation", reached(b, self.internal_dev), b.max, "N");
+            upper("internal_force_deviation", Some(b.after), self.internal_dev, b.max, "N");
         }
         if let Some(b) = s.tracking_error {
-            upper("tracking_error", reached(b, self.tracking_error), b.max, "m");
+            upper("tracking_error", Some(b.after), self.tracking_error, b.max, "m");
         }
         if let Some(b) = s.formation_error {
-            upper("formation_error", reached(b, self.formation_error), b.max, "m");
+            upper("formation_error", Some(b.after), self.formation_error, b.max, "m");
         }
         if let Some(r) = s.recovery {
-            upper("recovery_error", if self.exits == 0 { f64::INFINITY } else { self.recovery_error }, r.max, "m");
+            upper("recovery_error", None, if self.exits == 0 { f64::INFINITY } else { self.recovery_error }, r.max, "m");
         }
         if s.speed_limits {
-            upper("speed_limit_excess", self.speed_excess.max(0.0), 0.0, "");
+            upper("speed_limit_excess", None, self.speed_excess.max(0.0), 0.0, "");
         }
         if let Some(c) = s.contact {
-            upper("contact_losses", self.contact_lost as f64 + if self.touched_at.is_none() { f64::INFINITY } else { 0.0 }, 0.0, "");
-            upper("steady_force_error", self.force_error, c.force_error, "");
-            upper("force_overshoot", self.overshoot, f64::INFINITY, "N");
+            upper("contact_losses", None, self.contact_lost as f64 + if self.touched_at.is_none() { f64::INFINITY } else { 0.0 }, 0.0, "");
+            upper("steady_force_error", None, self.force_error, c.force_error, "");
+            upper("force_overshoot", None, self.overshoot, f64::INFINITY, "N");
         }
         if let Some(fc) = s.fault {
             let worst = self.detection.iter().map(|d| d.map_or(f64::INFINITY, |v| v as f64)).fold(0.0, f64::max);
-            upper("fault_detection_periods", worst, fc.detection_periods as f64, "");
-            upper("payload_error_throughout", self.error_throughout, fc.payload_error_throughout, "m");
-            let recovered = match self.first_fault_time() {
-                Some(tf) if self.last_t >= tf + fc.recovery.within => self.error_after_recovery,
-                _ => f64::NAN,
-            };
-            upper("payload_error_recovered", recovered, fc.recovery.max, "m");
+            // Detection needs the run to reach the injected fault; recovery, its window after it.
+            let fault_at = self.first_fault_time();
+            upper("fault_detection_periods", fault_at, worst, fc.detection_periods as f64, "");
+            upper("payload_error_throughout", None, self.error_throughout, fc.payload_error_throughout, "m");
+            let recovered = if fault_at.is_some() { self.error_after_recovery } else { f64::NAN };
+            upper("payload_error_recovered", fault_at.map(|tf| tf + fc.recovery.within), recovered, fc.recovery.max, "m");
         }
         if let Some(d) = s.obstacle_distance {
             out.push(CriterionResult {
@@ -425,34 +428,7 @@ impl Metrics {
                 not_judged: None,
             });
         }
-        // A criterion whose window the run never reached is not judged, with the reason
-        // (not a NaN that fails): it neither passes nor fails the run.
-        let recovery_from = |r: &crate::FaultCriteria| self.first_fault_time().map(|tf| tf + r.recovery.within);
-        let windows = [
-            ("payload_error", s.payload_error.map(|b| b.after)),
-            ("base_error", s.base_error.map(|b| b.after)),
-            ("ee_error", s.ee_error.map(|b| b.after)),
-            ("internal_force_deviation", s.internal_force.map(|b| b.after)),
-            ("tracking_error", s.tracking_error.map(|b| b.after)),
-            ("formation_error", s.formation_error.map(|b| b.after)),
-            ("payload_error_recovered", s.fault.as_ref().and_then(recovery_from)),
-            // Detection needs the run to reach the injected fault.
-            ("fault_detection_periods", s.fault.as_ref().and_then(|_| self.first_fault_time())),
-        ];
-        for r in out.iter_mut() {
-            if let Some(&(_, Some(from))) = windows.iter().find(|w| w.0 == r.name) {
-                if last_t < from {
-                    r.not_judged = Some(format!("its window starts at {from} s; the run ended at {last_t:.3} s"));
-                    r.passed = true;
-                }
-            }
-        }
         out
-    }
-
-    /// How many criteria the run could not judge (their windows lie beyond its end).
-    pub fn not_judged(&self) -> usize {
-        self.results().iter().filter(|r| r.not_judged.is_some()).count()
     }
 
     /// `true` when every configured criterion held.

@@ -273,7 +273,7 @@ fn supervise(
     let started = std::time::Instant::now();
     // Lock-step waits for the plant as well as the agents (none with real devices only).
     let plant_state: Option<Inlet<PlantMsg>> = if io != IoMode::Hardware { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
-    let ports = SchedulerPorts { ticks: &tick_out, commands: &commands, plant: plant_state.as_ref(), plant_seen: Default::default() };
+    let ports = SchedulerPorts::new(&tick_out, &commands, plant_state.as_ref());
     let result = scheduler::run(&cfg, &ports, &mut RunProcesses { core: &mut core, agents: &mut agents }, &MonotonicClock, &progress);
     let wall = started.elapsed();
     show.store(false, Ordering::Relaxed);

@@ -21,7 +21,7 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 /// Lock-step waits for devices and the plant are bounded by this, not by the period.
-use cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT as LOCKSTEP_WAIT;
+use cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT;
 
 /// One served robot.
 struct Served {
@@ -66,7 +66,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let mut station = ArmStation::open(&cfg).map_err(|why| format!("agent {}: {why}", e.agent))?;
         station.bring_up(period, Duration::from_secs_f64(spec.startup_timeout)).map_err(|why| format!("agent {}: {why}", e.agent))?;
         if args.lockstep {
-            station.set_answer_timeout(LOCKSTEP_WAIT);
+            station.set_answer_timeout(LOCKSTEP_DEVICE_WAIT);
             // Lock-step hardware in the loop: each tick brings exactly one answer per drive and
             // one force record; a missing one is a fault at once (no wall-clock timeout).
             station.set_strict(hil);
@@ -115,7 +115,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 window.tick(k, served.len() as u64);
                 // Hardware in the loop: the simulated devices must hold the state of tick k.
                 if let Some(p) = &plant {
-                    let limit = if args.lockstep { LOCKSTEP_WAIT } else { period };
+                    let limit = if args.lockstep { LOCKSTEP_DEVICE_WAIT } else { period };
                     if !await_plant(p, k, &mut plant_tick, Instant::now() + limit)? {
                         plant_late += 1;
                     }
@@ -125,7 +125,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 for s in served.iter_mut() {
                     s.station.send(now, s.held, s.safe);
                 }
-                let answers_by = now + if args.lockstep { LOCKSTEP_WAIT } else { period };
+                let answers_by = now + if args.lockstep { LOCKSTEP_DEVICE_WAIT } else { period };
                 for s in served.iter_mut() {
                     let sample = s.station.collect(answers_by);
                     if sample.faults != 0 && s.first_fault.is_none() {

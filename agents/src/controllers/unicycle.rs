@@ -27,7 +27,8 @@ pub(super) fn check_team(ctx: &BuildContext<'_>) -> Result<(), ParamError> {
     Ok(())
 }
 
-fn zones(obstacles: &[ObstacleZone]) -> Vec<StaticObstacleSpec> {
+/// The scenario's obstacles as the avoidance law takes them (the mobile controllers' default).
+pub(super) fn zones(obstacles: &[ObstacleZone]) -> Vec<StaticObstacleSpec> {
     obstacles
         .iter()
         .map(|o| StaticObstacleSpec {

@@ -10,7 +10,6 @@ use crate::unicycle::{AvoidanceSpec, LawSpec, StaticObstacleSpec, TrackingLaw};
 use crate::wmm::cooperative::PointReference;
 use crate::wmm::motion::{MotionGains, MotionInputs, MotionLaw, MotionOutput};
 use cohort_plant::geometry::unit;
-use cohort_plant::obstacle::ObstacleZone;
 use cohort_plant::params::{ParamError, WmmParamsSpec};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -38,19 +37,6 @@ pub struct WmmMotionSpec {
     pub model: WmmParamsSpec,
 }
 
-fn zones(obstacles: &[ObstacleZone]) -> Vec<StaticObstacleSpec> {
-    obstacles
-        .iter()
-        .map(|o| StaticObstacleSpec {
-            centre: o.centre,
-            detection_radius: o.detection,
-            avoidance_radius: o.avoidance,
-            alpha: 1.0,
-            beta: 1.0,
-        })
-        .collect()
-}
-
 /// The hosted controller: configuration resolved once, fixed-size scratch for neighbours.
 pub struct WmmMotionController {
     index: usize,
@@ -67,7 +53,7 @@ impl WmmMotionController {
         super::unicycle::check_team(ctx)?;
         let at = |e: ParamError| e.under(ctx.at);
         let model = spec.model.resolve().map_err(|e| at(e.under("model")))?;
-        let obstacles = if spec.obstacles.is_empty() { zones(ctx.obstacles) } else { spec.obstacles.clone() };
+        let obstacles = if spec.obstacles.is_empty() { super::unicycle::zones(ctx.obstacles) } else { spec.obstacles.clone() };
         let base = TrackingLaw::from_specs(&spec.law, &obstacles, spec.neighbours.as_ref()).map_err(at)?;
         let law = MotionLaw::new(model, base, spec.gains).map_err(at)?;
         Ok(WmmMotionController {

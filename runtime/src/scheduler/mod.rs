@@ -268,7 +268,7 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
             let pending = self.ledger.pending();
             // The plant has taken the tick (and sent the agents their sensing): with every
             // agent faulted, the plant alone paces the run, so no tick is ever dropped.
-            let plant_has_it = self.ports.plant_reached(k)?;
+            let plant_has_it = sensing_out.is_some() || self.ports.plant_reached(k)?;
             if plant_has_it && sensing_out.is_none() {
                 sensing_out = Some(self.clock.now_ns());
             }

@@ -68,11 +68,18 @@ impl Processes for RunProcesses<'_> {
 
 /// The scheduler's iceoryx2 ports.
 pub struct SchedulerPorts<'a> {
-    pub ticks: &'a Outlet<TickMsg>,
-    pub commands: &'a Inlet<CommandMsg>,
+    ticks: &'a Outlet<TickMsg>,
+    commands: &'a Inlet<CommandMsg>,
     /// The plant's state, when the run has a plant: lock-step waits for it too.
-    pub plant: Option<&'a Inlet<PlantMsg>>,
-    pub plant_seen: std::cell::Cell<Option<u64>>,
+    plant: Option<&'a Inlet<PlantMsg>>,
+    /// The newest tick the plant has published its state for.
+    plant_seen: std::cell::Cell<Option<u64>>,
+}
+
+impl<'a> SchedulerPorts<'a> {
+    pub fn new(ticks: &'a Outlet<TickMsg>, commands: &'a Inlet<CommandMsg>, plant: Option<&'a Inlet<PlantMsg>>) -> Self {
+        SchedulerPorts { ticks, commands, plant, plant_seen: Default::default() }
+    }
 }
 
 impl TickPorts for SchedulerPorts<'_> {

@@ -76,6 +76,14 @@ impl Scenario {
 
     /// Parses and validates scenario text; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
+        let s = Self::from_validated(text, file)?;
+        s.setup()?;
+        Ok(s)
+    }
+
+    /// Parses scenario text without building it: for a scenario the supervisor has already
+    /// validated (the run plan carries its text), so that each process builds only what it runs.
+    pub fn from_validated(text: &str, file: &str) -> Result<Self, ScenarioError> {
         let spec: ScenarioSpec = toml::from_str(text).map_err(|e| {
             let message = e.message().trim().to_string();
             let line = e.span().map(|s| locate::line_of(text, s.start)).map(|l| locate::refine_line(text, l, &message));
@@ -87,20 +95,6 @@ impl Scenario {
                 .filter(|k| !k.is_empty() && !k.starts_with('['));
             ScenarioError { file: file.to_string(), line, field, message }
         })?;
-        let s = Scenario { spec, file: file.to_string(), text: text.to_string() };
-        s.setup()?;
-        Ok(s)
-    }
-
-    /// A scenario the supervisor has already validated (the run plan carries its text):
-    /// parsed, not built again, so that each process builds only what it runs.
-    pub fn from_validated(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let spec: ScenarioSpec = toml::from_str(text).map_err(|e| ScenarioError {
-            file: file.to_string(),
-            line: None,
-            field: None,
-            message: e.message().trim().to_string(),
-        })?;
         Ok(Scenario { spec, file: file.to_string(), text: text.to_string() })
     }
 
@@ -111,9 +105,13 @@ impl Scenario {
 
     /// The plant and its sensors alone (the plant process).
     pub fn build_plant(&self) -> Result<(PlantModel, Vec<Sensors>), ScenarioError> {
+        self.plant().map_err(|e| self.error(e))
+    }
+
+    fn plant(&self) -> Result<(PlantModel, Vec<Sensors>), ParamError> {
         let s = &self.spec;
         let robots: Vec<_> = s.agents.iter().map(|a| a.robot.clone()).collect();
-        let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot")).map_err(|e| self.error(e))?;
+        let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot"))?;
         Ok((plant, (0..s.agents.len()).map(|i| Sensors::new(s.plant.noise, i)).collect()))
     }
 
@@ -176,8 +174,7 @@ impl Scenario {
                 message: format!("{} agents; a run has at most {MAX_AGENTS} (one bit each in the tick message)", s.agents.len()),
             });
         }
-        let robots: Vec<_> = s.agents.iter().map(|a| a.robot.clone()).collect();
-        let plant = s.plant.build(&robots, s.period, &|i| format!("agents[{i}].robot"))?;
+        let (plant, sensors) = self.plant()?;
         let payload = self.payload()?;
         for (k, o) in s.obstacles.iter().enumerate() {
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[0])?;
@@ -212,7 +209,6 @@ impl Scenario {
                 io.validate(2, s.io.mode == IoMode::Hardware).map_err(|e| e.under(&format!("agents[{i}].io")))?;
             }
         }
-        let sensors = (0..s.agents.len()).map(|i| Sensors::new(s.plant.noise, i)).collect();
         Ok(Setup { plant, agents, sensors })
     }
 
