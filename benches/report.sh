@@ -57,6 +57,10 @@ step "one IPC hop, back to back (bench ipc)"
 step "the full tick per agent count (bench chain)"
 "$BIN" bench chain --seconds 3 --out "$RESULTS/chain" | tee "$RESULTS/chain.txt"
 
+step "the hold policy at work, cyclictest beside it (bench hold)"
+"$BIN" bench hold scenarios/s05_two_wmm_bar.toml --duration 30 --out "$RESULTS/hold-s05" | tee "$RESULTS/hold-s05.txt"
+"$BIN" bench hold scenarios/s11_agent_failure.toml --duration 20 --out "$RESULTS/hold-s11" | tee "$RESULTS/hold-s11.txt"
+
 step "lock-step profile (cohort-tools profile)"
 "$TOOLS" profile --cohort "$BIN" --seconds 2 --repeats 3 --out "$RESULTS/profile" | tee "$RESULTS/profile.txt"
 

@@ -62,6 +62,8 @@ enum BenchCommand {
     Chain(bench::chain::ChainArgs),
     /// One hop between two processes: our message path against raw iceoryx2 and UDP.
     Ipc(bench::ipc::IpcArgs),
+    /// Ticks held and made safe in a real-time run against cyclictest's late wake-ups beside it.
+    Hold(bench::hold::HoldArgs),
     /// The echo process of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcEcho(bench::ipc::EchoArgs),
@@ -91,6 +93,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Jitter(args)) => bench::jitter::run(&args),
         Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),
         Command::Bench(BenchCommand::Ipc(args)) => bench::ipc::run(&args),
+        Command::Bench(BenchCommand::Hold(args)) => bench::hold::run(&args),
         Command::Bench(BenchCommand::IpcEcho(args)) => bench::ipc::run_echo(&args),
     }
 }

@@ -329,8 +329,8 @@ fn drives_stop_themselves_when_the_io_process_dies() {
             "realtime",
             "--duration",
             "30",
-            "--fault-after",
-            "1000000",
+            "--hold-limit",
+            "10",
             "--record",
             run.to_str().unwrap(),
         ])

@@ -94,8 +94,8 @@ fn sigint_and_sigterm_stop_the_run_cleanly() {
             &scenario("s05_two_wmm_bar.toml"),
             "--duration",
             "60",
-            "--fault-after",
-            "1000000",
+            "--hold-limit",
+            "10",
             "--record",
             dir.to_str().unwrap(),
         ]);
@@ -132,8 +132,8 @@ fn after_sigkill_of_everything_the_next_launch_works_and_cleans_up() {
         &scenario("s05_two_wmm_bar.toml"),
         "--duration",
         "60",
-        "--fault-after",
-        "1000000",
+        "--hold-limit",
+        "10",
         "--record",
         dir.join("a").to_str().unwrap(),
     ]);
@@ -228,16 +228,8 @@ fn bad_scenario_files_name_file_line_and_field() {
 fn realtime_run_accounts_for_every_command() {
     let _serial = serial();
     let dir = tmp("rt");
-    let o = cohort(&[
-        "launch",
-        &scenario("s05_two_wmm_bar.toml"),
-        "--duration",
-        "2",
-        "--fault-after",
-        "1000000",
-        "--record",
-        dir.to_str().unwrap(),
-    ]);
+    let o =
+        cohort(&["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "2", "--hold-limit", "10", "--record", dir.to_str().unwrap()]);
     let out = text(&o);
     let t = json(&dir.join("timing.json"));
     assert_eq!(t["ticks"].as_u64(), Some(2000), "{out}");
@@ -252,42 +244,6 @@ fn realtime_run_accounts_for_every_command() {
     assert!(t["end_to_end_ns"]["count"].as_u64().unwrap() > 0);
     assert!(dir.join("end_to_end.hgrm").exists() && dir.join("wake_up.hgrm").exists());
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-/// Real-time: a frozen (SIGSTOP) and a killed (SIGKILL) agent are faulted within 3 periods of
-/// the fault, and the run goes on to its end.
-#[test]
-fn frozen_and_killed_agents_are_faulted_within_three_periods() {
-    let _serial = serial();
-    let good = std::fs::read_to_string(scenario("s05_two_wmm_bar.toml")).unwrap();
-    for kind in ["freeze", "kill"] {
-        let dir = tmp(&format!("fault-{kind}"));
-        let file = dir.join("s.toml");
-        let body = good.replace("[criteria]", &format!("[[faults]]\nagent = 1\nat = 1.0\nkind = \"{kind}\"\n\n[criteria]"));
-        std::fs::write(&file, body).unwrap();
-        let o = cohort(&[
-            "launch",
-            file.to_str().unwrap(),
-            "--duration",
-            "1.5",
-            "--fault-after",
-            "3",
-            "--record",
-            dir.join("run").to_str().unwrap(),
-        ]);
-        let out = text(&o);
-        let t = json(&dir.join("run/timing.json"));
-        assert_eq!(t["ticks"].as_u64(), Some(1500), "the run must go on to its end: {out}");
-        let fault = &t["agents"][1]["fault"];
-        let tick = fault["tick"].as_u64().unwrap_or_else(|| panic!("{kind}: agent 1 never faulted: {out}"));
-        if tick >= 1000 {
-            assert!(tick - 1000 <= 3, "{kind}: detected {} periods after the fault: {out}", tick - 1000);
-        } else {
-            // This shared VM can stall for tens of ms; then misses fault the agent earlier.
-            eprintln!("{kind}: agent 1 was faulted at tick {tick}, before the injected fault (machine stall): detection latency not measurable in this run");
-        }
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
 }
 
 #[test]
@@ -326,7 +282,7 @@ fn realtime_states_equal_lockstep_states_until_the_first_miss() {
     let dir = tmp("rt-vs-ls");
     let file = scenario("s03_unicycles_head_on.toml");
     cohort(&["launch", &file, "--mode", "lockstep", "--duration", "1.5", "--record", dir.join("ls").to_str().unwrap()]);
-    cohort(&["launch", &file, "--duration", "1.5", "--fault-after", "1000000", "--record", dir.join("rt").to_str().unwrap()]);
+    cohort(&["launch", &file, "--duration", "1.5", "--hold-limit", "10", "--record", dir.join("rt").to_str().unwrap()]);
     let rows = |p: &Path| -> (Vec<String>, Vec<Vec<String>>) {
         let text = std::fs::read_to_string(p).unwrap();
         let mut lines = text.lines();

@@ -1,6 +1,7 @@
-//! Signals never end a role: a stop and continue (SIGSTOP, SIGCONT) of an agent or of the plant
-//! is waited out — in lock-step the run then completes with the very record of an undisturbed
-//! run; in real time the role carries on to the end of the run. Real processes, real signals.
+//! Signals never end a role: a stop and continue (SIGSTOP, SIGCONT) of an agent, the plant or
+//! the IO process is waited out — in lock-step the run then completes with the very record of
+//! an undisturbed run; in real time the role carries on to the end of the run and what its
+//! robots went through meanwhile is counted. Real processes, real signals.
 
 mod common;
 
@@ -16,8 +17,13 @@ static SERIAL: Serial = Serial::new();
 /// printed), stops the child with `role` for `pause`, then continues it. Returns the exit
 /// code and how long the run took after the stop was sent.
 fn launch_with_stop(dir: &Path, extra: &[&str], role: &[&str], pause: Duration) -> (i32, Duration) {
+    launch_file_with_stop("s05_two_wmm_bar.toml", dir, extra, role, Duration::ZERO, pause)
+}
+
+/// As [`launch_with_stop`], for scenario `file`, the stop sent `after` the first line.
+fn launch_file_with_stop(file: &str, dir: &Path, extra: &[&str], role: &[&str], after: Duration, pause: Duration) -> (i32, Duration) {
     let mut child = Command::new(bin())
-        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--record", dir.to_str().unwrap()])
+        .args(["launch", &scenario(file), "--record", dir.to_str().unwrap()])
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -26,7 +32,8 @@ fn launch_with_stop(dir: &Path, extra: &[&str], role: &[&str], pause: Duration) 
     let mut out = BufReader::new(child.stdout.take().unwrap());
     let mut first = String::new();
     out.read_line(&mut first).unwrap();
-    assert!(first.contains("S5"), "first line: {first}");
+    assert!(first.contains(" — "), "first line: {first}");
+    std::thread::sleep(after);
     let pid = role_pid(dir, role).unwrap_or_else(|| panic!("no {role:?} process"));
     let stopped = Instant::now();
     // SAFETY: signalling a child process of this test's run.
@@ -82,21 +89,54 @@ fn lockstep_waits_out_a_stopped_plant() {
 }
 
 #[test]
-fn realtime_roles_carry_on_after_a_stop() {
+fn realtime_roles_carry_on_after_stops_of_5_ms_50_ms_and_1_s() {
     let _serial = SERIAL.lock();
-    for (role, name) in [(&["agent", "--index", "1"][..], "rt-agent"), (&["plant"][..], "rt-plant")] {
-        let dir = tmp("signals", name);
-        // 2 s of real time; the role is stopped for 300 ms in the middle.
-        let (code, _) = launch_with_stop(&dir, &["--duration", "2"], role, Duration::from_millis(300));
-        // Misses while stopped may fault the agent (and fail criteria: exit 1), never end a role.
-        assert!(code == 0 || code == 1, "{name}: exit {code}");
-        let timing = json(&dir.join("timing.json"));
-        assert_eq!(timing["ticks"].as_u64(), Some(2000), "{name}: every tick released: {timing}");
-        for a in timing["agents"].as_array().unwrap() {
-            let why = a["fault"]["why"].as_str().unwrap_or("");
-            assert!(!why.contains("exited") && !why.contains("killed"), "{name}: {why}");
+    let cases: [(&str, &[&str], &str); 3] = [
+        ("s05_two_wmm_bar.toml", &["agent", "--index", "1"], "agent"),
+        ("s05_two_wmm_bar.toml", &["plant"], "plant"),
+        ("s12_force_control_hil.toml", &["io"], "io"),
+    ];
+    for (file, role, name) in cases {
+        for pause_ms in [5u64, 50, 1000] {
+            let name = format!("rt-{name}-{pause_ms}ms");
+            let dir = tmp("signals", &name);
+            // 3 s of real time; the role is stopped half a second in (past the warm-up).
+            let (code, _) =
+                launch_file_with_stop(file, &dir, &["--duration", "3"], role, Duration::from_millis(500), Duration::from_millis(pause_ms));
+            // What the stop did may fail criteria (exit 1); it never ends a role.
+            assert!(code == 0 || code == 1, "{name}: exit {code}");
+            let timing = json(&dir.join("timing.json"));
+            assert_eq!(timing["ticks"].as_u64(), Some(3000), "{name}: every tick released: {timing}");
+            assert!(timing["plant_died"].is_null() && timing["plant_ticks_lost"] == 0, "{name}: {timing}");
+            let agents = timing["agents"].as_array().unwrap();
+            for a in agents {
+                assert_ne!(a["fault"]["cause"].as_str(), Some("exited"), "{name}: {a}");
+            }
+            let criteria = json(&dir.join("criteria.json"));
+            let rows = std::fs::read_to_string(dir.join("record.csv")).unwrap().lines().count() - 1;
+            assert_eq!(rows, 3000, "{name}: one row per tick");
+            // Whatever stopped, the robots' commands held or went safe meanwhile, and it shows.
+            let misses: u64 = agents.iter().map(|a| a["misses"].as_u64().unwrap()).sum();
+            let degraded: u64 = (0..agents.len())
+                .map(|i| criteria["agents"][i]["held"].as_u64().unwrap() + criteria["agents"][i]["safe"].as_u64().unwrap())
+                .sum();
+            if name.contains("io") {
+                // The IO process stopped: its drives' and sensor's answers stop with it.
+                let io = json(&dir.join("io.json"));
+                let late: u64 = io["agents"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|a| a["late_answers"].as_u64().unwrap_or(0) + a["force_missing"].as_u64().unwrap_or(0))
+                    .sum();
+                assert!(misses + degraded + late > 0, "{name}: the stop left no trace: {timing} {io}");
+            } else {
+                assert!(misses > 0 && degraded > 0, "{name}: the stop left no trace: misses {misses}, held or safe {degraded}");
+            }
+            if name.starts_with("rt-agent") && pause_ms == 1000 {
+                assert_eq!(agents[1]["out_for_lateness"].as_u64(), Some(1), "{name}: past the hold budget: {timing}");
+            }
         }
-        assert!(dir.join("record.csv").exists(), "{name}: the plant wrote its record");
     }
 }
 

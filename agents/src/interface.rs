@@ -116,8 +116,9 @@ impl Publication {
     }
 }
 
-/// Everything an agent may use at tick `tick`: its own sensors and its neighbours' latest
-/// publications (indexed by agent; `None` until first heard; its own slot is ignored).
+/// Everything an agent may use at tick `tick`: its own sensors, its neighbours' latest
+/// publications (indexed by agent; `None` until first heard; its own slot is ignored) and
+/// which agents the runtime holds out.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
     pub tick: u64,
@@ -125,6 +126,51 @@ pub struct Observation<'a> {
     pub time: f64,
     pub own: &'a Sensing,
     pub neighbours: &'a [Option<Publication>],
+    /// Bit `j`: the runtime holds agent `j` out this tick (faulted, dead, or late past its
+    /// hold budget). The runtime's word on membership: a controller drops exactly these
+    /// neighbours, and takes one back when its bit clears.
+    pub out: u64,
+}
+
+impl Observation<'_> {
+    /// Agent `j` is out (see [`Observation::out`]).
+    pub fn is_out(&self, j: usize) -> bool {
+        j < 64 && self.out & (1 << j) != 0
+    }
+}
+
+/// Why a controller cannot go on at all with the collective it has: the runtime faults the
+/// agent and names the reason, so a lone survivor never just refuses in silence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Halt {
+    /// Too few partners are left in: one grasp point cannot give the payload's pose.
+    TooFewPartners,
+    /// The devices behind the agent's readings faulted (its IO process is stopping the
+    /// drives): no command can be trusted from such a reading.
+    DevicesFaulted,
+}
+
+impl Halt {
+    /// The reason's code on the wire (never 0: 0 means no halt).
+    pub const fn code(self) -> u32 {
+        match self {
+            Halt::TooFewPartners => 1,
+            Halt::DevicesFaulted => 2,
+        }
+    }
+
+    pub fn from_code(code: u32) -> Option<Halt> {
+        [Halt::TooFewPartners, Halt::DevicesFaulted].into_iter().find(|h| h.code() == code)
+    }
+}
+
+impl fmt::Display for Halt {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Halt::TooFewPartners => write!(f, "too few partners left in to carry the payload (one grasp point cannot give its pose)"),
+            Halt::DevicesFaulted => write!(f, "its devices faulted (the IO process is stopping its drives)"),
+        }
+    }
 }
 
 /// A controller hosted by the runtime: deterministic, allocation-free in [`Controller::step`].
@@ -135,9 +181,14 @@ pub trait Controller: Send {
     fn publication(&self) -> Publication;
     /// The command kind this controller produces.
     fn kind(&self) -> CommandKind;
-    /// Bit `j` set: this agent has given up on neighbour `j` (silent or unhealthy).
+    /// Bit `j` set: this agent has given up on neighbour `j` (out, or unhealthy).
     fn lost_neighbours(&self) -> u64 {
         0
+    }
+    /// Asked when [`Controller::step`] gave no command: `Some` when the controller cannot go
+    /// on at all (the agent is then faulted with this reason), `None` for a one-tick refusal.
+    fn halted(&self) -> Option<Halt> {
+        None
     }
     /// Named values of the last step worth recording (errors, set-points), fixed capacity.
     fn diagnostics(&self) -> Diagnostics {
@@ -173,6 +224,8 @@ pub struct TickOutcome {
     /// The checked command; `None` when refused (the actuator then takes its safe state).
     pub command: Option<Command>,
     pub refusal: Option<Refusal>,
+    /// The controller halted (no command, and none will come): the agent is to be faulted.
+    pub halt: Option<Halt>,
     /// Bit `i`: value `i` of the command was saturated at its limit.
     pub saturated: u8,
     pub publication: Publication,
@@ -192,21 +245,28 @@ impl Agent {
         Agent { controller, guard, refusals: 0, saturations: 0 }
     }
 
-    /// Steps the controller and checks its command; a refusal is counted and reported.
+    /// Steps the controller and checks its command; a refusal is counted and reported; a
+    /// controller that halted is not refused but says why it stopped.
     pub fn tick(&mut self, obs: &Observation<'_>) -> TickOutcome {
         let checked = match self.controller.step(obs) {
             Some(c) => self.guard.check(&c),
-            None => Err(Refusal::NoCommand),
+            None => match self.controller.halted() {
+                Some(h) => {
+                    let publication = self.controller.publication();
+                    return TickOutcome { command: None, refusal: None, halt: Some(h), saturated: 0, publication };
+                }
+                None => Err(Refusal::NoCommand),
+            },
         };
         let publication = self.controller.publication();
         match checked {
             Ok(g) => {
                 self.saturations += u64::from(g.saturated != 0);
-                TickOutcome { command: Some(g.command), refusal: None, saturated: g.saturated, publication }
+                TickOutcome { command: Some(g.command), refusal: None, halt: None, saturated: g.saturated, publication }
             }
             Err(r) => {
                 self.refusals += 1;
-                TickOutcome { command: None, refusal: Some(r), saturated: 0, publication }
+                TickOutcome { command: None, refusal: Some(r), halt: None, saturated: 0, publication }
             }
         }
     }
@@ -294,7 +354,7 @@ mod guard_tests {
         let script = vec![None, Some(torques([f64::NAN; 4])), Some(torques([99.0, 0.0, 0.0, 0.0])), Some(torques([1.0; 4]))];
         let mut a = Agent::new(Box::new(Fixed(script)), [40.0; 4]);
         let own = Sensing::Unicycle(nalgebra::Vector3::zeros());
-        let obs = Observation { tick: 0, time: 0.0, own: &own, neighbours: &[] };
+        let obs = Observation { tick: 0, time: 0.0, own: &own, neighbours: &[], out: 0 };
         let outcomes: Vec<TickOutcome> = (0..4).map(|_| a.tick(&obs)).collect();
         assert_eq!(outcomes[1].saturated, 1);
         assert_eq!(outcomes[1].command.map(|c| c.values[0]), Some(40.0));

@@ -38,6 +38,10 @@ pub struct SensorMsg {
     pub sensed: [f64; 16],
     /// The tick's `apply_mask`: whose publications of tick `tick − 1` the agent must use.
     pub fresh_mask: u64,
+    /// The tick's `safe_mask`: the agents the runtime holds out (faulted, dead, or past their
+    /// hold budget). A controller drops exactly these neighbours and takes them back when
+    /// their bit clears.
+    pub out_mask: u64,
     /// 1: the run is over.
     pub stop: u32,
     /// Device faults behind this reading (the IO process's `station::FAULT_*` flags; 0 from
@@ -83,6 +87,10 @@ pub struct CommandMsg {
     pub refused: u32,
     /// Bit `i`: value `i` was saturated at its limit by the guard (the command still applies).
     pub saturated: u32,
+    /// Not 0: the controller halted (it cannot go on, e.g. alone), with this reason code; the
+    /// scheduler faults the agent. 0 otherwise.
+    pub halt: u32,
+    pub _pad: u32,
     /// Neighbours this agent has given up on (bit per agent).
     pub lost_mask: u64,
     pub publication: PublicationMsg,

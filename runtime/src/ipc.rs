@@ -84,20 +84,26 @@ impl RunIpc {
             .map_err(|e| err("node", e))
     }
 
+    /// Ticks a subscriber can fall behind by without losing one (8 s at 1 kHz; 40 bytes each).
+    pub const TICK_QUEUE: usize = 8192;
+
     fn pubsub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         node: &Node<Svc>,
         name: &str,
     ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError> {
+        let tick = name == names::TICK;
         node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
             .publish_subscribe::<T>()
             .max_publishers(self.agents + 2)
-            .max_subscribers(self.agents + 4)
+            // The tick has two subscribers (the plant and the IO process); a few spare.
+            .max_subscribers(if tick { 4 } else { self.agents + 4 })
             .max_nodes(self.max_nodes())
             .history_size(0)
-            // Ticks must never be dropped (a plant that stalled catches up on every one);
-            // for the rest only the newest few matter.
-            .subscriber_max_buffer_size(if name == names::TICK { 1024 } else { 16 })
+            // Ticks must never be dropped: a plant stopped for up to TICK_QUEUE periods catches
+            // up on every one (beyond, it counts the ticks it lost); for the rest only the
+            // newest few matter.
+            .subscriber_max_buffer_size(if tick { Self::TICK_QUEUE } else { 16 })
             .open_or_create()
             .map_err(|e| err(name, e))
     }

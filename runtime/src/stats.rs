@@ -49,6 +49,12 @@ impl Latency {
         self.hist.len()
     }
 
+    /// Values recorded above `ns` (to the histogram's 3 significant digits).
+    pub fn count_above(&self, ns: u64) -> u64 {
+        let edge = self.hist.highest_equivalent(ns.clamp(1, HIGHEST_NS));
+        self.hist.count_between(edge.saturating_add(1), HIGHEST_NS)
+    }
+
     pub fn summary(&self) -> Summary {
         // HDR buckets report a bucket's upper edge: never above the exact maximum recorded.
         let q = |p: f64| if self.hist.is_empty() { 0 } else { self.hist.value_at_quantile(p).min(self.max) };
@@ -160,5 +166,16 @@ mod tests {
             assert!(p <= s.max, "{p} > max {}", s.max);
         }
         assert_eq!(s.max, 12_345_678);
+    }
+
+    #[test]
+    fn counts_above_a_threshold() {
+        let mut l = Latency::new("t");
+        for v in [10u64, 49_000_000, 50_000_000, 51_000_000, 2_000_000_000] {
+            l.record(v);
+        }
+        assert_eq!(l.count_above(50_000_000), 2);
+        assert_eq!(l.count_above(0), 5);
+        assert_eq!(l.count_above(u64::MAX), 0);
     }
 }

@@ -11,10 +11,12 @@
 //! 4. commands `k` become the held commands, publications `k` what neighbours see next.
 //!
 //! A killed agent computes and publishes nothing more: its held command is the safe one and
-//! its neighbours keep seeing its last publication, growing stale.
+//! its neighbours keep seeing its last publication, growing stale. From the next tick on it
+//! is out (as the runtime's tick says), and its neighbours drop it. An agent whose controller
+//! halts (a lone survivor) is faulted the same way: its halting answer is not applied.
 
 use crate::{FaultKind, Scenario, ScenarioError, Setup};
-use cohort_agents::interface::{Agent, Observation, Publication, TickOutcome};
+use cohort_agents::interface::{Agent, Halt, Observation, Publication, TickOutcome};
 use cohort_plant::collective::PlantFault;
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_plant::sensors::Sensors;
@@ -69,6 +71,8 @@ pub struct ClosedLoop {
     fresh: Vec<bool>,
     refused: Vec<bool>,
     saturated: Vec<bool>,
+    /// Agents whose controller halted: the tick and why.
+    halts: Vec<Option<(u64, Halt)>>,
     tick: u64,
 }
 
@@ -104,6 +108,7 @@ impl ClosedLoop {
             fresh: vec![false; n],
             refused: vec![false; n],
             saturated: vec![false; n],
+            halts: vec![None; n],
             tick: 0,
         })
     }
@@ -118,6 +123,11 @@ impl ClosedLoop {
 
     pub fn agents(&self) -> &[Agent] {
         &self.agents
+    }
+
+    /// Each agent's halt, if its controller halted: the tick and the reason.
+    pub fn halts(&self) -> &[Option<(u64, Halt)>] {
+        &self.halts
     }
 
     /// The publications the agents will see at the next tick.
@@ -144,12 +154,14 @@ impl ClosedLoop {
             self.alive[agent] = false;
             self.kills.remove(0);
         }
+        // Out this tick: what the runtime's tick message would say (held safe since the last).
+        let out = self.safe.iter().enumerate().filter(|(_, &s)| s).fold(0u64, |m, (j, _)| m | 1u64.checked_shl(j as u32).unwrap_or(0));
         for i in 0..self.agents.len() {
             if !self.alive[i] {
                 self.outcomes[i] = None;
                 continue;
             }
-            let obs = Observation { tick: k, time, own: &self.sensing[i], neighbours: &self.seen };
+            let obs = Observation { tick: k, time, own: &self.sensing[i], neighbours: &self.seen, out };
             self.outcomes[i] = Some(self.agents[i].tick(&obs));
             self.lost_next[i] = self.agents[i].controller().lost_neighbours();
         }
@@ -169,6 +181,14 @@ impl ClosedLoop {
         });
         self.plant.step(&self.held)?;
         for i in 0..self.agents.len() {
+            if let Some(h) = self.outcomes[i].and_then(|o| o.halt) {
+                // Faulted on its halting answer: no more steps, safe from the next tick; what
+                // it reported with that answer is never applied, as in the runtime.
+                self.halts[i] = Some((k, h));
+                self.alive[i] = false;
+                self.outcomes[i] = None;
+                self.lost_next[i] = self.lost[i];
+            }
             self.fresh[i] = self.outcomes[i].is_some();
             match &self.outcomes[i] {
                 Some(o) => {

@@ -2,6 +2,7 @@
 //! (never on what the controllers believe) against the references the scenario defines.
 
 use crate::closed_loop::{Observer, TickView};
+pub use crate::degradation::{Degradation, DegradationLog, Divergence};
 use crate::{CriteriaSpec, ObstacleZone, Scenario};
 use cohort_agents::controllers::ControllerSpec;
 use cohort_agents::payload::GraspMatrix;
@@ -61,22 +62,10 @@ impl std::fmt::Display for CriterionResult {
     }
 }
 
-/// What one agent's actuators held over a run, tick by tick: the degraded states every run
-/// reports. `held`: the previous command again (none arrived in time); `safe`: the safe state
-/// (faulted or dead); `refused`: a refused command (safe state); `saturated`: a command with a
-/// value at its limit.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct Degradation {
-    pub held: u64,
-    pub safe: u64,
-    pub refused: u64,
-    pub saturated: u64,
-}
-
 /// Running maxima and minima of every configured criterion.
 pub struct Metrics {
     spec: CriteriaSpec,
-    degradation: Vec<Degradation>,
+    degradation: DegradationLog,
     refs: Vec<References>,
     obstacles: Vec<ObstacleZone>,
     grasp: Option<GraspMatrix>,
@@ -130,7 +119,7 @@ impl Metrics {
         kills.sort();
         Metrics {
             spec: s.criteria.clone(),
-            degradation: vec![Degradation::default(); s.agents.len()],
+            degradation: DegradationLog::new(scenario),
             refs,
             obstacles: s.obstacles.clone(),
             grasp,
@@ -349,11 +338,17 @@ impl Metrics {
 
     /// Each agent's degraded ticks so far.
     pub fn degradation(&self) -> &[Degradation] {
-        &self.degradation
+        self.degradation.agents()
+    }
+
+    /// The first tick the state left the floor, if it did.
+    pub fn diverged(&self) -> Option<&Divergence> {
+        self.degradation.diverged()
     }
 
     /// Every configured criterion with its measured value and verdict, and, always, the
-    /// refused commands (none may be: a refusal puts a robot into its safe state unplanned).
+    /// refused commands and the ticks of control lost (none may be: a refusal or an unplanned
+    /// safe state leaves a robot limp).
     pub fn results(&self) -> Vec<CriterionResult> {
         let mut out = Vec::new();
         let last_t = self.last_t;
@@ -366,7 +361,8 @@ impl Metrics {
             let passed = not_judged.is_some() || measured <= bound;
             out.push(CriterionResult { name, measured, bound, upper: true, passed, unit, not_judged });
         };
-        upper("commands_refused", None, self.degradation.iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
+        upper("commands_refused", None, self.degradation.agents().iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
+        upper("control_lost", None, self.degradation.control_lost() as f64, 0.0, "agent-ticks");
         let s = &self.spec;
         if let Some(b) = s.payload_error {
             upper("payload_error", Some(b.after), self.payload_error, b.max, "m");
@@ -445,17 +441,7 @@ impl Observer for Metrics {
         self.mobile(v, t);
         self.arm(v, t);
         self.faults(v);
-        for (i, d) in self.degradation.iter_mut().enumerate() {
-            // One class per tick: a command held over a miss counts as held, whatever it was.
-            if v.safe[i] {
-                d.safe += 1;
-            } else if v.tick > 0 && !v.fresh[i] {
-                d.held += 1;
-            } else if v.refused[i] {
-                d.refused += 1;
-            }
-            d.saturated += u64::from(v.saturated[i]);
-        }
+        self.degradation.on_tick(v);
     }
 }
 

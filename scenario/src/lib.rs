@@ -4,6 +4,7 @@
 
 pub mod closed_loop;
 pub mod criteria;
+pub mod degradation;
 pub mod record_schema;
 pub mod recorder;
 mod schema;

@@ -61,17 +61,7 @@ pub fn run(args: &ChainArgs) -> ExitCode {
         let secs = args.seconds.to_string();
         let run = |mode: &str, out: &str| {
             Command::new(&exe)
-                .args([
-                    "launch",
-                    file.to_str().unwrap_or_default(),
-                    "--mode",
-                    mode,
-                    "--duration",
-                    &secs,
-                    "--fault-after",
-                    "1000000000",
-                    "--record",
-                ])
+                .args(["launch", file.to_str().unwrap_or_default(), "--mode", mode, "--duration", &secs, "--hold-limit", "10", "--record"])
                 .arg(dir.join(out))
                 .output()
         };

@@ -77,10 +77,21 @@ fn theirs(args: &JitterArgs, ticks: u64, into: &mut Latency) -> Result<bool, Str
     }
     let text = std::fs::read_to_string(&hist).map_err(|e| format!("{}: {e}", hist.display()))?;
     let _ = std::fs::remove_file(&hist);
-    let mut max_us = 0u64;
+    read_histogram(&text, into);
+    Ok(true)
+}
+
+/// Reads a cyclictest `--histfile` (one `µs count` line per bucket, `#` comments with the
+/// maximum and the overflows) into `into`; returns the overflows (wake-ups beyond the last
+/// bucket, recorded at the maximum).
+pub fn read_histogram(text: &str, into: &mut Latency) -> u64 {
+    let (mut max_us, mut overflows) = (0u64, 0u64);
     for line in text.lines() {
         if let Some(rest) = line.strip_prefix("# Max Latencies:") {
-            max_us = rest.trim().parse().unwrap_or(0);
+            max_us = rest.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(0);
+        }
+        if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
+            overflows = rest.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(0);
         }
         if line.starts_with('#') {
             continue;
@@ -93,10 +104,10 @@ fn theirs(args: &JitterArgs, ticks: u64, into: &mut Latency) -> Result<bool, Str
             }
         }
     }
-    if max_us > 0 {
+    for _ in 0..overflows.max(u64::from(max_us > 0)) {
         into.record(max_us * 1000);
     }
-    Ok(true)
+    overflows
 }
 
 fn ratio(a: u64, b: u64) -> String {

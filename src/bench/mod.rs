@@ -2,5 +2,6 @@
 //! collects it, and the lock-step profile, are developer tools (`tools/`, `cohort-tools`).
 
 pub mod chain;
+pub mod hold;
 pub mod ipc;
 pub mod jitter;

@@ -61,6 +61,8 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
             }
             seen[j] = Publication::from_values(&pub_buf);
         }
+        // Who was out at tick k: the record's safe flags are the tick's word.
+        let out = (0..n).filter(|&j| safe[j][k] != 0.0).fold(0u64, |m, j| m | 1u64.checked_shl(j as u32).unwrap_or(0));
         for i in 0..n {
             if safe[i][k] != 0.0 || safe[i][k + 1] != 0.0 {
                 continue;
@@ -69,7 +71,7 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
                 *b = c[k];
             }
             let own = Sensing::from_values(kind, &buf).ok_or("a sensed row shorter than its robot kind's")?;
-            let out = setup.agents[i].tick(&Observation { tick: k as u64, time: k as f64 * period, own: &own, neighbours: &seen });
+            let out = setup.agents[i].tick(&Observation { tick: k as u64, time: k as f64 * period, own: &own, neighbours: &seen, out });
             let values = out.command.map_or([0.0; 4], |c| c.values);
             compared += 1;
             let diff = (0..cmd_len).map(|c| (values[c] - applied[i][c][k + 1]).abs()).fold(0.0, f64::max);

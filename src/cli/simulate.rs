@@ -98,7 +98,26 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         println!("plant fault at t = {simulated:.3} s: {f}");
     }
     for (i, d) in metrics.degradation().iter().enumerate() {
-        println!("agent {i}: {} ticks held (previous command), {} safe, {} refused, {} saturated", d.held, d.safe, d.refused, d.saturated);
+        if d.any() {
+            println!(
+                "agent {i}: {} ticks held (previous command), {} safe ({} unplanned), {} refused, {} saturated, {} neighbour drops, {} returns",
+                d.held, d.safe, d.unplanned_safe, d.refused, d.saturated, d.neighbour_drops, d.neighbour_returns
+            );
+        }
+    }
+    for (i, h) in sim.halts().iter().enumerate() {
+        if let Some((k, why)) = h {
+            println!("fault: agent {i} at tick {k} (t = {:.3} s): halted: {why}; its actuators held safe", *k as f64 * spec.period);
+        }
+    }
+    if let Some(d) = metrics.diverged() {
+        println!(
+            "DIVERGED at tick {}: {} reached {:.3e} m (more than {} m from the origin)",
+            d.tick,
+            d.what,
+            d.value,
+            cohort_scenario::degradation::DIVERGED_DISTANCE
+        );
     }
     println!("\ncriterion                        measured    bound");
     let results = metrics.results();
@@ -113,7 +132,7 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         Err(e) => eprintln!("figures: {e}"),
     }
     // The same rule as `cohort launch`: no plant fault, every criterion held (refusals included).
-    let passed = fault.is_none() && results.iter().all(|r| r.passed);
+    let passed = fault.is_none() && metrics.diverged().is_none() && results.iter().all(|r| r.passed);
     let partial = results.iter().filter(|r| r.not_judged.is_some()).count();
     println!("{}", verdict_line(passed, partial));
     Ok(passed)

@@ -13,6 +13,7 @@ use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::scheduler::ports::MonotonicClock;
 use cohort_runtime::scheduler::{self, LoopConfig, Mode, Progress};
 use cohort_runtime::supervise::{signals, ChildProc, RunProcesses, SchedulerPorts};
+use cohort_runtime::tick::{HoldPolicy, Readmit};
 use cohort_runtime::timeouts::{AGENT_FINISH_WAIT, CORE_FINISH_WAIT, READY_WAIT};
 use cohort_scenario::{FaultKind, IoMode};
 use iceoryx2::port::listener::ListenerWaitError;
@@ -57,9 +58,10 @@ pub struct LaunchArgs {
     pub record: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "blocking")]
     pub wait: WaitArg,
-    /// Consecutive deadline misses after which an agent is faulted (its drives held safe).
-    #[arg(long, default_value_t = 3)]
-    pub fault_after: u32,
+    /// Real time: the longest a late agent's previous command is held, s, instead of the
+    /// scenario's `[runtime] hold_limit` (default 0.05); past it the robot is made safe.
+    #[arg(long)]
+    pub hold_limit: Option<f64>,
     /// SCHED_FIFO priority of the scheduler (plant and IO 10 below, agents 20 below); 0 leaves
     /// normal scheduling. Default: 80 in real time; 0 in lock-step, which has no deadlines to
     /// meet, and where a polling process at a fixed priority would starve the others on a
@@ -128,6 +130,11 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     let scenario = roles::load(&args.scenario, args.period).map_err(|e| e.to_string())?;
     scenario.setup().map_err(|e| e.to_string())?;
     let spec = &scenario.spec;
+    let mut runtime = spec.runtime;
+    if let Some(h) = args.hold_limit {
+        runtime.hold_limit = h;
+        runtime.validate().map_err(|e| format!("--hold-limit: {}", e.message))?;
+    }
     let ticks = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => (d / spec.period).round() as u64,
         Some(d) => return Err(format!("--duration must be positive seconds, got {d}")),
@@ -143,7 +150,7 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     }
     let prefix = cohort_runtime::cleanup::new_prefix();
     signals::install();
-    let result = supervise(args, &scenario, &prefix, &out, ticks);
+    let result = supervise(args, &scenario, &prefix, &out, ticks, runtime);
     let removed = cohort_runtime::cleanup::remove_prefix(&prefix);
     let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
     if !left.is_empty() {
@@ -159,8 +166,10 @@ fn supervise(
     prefix: &str,
     out: &std::path::Path,
     ticks: u64,
+    runtime: cohort_scenario::RuntimeSpec,
 ) -> Result<bool, String> {
     let spec = &scenario.spec;
+    let hold_ticks = runtime.ticks(spec.period);
     let n = spec.agents.len();
     let ipc = RunIpc::new(prefix, n)?;
     let node = ipc.node("scheduler")?;
@@ -246,7 +255,7 @@ fn supervise(
             WaitArg::Blocking => WaitStrategy::Blocking,
             WaitArg::Spinning => WaitStrategy::Spinning,
         },
-        fault_after: args.fault_after.max(1),
+        hold: HoldPolicy { hold_ticks: hold_ticks.hold, readmit: hold_ticks.readmit.map_or(Readmit::Latched, Readmit::AfterInTime) },
         injections,
         poll: Duration::from_micros(args.poll_us),
     };
@@ -263,6 +272,17 @@ fn supervise(
         mode,
         core.len() + n + 1
     );
+    if mode == Mode::Realtime {
+        println!(
+            "hold budget {} ms ({} periods): a late agent's command holds that long, then its robot is made safe; {}",
+            runtime.hold_limit * 1e3,
+            hold_ticks.hold,
+            match hold_ticks.readmit {
+                Some(r) => format!("re-admitted after {r} answers in time"),
+                None => "latched (a fault)".into(),
+            }
+        );
+    }
     for r in &refusals {
         println!("real-time set-up: {r}; running at normal priority");
     }
@@ -284,7 +304,7 @@ fn supervise(
     if dead > 0 {
         println!("iceoryx2: cleaned up {dead} dead node(s)");
     }
-    let ok = summary::report(scenario, out, &result, wall, mode, io != IoMode::Hardware)?;
+    let ok = summary::report(scenario, out, &result, wall, mode, cfg.hold, io != IoMode::Hardware)?;
     if io != IoMode::Hardware {
         match cohort_record::read_mcap(&out.join("record.mcap"))
             .map_err(String::from)

@@ -2,9 +2,11 @@
 //! judged, where the record and histograms went, and the verdict. A progress line while it
 //! runs, only when stdout is a terminal.
 
-use cohort_runtime::scheduler::{LoopResult, Mode, Progress};
+use cohort_agents::interface::Halt;
+use cohort_runtime::scheduler::{AgentFault, LoopResult, Mode, Progress};
 use cohort_runtime::stats::{table_header, table_row, Latency};
-use cohort_scenario::Scenario;
+use cohort_runtime::tick::{FaultCause, HoldPolicy, Readmit};
+use cohort_scenario::{FaultKind, Scenario};
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -36,11 +38,54 @@ pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicB
     on
 }
 
+/// A fault in words: a halt by its reason, anything else as the scheduler put it.
+fn describe(f: &AgentFault) -> String {
+    match f.fault.cause {
+        FaultCause::Halted(code) => match Halt::from_code(code) {
+            Some(h) => format!("halted: {h}"),
+            None => f.why.clone(),
+        },
+        _ => f.why.clone(),
+    }
+}
+
+/// The cause's name in `timing.json`.
+fn cause_name(c: FaultCause) -> &'static str {
+    match c {
+        FaultCause::Exited => "exited",
+        FaultCause::Misses(_) => "late",
+        FaultCause::Silent => "silent",
+        FaultCause::Halted(_) => "halted",
+    }
+}
+
+/// The scenario injected this fault: a fault of that agent planned no later, of a kind that
+/// causes it (a kill: the process exits; a freeze: silence or lateness).
+fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
+    let spec = &scenario.spec;
+    spec.faults.iter().any(|p| {
+        p.agent == i
+            && ((p.at / spec.period).round() as u64) <= f.fault.tick
+            && match p.kind {
+                FaultKind::Kill => f.fault.cause == FaultCause::Exited,
+                FaultKind::Freeze => matches!(f.fault.cause, FaultCause::Silent | FaultCause::Misses(_) | FaultCause::Exited),
+            }
+    })
+}
+
 fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
     std::fs::write(dir.join(file), l.percentile_distribution()).map_err(|e| format!("{file}: {e}"))
 }
 
-pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, mode: Mode, with_model: bool) -> Result<bool, String> {
+pub fn report(
+    scenario: &Scenario,
+    out: &Path,
+    r: &LoopResult,
+    wall: Duration,
+    mode: Mode,
+    hold: HoldPolicy,
+    with_model: bool,
+) -> Result<bool, String> {
     let spec = &scenario.spec;
     let simulated = r.ticks_done as f64 * spec.period;
     println!(
@@ -109,39 +154,85 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         if with_model { std::fs::read_to_string(out.join("criteria.json")).ok().and_then(|t| serde_json::from_str(&t).ok()) } else { None };
     let degraded = |i: usize| verdict.as_ref().map(|v| v["agents"][i].clone()).filter(|d| !d.is_null());
     for i in 0..r.compute.len() {
+        let mut parts = Vec::new();
         if let Some(d) = degraded(i) {
             let n = |k: &str| d[k].as_u64().unwrap_or(0);
-            if n("held") + n("safe") + n("refused") + n("saturated") > 0 {
-                println!(
-                    "agent {i}: {} ticks held (previous command), {} safe, {} refused, {} saturated",
-                    n("held"),
-                    n("safe"),
-                    n("refused"),
-                    n("saturated")
-                );
+            for (key, words) in [
+                ("held", "ticks held (previous command)"),
+                ("safe", "safe"),
+                ("refused", "refused"),
+                ("saturated", "saturated"),
+                ("neighbour_drops", "neighbour drops"),
+                ("neighbour_returns", "neighbour returns"),
+            ] {
+                if n(key) > 0 {
+                    parts.push(format!("{} {words}", n(key)));
+                }
             }
         }
+        let c = r.counts[i];
+        if c.late > 0 {
+            parts.push(format!("{} late answers (discarded, never applied)", c.late));
+        }
+        if c.benched > 0 {
+            parts.push(format!("out past the hold budget {} time{}, re-admitted {}", c.benched, plural(c.benched), c.readmitted));
+        }
+        if !parts.is_empty() {
+            println!("agent {i}: {}", parts.join(", "));
+        }
     }
-    // A fault is the scenario's when it injected one into that agent no later than it came.
-    let planned = |i: usize, k: u64| spec.faults.iter().any(|f| f.agent == i && ((f.at / spec.period).round() as u64) <= k);
     let unexpected: Vec<String> = r
         .faults
         .iter()
         .enumerate()
-        .filter_map(|(i, f)| f.as_ref().filter(|(k, _)| !planned(i, *k)).map(|(k, why)| format!("agent {i} faulted at tick {k}: {why}")))
+        .filter_map(|(i, f)| {
+            f.as_ref().filter(|f| !injected(scenario, i, f)).map(|f| format!("agent {i} faulted at tick {}: {}", f.fault.tick, describe(f)))
+        })
         .collect();
     for (i, f) in r.faults.iter().enumerate() {
-        if let Some((k, why)) = f {
+        if let Some(f) = f {
+            let k = f.fault.tick;
             println!(
-                "fault: agent {i} at tick {k} (t = {:.3} s): {why}; its actuators held safe{}",
-                *k as f64 * spec.period,
-                if planned(i, *k) { " (injected by the scenario)" } else { "" }
+                "fault: agent {i} at tick {k} (t = {:.3} s): {}; its actuators held safe{}",
+                k as f64 * spec.period,
+                describe(f),
+                if injected(scenario, i, f) { " (injected by the scenario)" } else { "" }
             );
         }
     }
     if let Some(p) = &r.plant_died {
         println!("fault: {p}");
     }
+    let ticks_lost = verdict.as_ref().and_then(|v| v["ticks_lost"].as_u64()).unwrap_or(0);
+    if ticks_lost > 0 {
+        println!(
+            "plant: {ticks_lost} ticks never reached it (stopped for longer than its queue of {} ticks): those are missing from the record",
+            cohort_runtime::ipc::RunIpc::TICK_QUEUE
+        );
+    }
+    let diverged = verdict.as_ref().map(|v| v["diverged"].clone()).filter(|d| !d.is_null());
+    if let Some(d) = &diverged {
+        println!(
+            "DIVERGED at tick {}: {} reached {:.3e} m (more than {} m from the origin)",
+            d["tick"],
+            d["what"].as_str().unwrap_or("?"),
+            d["value"].as_f64().unwrap_or(f64::NAN),
+            cohort_scenario::degradation::DIVERGED_DISTANCE
+        );
+    }
+    let agent_json = |i: usize| {
+        let c = r.counts[i];
+        serde_json::json!({
+            "compute_ns": r.compute[i].summary(),
+            "state_to_command_ns": r.state_to_command[i].summary(),
+            "misses": r.misses[i],
+            "late_answers": c.late,
+            "out_for_lateness": c.benched,
+            "readmitted": c.readmitted,
+            "fault": r.faults[i].as_ref().map(|f| serde_json::json!({"tick": f.fault.tick, "cause": cause_name(f.fault.cause), "why": describe(f), "injected": injected(scenario, i, f)})),
+            "actuators": degraded(i),
+        })
+    };
     let timing = serde_json::json!({
         "mode": format!("{mode:?}"),
         "wall_s": wall.as_secs_f64(),
@@ -149,11 +240,14 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
         "period_s": spec.period,
         "wake_up_ns": (mode == Mode::Realtime).then(|| r.wake.summary()),
         "end_to_end_ns": r.end_to_end.summary(),
-        "agents": (0..r.compute.len()).map(|i| serde_json::json!({"compute_ns": r.compute[i].summary(), "state_to_command_ns": r.state_to_command[i].summary(), "misses": r.misses[i], "fault": r.faults[i].as_ref().map(|(k, w)| serde_json::json!({"tick": k, "why": w})), "actuators": degraded(i)})).collect::<Vec<_>>(),
+        "agents": (0..r.compute.len()).map(agent_json).collect::<Vec<_>>(),
+        "hold": serde_json::json!({"hold_ticks": hold.hold_ticks, "hold_s": hold.hold_ticks as f64 * spec.period, "readmit_after_ticks": match hold.readmit { Readmit::AfterInTime(n) => Some(n), Readmit::Latched => None }}),
+        "diverged": diverged,
         "interrupted": r.interrupted,
         "overruns": r.overruns,
         "shifted_ns": r.shifted_ns,
         "plant_stalls": r.plant_stalls,
+        "plant_ticks_lost": ticks_lost,
         "budget": serde_json::json!({"period_ns": (spec.period * 1e9) as u64, "measured_ticks": measured, "over": r.over_budget, "first_over": r.first_over, "slowest_complete": r.worst_tick.map(|(k, ns)| serde_json::json!({"tick": k, "ns": ns}))}),
     });
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
@@ -193,9 +287,23 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, m
     }
     println!("\nrecord: {0}/record.mcap, {0}/record.csv; histograms: {0}/*.hgrm; summary: {0}/timing.json", out.display());
     let completed = !r.interrupted && r.plant_died.is_none() && verdict["fault"].is_null() && r.ticks_done > 0;
-    let ok = completed && unexpected.is_empty() && all;
+    let ok = completed && unexpected.is_empty() && all && diverged.is_none() && ticks_lost == 0;
+    if r.interrupted {
+        println!("interrupted after {} ticks: the criteria above judge the ticks that ran", r.ticks_done);
+    }
+    for u in &unexpected {
+        println!("unplanned: {u}");
+    }
     println!("{}", crate::cli::simulate::verdict_line(ok, partial));
     Ok(ok)
+}
+
+fn plural(n: u64) -> &'static str {
+    if n == 1 {
+        ""
+    } else {
+        "s"
+    }
 }
 
 /// One line per robot the IO process served (from its `io.json`), if it ran.

@@ -2,7 +2,7 @@
 //! previous tick, steps its controller behind the command guard and publishes the command
 //! with its publication and timing.
 
-use cohort_agents::interface::{Observation, Publication};
+use cohort_agents::interface::{Halt, Observation, Publication};
 use cohort_msgs::{kind_code, unpack_sensing, CommandMsg, PublicationMsg, SensorMsg};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
@@ -53,7 +53,7 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
                 log::warn!("agent {me}: {malformed} malformed sensor messages rejected");
             }
             if device_faults > 0 {
-                log::warn!("agent {me}: {device_faults} readings with device faults answered with no command");
+                log::warn!("agent {me}: {device_faults} readings with device faults answered with a halt");
             }
             return Ok(());
         }
@@ -94,20 +94,20 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
         };
         if msg.faults != 0 {
             // The devices behind this reading failed (the IO process is stopping the drives):
-            // no command from a reading that cannot be trusted.
+            // no command from a reading that cannot be trusted; the scheduler faults the agent.
             device_faults += 1;
             out.send_with(|m| {
                 m.tick = k;
                 m.sensor_stamp_ns = msg.stamp_ns;
                 m.agent = me as u32;
-                m.refused = 1;
+                m.halt = Halt::DevicesFaulted.code();
                 m.publication = PublicationMsg { tick: k, ..PublicationMsg::default() };
                 m.stamp_ns = now_ns();
             })?;
             continue;
         }
         let t0 = now_ns();
-        let outcome = agent.tick(&Observation { tick: k, time: k as f64 * period, own: &own, neighbours: &seen });
+        let outcome = agent.tick(&Observation { tick: k, time: k as f64 * period, own: &own, neighbours: &seen, out: msg.out_mask });
         let compute = now_ns() - t0;
         let lost = agent.controller().lost_neighbours();
         out.send_with(|m| {
@@ -115,12 +115,13 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
             m.sensor_stamp_ns = msg.stamp_ns;
             m.compute_ns = compute;
             m.agent = me as u32;
-            match outcome.command {
-                Some(c) => {
+            match (outcome.command, outcome.halt) {
+                (Some(c), _) => {
                     m.kind = kind_code(c.kind);
                     m.values = c.values;
                 }
-                None => m.refused = 1,
+                (None, Some(h)) => m.halt = h.code(),
+                (None, None) => m.refused = 1,
             }
             m.saturated = u32::from(outcome.saturated);
             m.lost_mask = lost;

@@ -143,6 +143,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                             contact_force: Vector2::from(sample.force),
                         }));
                         m.fresh_mask = t.apply_mask;
+                        m.out_mask = t.safe_mask;
                         m.faults = sample.faults;
                     })?;
                     if s.record.len() < s.record.capacity() {

@@ -57,6 +57,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut fault: Option<String> = None;
     let mut ticks_done = 0u64;
+    // Ticks that never reached the plant (it was stopped for longer than the tick queue).
+    let mut ticks_lost = 0u64;
     let everyone = AgentSet::first(n);
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
@@ -73,6 +75,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 break 'run;
             }
             let k = t.tick;
+            ticks_lost += k.saturating_sub(ticks_done);
             window.tick(k, sensor_out.iter().flatten().count() as u64 + 1);
             // Commands of tick k−1 become the held ones; a missing one holds the previous.
             // Wait (briefly) for every command the scheduler has declared in, so that all
@@ -96,6 +99,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 match intake.apply(i, fresh[i]) {
                     Applied::Fresh(c) => {
                         is_fresh[i] = true;
+                        // Re-admitted after being out for lateness: in control again.
+                        safe[i] = false;
                         held[i] = c.command();
                         // Refused by the guard, or of a kind the plant cannot apply: safe state.
                         refused[i] = held[i].is_none();
@@ -123,6 +128,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     m.kind = kind;
                     m.sensed = sensed;
                     m.fresh_mask = t.apply_mask;
+                    m.out_mask = t.safe_mask;
                 })?;
             }
             if let Some(h) = &hil {
@@ -180,7 +186,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let report = serde_json::json!({"late_readings": late, "robots": devices});
         let _ = std::fs::write(args.out.join("devices_sim.json"), serde_json::to_string_pretty(&report).unwrap_or_default());
     }
-    write_outputs(&args.out, &scenario.spec.id, &metrics, &recorder, ticks_done, fault.as_deref())?;
+    write_outputs(&args.out, &scenario.spec.id, &metrics, &recorder, (ticks_done, ticks_lost), fault.as_deref())?;
     match fault {
         Some(f) => Err(f),
         None => Ok(()),
@@ -188,7 +194,16 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
 }
 
 /// The record (CSV and MCAP) and the criteria verdict, written after the loop.
-fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, ticks: u64, fault: Option<&str>) -> Result<(), String> {
+/// `ticks`: the ticks done, and those lost on the way (never seen by the plant).
+fn write_outputs(
+    out: &Path,
+    id: &str,
+    metrics: &Metrics,
+    recorder: &Recorder,
+    ticks: (u64, u64),
+    fault: Option<&str>,
+) -> Result<(), String> {
+    let (ticks, ticks_lost) = ticks;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let csv = out.join("record.csv");
     std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
@@ -198,7 +213,7 @@ fn write_outputs(out: &Path, id: &str, metrics: &Metrics, recorder: &Recorder, t
         .iter()
         .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit, "judged": r.not_judged.is_none(), "not_judged": r.not_judged}))
         .collect();
-    let verdict = serde_json::json!({"ticks": ticks, "fault": fault, "criteria": results, "agents": metrics.degradation()});
+    let verdict = serde_json::json!({"ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged()});
     std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())
         .map_err(|e| format!("criteria.json: {e}"))?;
     Ok(())

@@ -1,9 +1,9 @@
 //! The cooperative payload-transport controller as hosted by the runtime (thesis §4.4, §6.1):
-//! configuration, the payload estimate from its own and its neighbours' pins, loss of a
-//! neighbour (S11) and the law of [`crate::wmm::cooperative`].
+//! configuration, the payload estimate from its own and its neighbours' pins, loss and return
+//! of a neighbour by the runtime's word (S11) and the law of [`crate::wmm::cooperative`].
 
 use super::BuildContext;
-use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
+use crate::interface::{Command, CommandKind, Controller, Diagnostics, Halt, Observation, Publication, Sensing};
 use crate::payload::{estimate, AgentShare, GraspMatrix, PayloadLaw, PinMeasurement, PoseReference};
 use crate::reference::{PathSpec, PointPath, PosePath};
 use crate::wmm::cooperative::{CooperativeGains, CooperativeInputs, CooperativeLaw, CooperativeOutput, PointReference};
@@ -43,14 +43,10 @@ pub struct CooperativeSpec {
     /// The robot model the agent believes in (default: docs/model.md's default robot).
     #[serde(default)]
     pub model: WmmParamsSpec,
-    /// A neighbour silent for this many periods is taken as lost and the load redistributed.
-    #[serde(default = "default_lost_after")]
-    pub lost_after: u64,
 }
 
-fn default_lost_after() -> u64 {
-    2
-}
+/// The payload's pose (x, y, ψ) needs at least two grasp points.
+const PINS_FOR_A_POSE: usize = 2;
 
 /// The hosted controller: fixed configuration plus the membership it currently believes in.
 pub struct CooperativeController {
@@ -61,9 +57,10 @@ pub struct CooperativeController {
     law: CooperativeLaw,
     payload_reference: PosePath,
     base_reference: PointPath,
-    lost_after: u64,
-    /// `alive[j]`: agent j still takes part (this agent's view).
+    /// `alive[j]`: agent j takes part (in by the runtime's word, and healthy).
     alive: Vec<bool>,
+    /// Set when too few partners are left in to carry on.
+    halt: Option<Halt>,
     /// Scratch for the pin fit, sized once.
     pins: Vec<PinMeasurement>,
     last: Option<CooperativeOutput>,
@@ -91,9 +88,6 @@ impl CooperativeController {
         check_non_negative(&f("base_stiffness"), spec.base_stiffness)?;
         check_non_negative(&f("base_damping"), spec.base_damping)?;
         cohort_plant::params::check_finite(&f("internal_force"), spec.internal_force)?;
-        if spec.lost_after == 0 {
-            return Err(ParamError { field: f("lost_after"), message: "must be >= 1".into() });
-        }
         let model = spec.model.resolve().map_err(|e| e.under(&f("model")))?;
         let grasp = payload.grasp.clone();
         let matrix = GraspMatrix::new(&grasp).map_err(|e| ParamError { field: "plant.payload".into(), message: e.to_string() })?;
@@ -121,7 +115,7 @@ impl CooperativeController {
             law,
             payload_reference: spec.payload_reference.pose(&f("payload_reference"))?,
             base_reference: spec.base_reference.point(&f("base_reference"))?,
-            lost_after: spec.lost_after,
+            halt: None,
             last: None,
             publication: Publication::default(),
         })
@@ -153,18 +147,17 @@ impl Controller for CooperativeController {
 
     fn step(&mut self, obs: &Observation<'_>) -> Option<Command> {
         let Sensing::Wmm(own) = obs.own else { return None };
-        // Membership: a neighbour silent for `lost_after` periods, or unhealthy, has dropped out.
+        // Membership by the runtime's word: a neighbour it holds out (faulted, dead, late past
+        // its hold budget), or one that says it is unhealthy, is dropped; one back in returns.
         let mut changed = false;
         for j in 0..self.grasp.len() {
-            if j == self.index || !self.alive[j] {
+            if j == self.index {
                 continue;
             }
-            let silent = match obs.neighbours.get(j).copied().flatten() {
-                Some(p) => !p.healthy || obs.tick.saturating_sub(p.tick) > self.lost_after,
-                None => false,
-            };
-            if silent {
-                self.alive[j] = false;
+            let healthy = obs.neighbours.get(j).copied().flatten().is_none_or(|p| p.healthy);
+            let member = !obs.is_out(j) && healthy;
+            if member != self.alive[j] {
+                self.alive[j] = member;
                 changed = true;
             }
         }
@@ -173,14 +166,19 @@ impl Controller for CooperativeController {
         }
 
         let d = dynamics(&self.law.model, &own.q, &own.zd);
+        let members = self.alive.iter().filter(|&&a| a).count();
+        self.halt = (members < PINS_FOR_A_POSE).then_some(Halt::TooFewPartners);
         self.publication = Publication {
             tick: obs.tick,
             pose: [own.q[0], own.q[1], own.q[2]],
             velocity: d.motion.base_cm.velocity(&own.zd).into(),
             ee: d.ee.into(),
             ee_velocity: d.ee_velocity.into(),
-            healthy: true,
+            healthy: self.halt.is_none(),
         };
+        if self.halt.is_some() {
+            return None;
+        }
         let r = self.payload_reference.at(obs.time);
         self.pins.clear();
         for j in 0..self.grasp.len() {
@@ -226,6 +224,10 @@ impl Controller for CooperativeController {
 
     fn publication(&self) -> Publication {
         self.publication
+    }
+
+    fn halted(&self) -> Option<Halt> {
+        self.halt
     }
 
     fn lost_neighbours(&self) -> u64 {

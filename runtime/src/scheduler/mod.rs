@@ -9,7 +9,7 @@ mod tests;
 
 use crate::clock::WaitStrategy;
 use crate::stats::Latency;
-use crate::tick::{FaultCause, TickLedger, TooManyAgents};
+use crate::tick::{AgentCounts, Fault, FaultCause, HoldPolicy, TickLedger, TooManyAgents};
 use crate::timeouts::{
     CHILD_LOOK_INTERVAL, FAULT_GRACE_TICKS, KILL_REAP_WAIT, LOCKSTEP_SILENCE, LOCKSTEP_WAKE_LIMIT, REAP_POLL, SCHEDULE_LEAD, WARMUP_TICKS,
 };
@@ -32,8 +32,8 @@ pub struct LoopConfig {
     pub ticks: u64,
     pub period: Duration,
     pub wait: WaitStrategy,
-    /// Consecutive misses after which an agent is faulted.
-    pub fault_after: u32,
+    /// Real time: how long a late agent's command holds, and what brings it back.
+    pub hold: HoldPolicy,
     /// `(tick, agent, signal)`: faults the scenario injects into real processes.
     pub injections: Vec<(u64, usize, i32)>,
     /// Lock-step: poll for the agents' commands this long before sleeping.
@@ -57,8 +57,10 @@ pub struct LoopResult {
     pub compute: Vec<Latency>,
     pub state_to_command: Vec<Latency>,
     pub misses: Vec<u64>,
-    /// Tick at which each agent was faulted, and why.
-    pub faults: Vec<Option<(u64, String)>>,
+    /// What the ledger counted per agent: misses, late answers, times out and back in.
+    pub counts: Vec<AgentCounts>,
+    /// Each agent's fault (tick and cause), and the cause in words.
+    pub faults: Vec<Option<AgentFault>>,
     pub plant_died: Option<String>,
     pub interrupted: bool,
     /// Ticks the scheduler itself woke more than a period late (machine stalls), and the
@@ -77,6 +79,13 @@ pub struct LoopResult {
     pub worst_tick: Option<(u64, u64)>,
 }
 
+/// An agent's fault as the run ends: when, why, and why in words.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AgentFault {
+    pub fault: Fault,
+    pub why: String,
+}
+
 /// Why the loop could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum LoopError<E: std::fmt::Debug + std::fmt::Display> {
@@ -86,10 +95,10 @@ pub enum LoopError<E: std::fmt::Debug + std::fmt::Display> {
     Port(E),
 }
 
-/// Real time: the run of misses that faults an agent at the release of tick `k` — none during
-/// the warm-up and the grace after it (misses are counted, nobody is faulted).
-pub fn fault_threshold(k: u64, fault_after: u32) -> Option<u32> {
-    (k > FAULT_GRACE_TICKS + WARMUP_TICKS).then_some(fault_after)
+/// Real time: the hold policy in force at the release of tick `k` — none during the warm-up
+/// and the grace after it (misses are counted and commands held, nobody is put out).
+pub fn hold_policy(k: u64, hold: HoldPolicy) -> Option<HoldPolicy> {
+    (k > FAULT_GRACE_TICKS + WARMUP_TICKS).then_some(hold)
 }
 
 /// The loop's own state between ticks.
@@ -121,6 +130,7 @@ where
         compute: (0..n).map(|i| Latency::new(format!("agent {i} compute"))).collect(),
         state_to_command: (0..n).map(|i| Latency::new(format!("agent {i} state→command"))).collect(),
         misses: vec![0; n],
+        counts: vec![AgentCounts::default(); n],
         faults: vec![None; n],
         plant_died: None,
         interrupted: false,
@@ -171,8 +181,7 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
             };
             if paced && k > warmup {
                 self.collect(k - 1, Some(release))?;
-                let fault_after = fault_threshold(k, cfg.fault_after);
-                self.deadline(k - 1, fault_after, release_prev);
+                self.deadline(k - 1, hold_policy(k, cfg.hold), release_prev);
             }
             if self.clock.now_ns().saturating_sub(self.last_look) > CHILD_LOOK_INTERVAL.as_nanos() as u64 {
                 self.last_look = self.clock.now_ns();
@@ -216,6 +225,7 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
     }
 
     /// Offers every command in the port to the ledger (answers to `tick`); times those taken.
+    /// An answer that says its controller halted faults the agent (rule 7).
     fn collect(&mut self, tick: u64, cutoff: Option<u64>) -> Result<(), P::Error> {
         let (ledger, res) = (&mut self.ledger, &mut self.res);
         self.ports.drain_commands(&mut |c: &CommandMsg| {
@@ -223,14 +233,17 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                 let i = c.agent as usize;
                 res.compute[i].record(c.compute_ns);
                 res.state_to_command[i].record(c.stamp_ns.saturating_sub(c.sensor_stamp_ns));
+                if c.halt != 0 {
+                    ledger.fault(i, tick, FaultCause::Halted(c.halt));
+                }
             }
         })
     }
 
     /// Real time: the deadline of the answers to `tick` (released at `release`) has passed.
-    fn deadline(&mut self, tick: u64, fault_after: Option<u32>, release: u64) {
+    fn deadline(&mut self, tick: u64, hold: Option<HoldPolicy>, release: u64) {
         let procs = &mut *self.procs;
-        let report = self.ledger.deadline(tick, fault_after, |i| procs.agent_alive(i));
+        let report = self.ledger.deadline(tick, hold, |i| procs.agent_alive(i));
         self.progress.misses.fetch_add(report.missed.len() as u64, Ordering::Relaxed);
         self.res.budget_ticks += 1;
         let mut over = !report.missed.is_empty();
@@ -321,13 +334,15 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
     fn finish(mut self) -> LoopResult {
         for i in 0..self.cfg.agents {
             self.res.misses[i] = self.ledger.misses(i);
-            self.res.faults[i] = self.ledger.fault_of(i).map(|f| {
-                let why = match f.cause {
+            self.res.counts[i] = self.ledger.counts(i);
+            self.res.faults[i] = self.ledger.fault_of(i).map(|fault| {
+                let why = match fault.cause {
                     FaultCause::Exited => format!("process exited ({})", self.procs.agent_exit(i)),
-                    FaultCause::Misses(n) => format!("{n} deadline misses in a row"),
+                    FaultCause::Misses(n) => format!("{n} deadline misses in a row, past the hold budget (latched)"),
                     FaultCause::Silent => format!("no command for {} s (stopped?)", LOCKSTEP_SILENCE.as_secs()),
+                    FaultCause::Halted(code) => format!("halted (reason {code})"),
                 };
-                (f.tick, why)
+                AgentFault { fault, why }
             });
         }
         self.res

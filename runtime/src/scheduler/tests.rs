@@ -4,6 +4,7 @@
 use super::ports::{Clock, Processes, Schedule, TickPorts};
 use super::*;
 use crate::clock::WaitStrategy;
+use crate::tick::Readmit;
 use std::cell::{Cell, RefCell};
 use std::rc::Rc;
 
@@ -29,6 +30,8 @@ struct World {
     plant_lag: u64,
     /// `(tick, ns)`: the plant takes this much longer for one tick (it was stopped).
     plant_stall: Option<(u64, u64)>,
+    /// The halt code agent `i`'s answer to tick `k` carries (0: none).
+    halts: Box<dyn Fn(usize, u64) -> u32>,
 }
 
 impl World {
@@ -47,6 +50,7 @@ impl World {
             stall: None,
             plant_lag: 0,
             plant_stall: None,
+            halts: Box::new(|_, _| 0),
         }
     }
 
@@ -116,6 +120,8 @@ impl TickPorts for World {
                     values: [0.0; 4],
                     refused: 0,
                     saturated: 0,
+                    halt: (self.halts)(i, t.tick),
+                    _pad: 0,
                     lost_mask: 0,
                     publication: Default::default(),
                 });
@@ -194,7 +200,7 @@ fn config(mode: Mode, agents: usize, ticks: u64) -> LoopConfig {
         ticks,
         period: Duration::from_nanos(PERIOD_NS),
         wait: WaitStrategy::Blocking,
-        fault_after: 3,
+        hold: HoldPolicy { hold_ticks: 2, readmit: Readmit::AfterInTime(5) },
         injections: Vec::new(),
         poll: Duration::ZERO,
     }
@@ -229,7 +235,7 @@ fn lockstep_faults_a_dead_process_and_holds_it_safe_from_the_next_tick() {
     w.deaths.push((5, 1));
     let r = go(&config(Mode::Lockstep, 2, 10), &w);
     assert_eq!(r.ticks_done, 10);
-    assert_eq!(r.faults[1], Some((5, "process exited (killed)".into())));
+    assert_eq!(fault(&r, 1), Some((5, "process exited (killed)".into())));
     assert_eq!(w.masks(5), (0b11, 0), "its answer to tick 4 still applies");
     for k in 6..10 {
         assert_eq!(w.masks(k), (0b01, 0b10), "tick {k}");
@@ -242,7 +248,7 @@ fn lockstep_faults_a_silent_agent_after_the_silence_limit() {
     let t0 = w.now.get();
     let r = go(&config(Mode::Lockstep, 1, 6), &w);
     assert_eq!(r.ticks_done, 6, "the run goes on");
-    assert_eq!(r.faults[0], Some((3, "no command for 2 s (stopped?)".into())));
+    assert_eq!(fault(&r, 0), Some((3, "no command for 2 s (stopped?)".into())));
     assert!(w.now.get() - t0 >= LOCKSTEP_SILENCE.as_nanos() as u64);
     assert_eq!(w.masks(4).1, 1);
 }
@@ -254,7 +260,7 @@ fn an_injected_kill_lands_before_its_tick_is_released() {
     cfg.injections = vec![(4, 0, libc::SIGKILL)];
     let r = go(&cfg, &w);
     assert_eq!(*w.signals.borrow(), vec![(4, 0, libc::SIGKILL)], "sent when 4 ticks had been released");
-    assert_eq!(r.faults[0].as_ref().map(|f| f.0), Some(4));
+    assert_eq!(fault(&r, 0).map(|f| f.0), Some(4));
     assert_eq!(w.masks(4).0, 0b11, "its answer to tick 3 was in");
     assert_eq!(w.masks(5), (0b10, 0b01));
 }
@@ -280,22 +286,70 @@ fn a_stop_request_interrupts_between_ticks() {
     assert_eq!(r.ticks_done, 3);
 }
 
+/// Agent `i`'s fault as `(tick, why)`.
+fn fault(r: &LoopResult, i: usize) -> Option<(u64, String)> {
+    r.faults[i].as_ref().map(|f| (f.fault.tick, f.why.clone()))
+}
+
 #[test]
-fn realtime_counts_late_answers_as_misses_and_faults_after_a_run() {
+fn realtime_holds_late_answers_then_puts_the_agent_out_past_the_hold_budget() {
     // Agent 1 answers after 1.5 periods from tick 250 on: every answer misses its deadline.
     let late: Behaviour = Box::new(|k| Some(if k >= 250 { 1_500_000 } else { 100_000 }));
     let w = World::new(vec![prompt(), late]);
     let r = go(&config(Mode::Realtime, 2, 300), &w);
-    assert_eq!(r.faults[1], Some((252, "3 deadline misses in a row".into())));
-    assert_eq!(r.misses[1], 3);
-    // Every tick with a miss is over budget, whatever the answers that did come in say.
-    assert_eq!((r.over_budget, r.first_over), (3, Some(250)));
+    assert_eq!(fault(&r, 1), None, "out for lateness is not a fault");
+    assert_eq!(r.counts[1].benched, 1);
+    assert_eq!(r.counts[1].readmitted, 0, "never in time again");
+    // Misses 250 … 298 (the answer to 299 has no deadline in this run); each is also late.
+    assert_eq!(r.misses[1], 49);
+    assert!(r.counts[1].late >= 48, "{:?}", r.counts[1]);
+    assert_eq!((r.over_budget, r.first_over), (49, Some(250)));
     assert!(r.faults[0].is_none());
     assert_eq!(r.misses[0], 0);
-    // Its late answers never applied; once faulted it is held safe.
-    assert_eq!(w.masks(251).0, 0b01);
+    // Its late answers never applied: held at 251 and 252, out (safe) from 253 on.
+    assert_eq!(w.masks(250), (0b11, 0));
+    assert_eq!(w.masks(251), (0b01, 0));
+    assert_eq!(w.masks(252), (0b01, 0));
     assert_eq!(w.masks(253), (0b01, 0b10));
-    assert_eq!(w.masks(250).0, 0b11);
+}
+
+#[test]
+fn realtime_readmits_an_agent_after_a_run_in_time() {
+    // Late for ticks 250 … 259 (ten misses, past the budget of two), in time from 260 on.
+    let late: Behaviour = Box::new(|k| Some(if (250..260).contains(&k) { 1_500_000 } else { 100_000 }));
+    let w = World::new(vec![late]);
+    let r = go(&config(Mode::Realtime, 1, 300), &w);
+    assert_eq!((r.counts[0].benched, r.counts[0].readmitted), (1, 1));
+    assert!(r.faults[0].is_none());
+    // Out from the release of 253; answers to 260 … 264 in time re-admit it at the release of
+    // 265, which applies the answer to 264.
+    assert_eq!(w.masks(253).1, 1);
+    assert_eq!(w.masks(264), (0, 1));
+    assert_eq!(w.masks(265), (1, 0));
+}
+
+#[test]
+fn realtime_latched_policy_faults_past_the_hold_budget() {
+    let late: Behaviour = Box::new(|k| Some(if k >= 250 { 1_500_000 } else { 100_000 }));
+    let w = World::new(vec![prompt(), late]);
+    let mut cfg = config(Mode::Realtime, 2, 300);
+    cfg.hold.readmit = Readmit::Latched;
+    let r = go(&cfg, &w);
+    assert_eq!(fault(&r, 1), Some((252, "3 deadline misses in a row, past the hold budget (latched)".into())));
+    assert_eq!(r.misses[1], 3, "a faulted agent's misses are no longer counted");
+    assert_eq!(w.masks(253), (0b01, 0b10));
+}
+
+#[test]
+fn a_halted_controller_faults_its_agent_in_both_modes() {
+    for mode in [Mode::Lockstep, Mode::Realtime] {
+        let mut w = World::new(vec![prompt(), prompt()]);
+        w.halts = Box::new(|i, k| u32::from(i == 1 && k >= 230));
+        let r = go(&config(mode, 2, 260), &w);
+        assert_eq!(fault(&r, 1), Some((230, "halted (reason 1)".into())), "{mode:?}");
+        assert!(r.faults[0].is_none());
+        assert_eq!(w.masks(231), (0b01, 0b10), "{mode:?}: its halting answer is not applied");
+    }
 }
 
 #[test]
@@ -350,7 +404,7 @@ fn lockstep_with_every_agent_faulted_is_paced_by_the_plant() {
     w.plant_lag = 3_000_000;
     let r = go(&config(Mode::Lockstep, 2, 50), &w);
     assert_eq!(r.ticks_done, 50);
-    assert!(r.faults.iter().all(|f| f.as_ref().is_some_and(|f| f.0 == 3)));
+    assert!((0..2).all(|i| fault(&r, i).is_some_and(|f| f.0 == 3)));
     let released = w.released.borrow();
     for k in 1..released.len() {
         assert!(
@@ -368,7 +422,7 @@ fn lockstep_faults_a_frozen_agent_though_the_others_answer() {
     let w = World::new(vec![prompt(), Box::new(|k| (k < 3).then_some(10))]);
     let r = go(&config(Mode::Lockstep, 2, 8), &w);
     assert_eq!(r.ticks_done, 8);
-    assert_eq!(r.faults[1], Some((3, "no command for 2 s (stopped?)".into())));
+    assert_eq!(fault(&r, 1), Some((3, "no command for 2 s (stopped?)".into())));
     assert!(r.faults[0].is_none());
     assert_eq!(w.masks(5), (0b01, 0b10));
 }
@@ -385,9 +439,10 @@ fn a_stalled_plant_is_counted_and_the_agents_are_not_blamed() {
 }
 
 #[test]
-fn faults_wait_for_the_warmup_and_the_grace() {
+fn the_hold_policy_waits_for_the_warmup_and_the_grace() {
     let edge = WARMUP_TICKS + crate::timeouts::FAULT_GRACE_TICKS;
-    for (k, threshold) in [(0, None), (WARMUP_TICKS, None), (edge, None), (edge + 1, Some(3)), (u64::MAX, Some(3))] {
-        assert_eq!(fault_threshold(k, 3), threshold, "tick {k}");
+    let hold = HoldPolicy { hold_ticks: 3, readmit: Readmit::Latched };
+    for (k, policy) in [(0, None), (WARMUP_TICKS, None), (edge, None), (edge + 1, Some(hold)), (u64::MAX, Some(hold))] {
+        assert_eq!(hold_policy(k, hold), policy, "tick {k}");
     }
 }

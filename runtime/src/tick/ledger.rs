@@ -7,13 +7,21 @@
 //!    real time only if it was stamped no later than the release it had to precede (a late
 //!    answer is a miss, neither timed nor applied).
 //! 2. **Deadline** (real time). At the release of tick `k`, each live agent without an answer
-//!    to `k−1` has missed: its run of misses grows; a dead process is faulted at once; a run of
-//!    `fault_after` misses faults the agent. An answer resets the run.
-//! 3. **Release.** Tick `k` applies the answers that are in (none at tick 0), except those of
-//!    faulted agents, which are held in their safe state. Then collection starts afresh.
-//! 4. **Faults latch**: the first fault of an agent is kept, with its tick and cause.
-//! 5. **Silence** (lock-step): a live agent that has not answered a tick within the silence
+//!    to `k−1` has missed: its run of misses grows and its previous command holds; a dead
+//!    process is faulted at once. Under the [`HoldPolicy`], a run of misses longer than the
+//!    hold budget puts the agent out: its actuators go to their safe state. An answer resets
+//!    the run.
+//! 3. **Re-admission.** An agent out for lateness comes back in once it has answered in time
+//!    for the policy's run of ticks (a miss restarts that run), or never, when the policy
+//!    latches: then lateness past the budget is a fault.
+//! 4. **Release.** Tick `k` applies the answers that are in (none at tick 0), except those of
+//!    agents out (faulted, or out for lateness), which are held in their safe state. Then
+//!    collection starts afresh.
+//! 5. **Faults latch**: the first fault of an agent is kept, with its tick and cause.
+//! 6. **Silence** (lock-step): a live agent that has not answered a tick within the silence
 //!    limit of having its sensing is faulted; others answering does not restart its clock.
+//! 7. **Halt**: an agent whose controller says it cannot go on (e.g. a lone survivor that
+//!    cannot carry the payload alone) is faulted with the reason it gave.
 
 use super::agent_set::AgentSet;
 
@@ -22,10 +30,29 @@ use super::agent_set::AgentSet;
 pub enum FaultCause {
     /// Its process exited (was killed, crashed, or ended).
     Exited,
-    /// This many deadline misses in a row (real time).
+    /// Real time, latched policy: this many deadline misses in a row, past the hold budget.
     Misses(u32),
     /// Lock-step: no answer for the silence limit (stopped, or hung).
     Silent,
+    /// Its controller halted with this reason code (the messages crate names the codes).
+    Halted(u32),
+}
+
+/// What happens to an agent that answers again after being out for lateness.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Readmit {
+    /// Back in after this many answers in time in a row.
+    AfterInTime(u32),
+    /// Never: lateness past the hold budget is a latched fault, as on a drive.
+    Latched,
+}
+
+/// Real time: how long a late agent's previous command is held, and what brings it back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HoldPolicy {
+    /// Misses in a row during which the previous command holds; one more puts the agent out.
+    pub hold_ticks: u32,
+    pub readmit: Readmit,
 }
 
 /// An agent's fault: the tick it was declared at, and why.
@@ -52,6 +79,10 @@ pub struct DeadlineReport {
     pub missed: AgentSet,
     /// Agents faulted by it.
     pub faulted: AgentSet,
+    /// Agents put out for lateness by it (past the hold budget; not faulted).
+    pub benched: AgentSet,
+    /// Agents back in by it (re-admitted after a run of answers in time).
+    pub readmitted: AgentSet,
     /// The newest stamp among the live agents' answers (`None`: no answer in).
     pub last_stamp: Option<u64>,
 }
@@ -70,8 +101,23 @@ pub struct TickLedger {
     answered: AgentSet,
     stamps: Vec<u64>,
     in_row: Vec<u32>,
-    misses: Vec<u64>,
     faults: Vec<Option<Fault>>,
+    /// Out for lateness (not faulted), and each one's run of answers in time since.
+    benched: AgentSet,
+    in_time: Vec<u32>,
+    counts: Vec<AgentCounts>,
+}
+
+/// What the ledger counted for one agent over the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AgentCounts {
+    /// Deadline misses (its previous command held, or its actuators already safe).
+    pub misses: u64,
+    /// Answers that came after the release they had to precede (discarded, never applied).
+    pub late: u64,
+    /// Times it was put out for lateness, and times it was re-admitted.
+    pub benched: u64,
+    pub readmitted: u64,
 }
 
 impl TickLedger {
@@ -79,7 +125,16 @@ impl TickLedger {
         if n > AgentSet::CAPACITY {
             return Err(TooManyAgents { agents: n });
         }
-        Ok(TickLedger { n, answered: AgentSet::EMPTY, stamps: vec![0; n], in_row: vec![0; n], misses: vec![0; n], faults: vec![None; n] })
+        Ok(TickLedger {
+            n,
+            answered: AgentSet::EMPTY,
+            stamps: vec![0; n],
+            in_row: vec![0; n],
+            faults: vec![None; n],
+            benched: AgentSet::EMPTY,
+            in_time: vec![0; n],
+            counts: vec![AgentCounts::default(); n],
+        })
     }
 
     pub fn agents(&self) -> usize {
@@ -89,10 +144,19 @@ impl TickLedger {
     /// Rule 1: offers `agent`'s answer to tick `answers`, stamped `stamp`, while the ledger
     /// collects answers to tick `collecting`; `cutoff` (real time): the release the answer had
     /// to precede. `true`: it is taken (the caller times it).
+    /// An answer to an older tick, or one stamped after its cutoff, is counted as late (not
+    /// for a faulted agent: nothing of it applies any more).
     pub fn offer(&mut self, agent: u32, answers: u64, collecting: u64, stamp: u64, cutoff: Option<u64>) -> bool {
         let i = agent as usize;
+        if i >= self.n || self.faults[i].is_some() {
+            return false;
+        }
         let in_time = cutoff.is_none_or(|c| stamp <= c);
-        if i >= self.n || answers != collecting || self.answered.contains(i) || !in_time {
+        if answers < collecting || (answers == collecting && !in_time) {
+            self.counts[i].late += 1;
+            return false;
+        }
+        if answers != collecting || self.answered.contains(i) {
             return false;
         }
         self.answered.insert(i);
@@ -100,10 +164,11 @@ impl TickLedger {
         true
     }
 
-    /// Rule 2: the deadline for the answers to `tick` has passed. `fault_after`: misses in a
-    /// row that fault an agent (`None`: count, never fault — the grace after start-up);
-    /// `alive(i)`: whether agent `i`'s process still runs (asked only of agents that missed).
-    pub fn deadline(&mut self, tick: u64, fault_after: Option<u32>, mut alive: impl FnMut(usize) -> bool) -> DeadlineReport {
+    /// Rules 2 and 3: the deadline for the answers to `tick` has passed. `policy`: the hold
+    /// budget and re-admission (`None`: count misses, never put anyone out — the grace after
+    /// start-up); `alive(i)`: whether agent `i`'s process still runs (asked only of agents
+    /// that missed).
+    pub fn deadline(&mut self, tick: u64, policy: Option<HoldPolicy>, mut alive: impl FnMut(usize) -> bool) -> DeadlineReport {
         let mut report = DeadlineReport::default();
         for i in 0..self.n {
             if self.faults[i].is_some() {
@@ -112,27 +177,47 @@ impl TickLedger {
             if self.answered.contains(i) {
                 self.in_row[i] = 0;
                 report.last_stamp = Some(report.last_stamp.map_or(self.stamps[i], |s: u64| s.max(self.stamps[i])));
+                if self.benched.contains(i) {
+                    self.in_time[i] = self.in_time[i].saturating_add(1);
+                    if let Some(Readmit::AfterInTime(run)) = policy.map(|p| p.readmit) {
+                        if self.in_time[i] >= run {
+                            self.benched.remove(i);
+                            self.counts[i].readmitted += 1;
+                            report.readmitted.insert(i);
+                        }
+                    }
+                }
                 continue;
             }
             self.in_row[i] = self.in_row[i].saturating_add(1);
-            self.misses[i] += 1;
+            self.in_time[i] = 0;
+            self.counts[i].misses += 1;
             report.missed.insert(i);
-            let cause = if !alive(i) {
-                Some(FaultCause::Exited)
-            } else if fault_after.is_some_and(|f| self.in_row[i] >= f) {
-                Some(FaultCause::Misses(self.in_row[i]))
-            } else {
-                None
-            };
-            if let Some(cause) = cause {
-                self.fault(i, tick, cause);
+            if !alive(i) {
+                self.fault(i, tick, FaultCause::Exited);
                 report.faulted.insert(i);
+                continue;
+            }
+            let Some(policy) = policy else { continue };
+            if self.in_row[i] <= policy.hold_ticks || self.benched.contains(i) {
+                continue;
+            }
+            match policy.readmit {
+                Readmit::Latched => {
+                    self.fault(i, tick, FaultCause::Misses(self.in_row[i]));
+                    report.faulted.insert(i);
+                }
+                Readmit::AfterInTime(_) => {
+                    self.benched.insert(i);
+                    self.counts[i].benched += 1;
+                    report.benched.insert(i);
+                }
             }
         }
         report
     }
 
-    /// Rule 5 (lock-step): the live agents still without an answer to `tick` once they have
+    /// Rule 6 (lock-step): the live agents still without an answer to `tick` once they have
     /// had their sensing for `waited_ns` are faulted as silent when that exceeds `limit_ns`.
     /// Each agent's wait starts when its sensing was out, never reset by another's answer.
     pub fn fault_silent(&mut self, tick: u64, waited_ns: u64, limit_ns: u64) -> AgentSet {
@@ -161,7 +246,7 @@ impl TickLedger {
         self.answered
     }
 
-    /// Rule 4: faults agent `i` at `tick`; `false` when it already was (the first fault stays).
+    /// Rules 5 and 7: faults agent `i` at `tick`; `false` when it already was (the first fault stays).
     pub fn fault(&mut self, i: usize, tick: u64, cause: FaultCause) -> bool {
         match self.faults.get_mut(i) {
             Some(f @ None) => {
@@ -172,12 +257,27 @@ impl TickLedger {
         }
     }
 
-    /// Rule 3: releases `tick`: what applies and what is safe; collection starts afresh.
+    /// Rule 4: releases `tick`: what applies and what is safe; collection starts afresh.
     pub fn release(&mut self, tick: u64) -> Verdict {
-        let safe = self.faulted();
+        let safe = self.out();
         let apply = if tick == 0 { AgentSet::EMPTY } else { self.answered.minus(safe) };
         self.answered = AgentSet::EMPTY;
         Verdict { tick, safe, apply }
+    }
+
+    /// The agents held in their safe state: faulted, or out for lateness.
+    pub fn out(&self) -> AgentSet {
+        self.faulted().union(self.benched)
+    }
+
+    /// Out for lateness, waiting to be re-admitted.
+    pub fn benched(&self) -> AgentSet {
+        self.benched
+    }
+
+    /// What was counted for agent `i` (zero for an agent not in the run).
+    pub fn counts(&self, i: usize) -> AgentCounts {
+        self.counts.get(i).copied().unwrap_or_default()
     }
 
     pub fn faulted(&self) -> AgentSet {
@@ -190,7 +290,7 @@ impl TickLedger {
 
     /// Deadline misses of agent `i` so far.
     pub fn misses(&self, i: usize) -> u64 {
-        self.misses.get(i).copied().unwrap_or(0)
+        self.counts(i).misses
     }
 }
 

@@ -6,6 +6,16 @@ fn set(v: &[usize]) -> AgentSet {
     v.iter().copied().collect()
 }
 
+/// Lateness past `hold` misses in a row is a latched fault.
+fn latched(hold: u32) -> Option<HoldPolicy> {
+    Some(HoldPolicy { hold_ticks: hold, readmit: Readmit::Latched })
+}
+
+/// Lateness past `hold` misses puts an agent out until `run` answers in time in a row.
+fn readmit(hold: u32, run: u32) -> Option<HoldPolicy> {
+    Some(HoldPolicy { hold_ticks: hold, readmit: Readmit::AfterInTime(run) })
+}
+
 #[test]
 fn offer_takes_one_in_time_answer_per_agent_for_the_tick_collected() {
     // (agent, answers, stamp, taken) with collecting = 4, cutoff = 100, agents = 3.
@@ -72,8 +82,8 @@ fn release_applies_what_is_in_except_the_faulted_then_starts_afresh() {
 }
 
 #[test]
-fn misses_fault_after_a_run_and_an_answer_resets_the_run() {
-    // Per tick: which of agent 0's answers are in; fault_after = 3.
+fn latched_policy_faults_past_the_hold_budget_and_an_answer_resets_the_run() {
+    // Per tick: which of agent 0's answers are in; two misses are held, the third faults.
     let pattern = [false, false, true, false, false, false];
     let mut l = TickLedger::new(1).unwrap();
     let mut faulted_at = None;
@@ -81,7 +91,7 @@ fn misses_fault_after_a_run_and_an_answer_resets_the_run() {
         if in_time {
             l.offer(0, k as u64, k as u64, 5, Some(10));
         }
-        let r = l.deadline(k as u64, Some(3), |_| true);
+        let r = l.deadline(k as u64, latched(2), |_| true);
         assert_eq!(r.missed.contains(0), !in_time && faulted_at.is_none(), "tick {k}");
         if r.faulted.contains(0) {
             faulted_at = Some(k);
@@ -98,7 +108,7 @@ fn a_missing_dead_process_is_faulted_at_once() {
     let mut l = TickLedger::new(2).unwrap();
     l.offer(1, 0, 0, 7, Some(10));
     let mut asked = Vec::new();
-    let r = l.deadline(0, Some(1000), |i| {
+    let r = l.deadline(0, latched(1000), |i| {
         asked.push(i);
         false
     });
@@ -118,7 +128,7 @@ fn the_grace_counts_misses_but_never_faults() {
     }
     assert_eq!(l.misses(0), 500);
     // The grace over, the run so far counts.
-    assert!(l.deadline(500, Some(3), |_| true).faulted.contains(0));
+    assert!(l.deadline(500, latched(2), |_| true).faulted.contains(0));
 }
 
 #[test]
@@ -126,7 +136,7 @@ fn faulted_agents_are_neither_counted_nor_timed() {
     let mut l = TickLedger::new(2).unwrap();
     l.fault(0, 1, FaultCause::Silent);
     l.offer(0, 1, 1, 99, Some(100));
-    let r = l.deadline(1, Some(1), |_| true);
+    let r = l.deadline(1, latched(0), |_| true);
     assert_eq!(r.missed, set(&[1]));
     assert_eq!(r.last_stamp, None, "a faulted agent's answer does not time the tick");
     assert_eq!(l.misses(0), 0);
@@ -178,4 +188,107 @@ fn silence_faults_only_the_pending_and_only_past_the_limit() {
         assert_eq!(l.fault_of(1).is_some(), faulted);
         assert_eq!(l.fault_of(2).map(|f| f.cause), Some(FaultCause::Exited), "the first fault stays");
     }
+}
+
+/// Runs agent 0 of a one-agent ledger through `pattern` (answer in time or not, per tick)
+/// and returns, per tick, whether it was out at the release that followed.
+fn outs(policy: Option<HoldPolicy>, pattern: &[bool]) -> (Vec<bool>, TickLedger) {
+    let mut l = TickLedger::new(1).unwrap();
+    let mut out = Vec::new();
+    for (k, &in_time) in pattern.iter().enumerate() {
+        let k = k as u64;
+        if in_time {
+            assert!(l.offer(0, k, k, 5, Some(10)));
+        }
+        l.deadline(k, policy, |_| true);
+        out.push(l.release(k + 1).safe.contains(0));
+    }
+    (out, l)
+}
+
+#[test]
+fn past_the_hold_budget_an_agent_is_out_then_readmitted_after_a_run_in_time() {
+    // Hold 2 misses, re-admit after 3 answers in time in a row.
+    let (t, f) = (true, false);
+    let pattern = [t, f, f, f, t, t, f, t, t, t, t];
+    let expect = [f, f, f, t, t, t, t, t, t, f, f];
+    let (out, l) = outs(readmit(2, 3), &pattern);
+    assert_eq!(out, expect, "a miss during the run in time restarts it");
+    assert_eq!(l.fault_of(0), None, "out for lateness is not a fault");
+    assert_eq!(l.counts(0), AgentCounts { misses: 4, late: 0, benched: 1, readmitted: 1 });
+}
+
+#[test]
+fn an_agent_out_applies_nothing_but_its_answers_count_toward_re_admission() {
+    let mut l = TickLedger::new(2).unwrap();
+    l.deadline(0, readmit(0, 2), |_| true);
+    assert_eq!(l.benched(), set(&[0, 1]));
+    l.offer(0, 1, 1, 1, Some(10));
+    let r = l.deadline(1, readmit(0, 2), |_| true);
+    assert!(r.readmitted.is_empty());
+    assert_eq!(l.release(2), Verdict { tick: 2, safe: set(&[0, 1]), apply: AgentSet::EMPTY });
+    l.offer(0, 2, 2, 1, Some(10));
+    let r = l.deadline(2, readmit(0, 2), |_| true);
+    assert_eq!(r.readmitted, set(&[0]));
+    l.offer(0, 3, 3, 1, Some(10));
+    l.deadline(3, readmit(0, 2), |_| true);
+    assert_eq!(l.release(4), Verdict { tick: 4, safe: set(&[1]), apply: set(&[0]) });
+}
+
+#[test]
+fn hold_budget_boundaries() {
+    // (hold, misses in a row, out after them)
+    let cases: &[(u32, usize, bool)] = &[(0, 1, true), (1, 1, false), (1, 2, true), (50, 50, false), (50, 51, true)];
+    for &(hold, misses, out) in cases {
+        let (o, _) = outs(readmit(hold, 1), &vec![false; misses]);
+        assert_eq!(o.last().copied(), Some(out), "hold {hold}, {misses} misses");
+    }
+}
+
+#[test]
+fn the_grace_holds_everyone_and_puts_no_one_out() {
+    let (out, l) = outs(None, &[false; 300]);
+    assert!(out.iter().all(|&o| !o));
+    assert_eq!(l.counts(0).benched, 0);
+}
+
+#[test]
+fn a_latched_policy_never_readmits() {
+    let (t, f) = (true, false);
+    let (out, l) = outs(latched(1), &[f, f, t, t, t, t]);
+    assert_eq!(out, [f, t, t, t, t, t]);
+    assert_eq!(l.fault_of(0), Some(Fault { tick: 1, cause: FaultCause::Misses(2) }));
+}
+
+#[test]
+fn death_while_out_is_still_a_fault() {
+    let mut l = TickLedger::new(1).unwrap();
+    l.deadline(0, readmit(0, 5), |_| true);
+    assert_eq!(l.benched(), set(&[0]));
+    let r = l.deadline(1, readmit(0, 5), |_| false);
+    assert_eq!(r.faulted, set(&[0]));
+    assert_eq!(l.fault_of(0).map(|f| f.cause), Some(FaultCause::Exited));
+    assert_eq!(l.release(2).safe, set(&[0]));
+}
+
+#[test]
+fn late_answers_are_counted_never_taken() {
+    let mut l = TickLedger::new(2).unwrap();
+    assert!(!l.offer(0, 4, 4, 11, Some(10)), "stamped after its cutoff");
+    assert!(!l.offer(0, 3, 4, 1, Some(10)), "an answer to an older tick");
+    assert!(!l.offer(1, 5, 4, 1, Some(10)), "a newer tick is early, not late");
+    assert!(!l.offer(7, 3, 4, 1, Some(10)), "no such agent: not counted anywhere");
+    assert_eq!((l.counts(0).late, l.counts(1).late), (2, 0));
+    assert_eq!(l.counts(7), AgentCounts::default());
+    l.fault(1, 4, FaultCause::Exited);
+    assert!(!l.offer(1, 3, 4, 1, Some(10)));
+    assert_eq!(l.counts(1).late, 0, "a faulted agent's answers are not counted");
+}
+
+#[test]
+fn a_halted_controller_is_faulted_with_its_reason() {
+    let mut l = TickLedger::new(2).unwrap();
+    assert!(l.fault(1, 7, FaultCause::Halted(1)));
+    assert_eq!(l.release(8).safe, set(&[1]));
+    assert_eq!(l.fault_of(1), Some(Fault { tick: 7, cause: FaultCause::Halted(1) }));
 }

@@ -8,4 +8,4 @@ mod ledger;
 
 pub use agent_set::AgentSet;
 pub use intake::{Applied, Intake};
-pub use ledger::{DeadlineReport, Fault, FaultCause, TickLedger, TooManyAgents, Verdict};
+pub use ledger::{AgentCounts, DeadlineReport, Fault, FaultCause, HoldPolicy, Readmit, TickLedger, TooManyAgents, Verdict};

@@ -3,10 +3,12 @@
 
 mod io_spec;
 mod locate;
+mod runtime_spec;
 mod spec;
 
 pub use io_spec::*;
 pub use locate::locate;
+pub use runtime_spec::*;
 pub use spec::*;
 
 use cohort_agents::controllers::BuildContext;
@@ -168,6 +170,7 @@ impl Scenario {
         let s = &self.spec;
         check_positive("duration", s.duration)?;
         check_positive("period", s.period)?;
+        s.runtime.validate()?;
         if s.agents.len() > MAX_AGENTS {
             return Err(ParamError {
                 field: "agents".into(),

@@ -2,6 +2,7 @@
 //! controller), injected faults and the pass criteria of docs/scenarios.md. Data only.
 
 use super::io_spec::{AgentIoSpec, IoSpec};
+use super::runtime_spec::RuntimeSpec;
 use cohort_agents::controllers::ControllerSpec;
 use cohort_plant::hosted::{PlantSpec, RobotSpec};
 pub use cohort_plant::obstacle::ObstacleZone;
@@ -33,6 +34,9 @@ pub struct ScenarioSpec {
     /// `[io]`: whether an IO process serves the agents with an `[agents.io]` table.
     #[serde(default)]
     pub io: IoSpec,
+    /// `[runtime]`: the hold budget and re-admission policy of real-time runs.
+    #[serde(default)]
+    pub runtime: RuntimeSpec,
 }
 
 fn default_period() -> f64 {

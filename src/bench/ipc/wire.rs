@@ -134,10 +134,10 @@ mod tests {
         // Sum of the fields' sizes equals the type's size, so `bytes` reads initialised memory.
         assert_eq!(
             std::mem::size_of::<CommandMsg>(),
-            4 * 8 + 2 * 4 + 4 * 8 + 2 * 4 + 8 + std::mem::size_of::<cohort_msgs::PublicationMsg>()
+            4 * 8 + 2 * 4 + 4 * 8 + 4 * 4 + 8 + std::mem::size_of::<cohort_msgs::PublicationMsg>()
         );
         assert_eq!(std::mem::size_of::<cohort_msgs::PublicationMsg>(), 8 + 9 * 8 + 2 * 4);
-        assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 16 * 8 + 8 + 2 * 4);
+        assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 16 * 8 + 2 * 8 + 2 * 4);
         assert_eq!(std::mem::size_of::<TickMsg>(), 4 * 8 + 2 * 4);
     }
 }

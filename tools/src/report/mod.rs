@@ -3,6 +3,7 @@
 //! is generated from those files; fixed prose says only what holds whatever the numbers.
 
 mod sections;
+mod sections_hold;
 mod sections_profile;
 
 use clap::Args;
@@ -37,6 +38,8 @@ pub struct Inputs {
     pub ipc_b2b: Option<Value>,
     pub chain: Option<Value>,
     pub profile: Option<Value>,
+    /// `cohort bench hold` reports, one per case run (`hold-*/hold.json`).
+    pub hold: Vec<Value>,
     /// `(N, median ns)` of `plant_step`, and the free WMM step.
     pub plant_step: Vec<(u64, f64)>,
     pub free_wmm_ns: Option<f64>,
@@ -81,6 +84,17 @@ impl Inputs {
             ipc_b2b: json(&r.join("ipc-b2b").join("ipc.json")),
             chain: json(&r.join("chain").join("chain.json")),
             profile: json(&r.join("profile").join("profile.json")),
+            hold: {
+                let mut dirs: Vec<PathBuf> = std::fs::read_dir(r)
+                    .into_iter()
+                    .flatten()
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("hold-")))
+                    .collect();
+                dirs.sort();
+                dirs.iter().filter_map(|d| json(&d.join("hold.json"))).collect()
+            },
             plant_step,
             free_wmm_ns: criterion_median(&args.criterion.join("free_wmm_step")),
             controller,

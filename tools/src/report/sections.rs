@@ -29,7 +29,8 @@ fn percentile_figure(
     figure(dir, rel, file, title, data.and_then(|d| draw(title, &d, marks)))
 }
 
-fn row(cells: &[String]) -> String {
+/// One Markdown table row.
+pub(super) fn row(cells: &[String]) -> String {
     format!("| {} |\n", cells.join(" | "))
 }
 
@@ -84,6 +85,7 @@ pub fn document(inp: &Inputs, dir: &Path, rel: &str, command: &str) -> String {
     s += &jitter(inp, dir, rel);
     s += &ipc(inp, dir, rel);
     s += &chain(inp, dir, rel);
+    s += &super::sections_hold::hold(inp);
     s += &compute(inp);
     s += &super::sections_profile::profile(inp, dir, rel);
     s += &budget(inp);

@@ -1,15 +1,12 @@
 //! The profiling section: why lock-step N = 2 runs at the speed it does, from
 //! `cohort-tools profile` (placements, perf sched, strace, callgrind) and the plant-step bench.
 
+use super::sections::row;
 use super::sections::{bars_figure, profile_bars};
 use super::{fmt_us, Inputs};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::Path;
-
-fn row(cells: &[String]) -> String {
-    format!("| {} |\n", cells.join(" | "))
-}
 
 pub fn profile(inp: &Inputs, dir: &Path, rel: &str) -> String {
     let mut s = String::from("## Lock-step: where the time goes (`cohort-tools profile`)\n\n");
