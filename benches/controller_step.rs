@@ -44,7 +44,7 @@ fn bench(file: &str, agent: usize, warm_ticks: u64, samples: usize) {
     let mut ns = Vec::with_capacity(samples);
     for k in 0..samples {
         let (tick, time, sensing, seen) = &frames[k % frames.len()];
-        let obs = Observation { tick: *tick, time: *time, own: sensing, neighbours: seen, out: 0 };
+        let obs = Observation { tick: *tick, time: *time, own: sensing, neighbours: seen, out: 0, faulted: 0 };
         let t0 = Instant::now();
         let out = a.tick(black_box(&obs));
         ns.push(t0.elapsed().as_nanos() as u64);

@@ -20,7 +20,8 @@ started=$(date +%s)
 step() { echo; echo "== $* ($(($(date +%s) - started)) s)"; }
 
 step "build (release)"
-cargo build --release --quiet --bin cohort --bin cohort-tools
+cargo build --release --quiet -p cohort --bin cohort
+cargo build --release --quiet -p cohort-tools --bin cohort-tools
 BIN="$CARGO_TARGET_DIR/release/cohort"
 TOOLS="$CARGO_TARGET_DIR/release/cohort-tools"
 

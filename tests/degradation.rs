@@ -79,14 +79,20 @@ fn a_lone_survivor_halts_with_a_named_fault_in_launch_and_simulate_alike() {
 }
 
 /// Real time, S5, 1.5 s: agent 1 killed or frozen at tick 1000. A death is faulted at the first
-/// deadline it misses; a frozen agent's command holds for exactly the hold budget (50 ms) and
-/// then its robot is made safe, without a fault; either way the survivor halts, named.
+/// deadline it misses, and the survivor halts for good, named; a frozen agent's command holds
+/// for exactly the hold budget (50 ms) and then its robot is made safe, without a fault, and
+/// the survivor pauses (it could come back); with `readmit = "latched"` the freeze is a fault.
 #[test]
 fn realtime_death_faults_at_once_and_a_freeze_holds_for_the_budget_then_goes_safe() {
     let _serial = SERIAL.lock();
     let dir = tmp("degradation", "rt-faults");
-    for kind in ["kill", "freeze"] {
-        let file = s5_with_fault(&dir, kind);
+    for kind in ["kill", "freeze", "latched"] {
+        let mut file = s5_with_fault(&dir, if kind == "kill" { "kill" } else { "freeze" });
+        if kind == "latched" {
+            let latched = dir.join("s5-latched.toml");
+            std::fs::write(&latched, std::fs::read_to_string(&file).unwrap() + "\n[runtime]\nreadmit = \"latched\"\n").unwrap();
+            file = latched.display().to_string();
+        }
         let mut tested = false;
         for attempt in 0..4 {
             let run = dir.join(format!("{kind}-{attempt}"));
@@ -106,6 +112,7 @@ fn realtime_death_faults_at_once_and_a_freeze_holds_for_the_budget_then_goes_saf
             let first_safe = *safe.first().unwrap_or_else(|| panic!("{kind}: agent 1 never made safe: {out}"));
             assert_eq!(safe, (first_safe..1500).collect::<Vec<_>>(), "{kind}: safe to the end");
             let fault = &t["agents"][1]["fault"];
+            let survivor = &t["agents"][0];
             match kind {
                 "kill" => {
                     assert_eq!(fault["cause"].as_str(), Some("exited"), "{t}");
@@ -114,19 +121,27 @@ fn realtime_death_faults_at_once_and_a_freeze_holds_for_the_budget_then_goes_saf
                     // the first answer it misses is that of 999 or 1000.
                     assert!((999..=1002).contains(&k), "detected at tick {k}");
                     assert!(first_safe as u64 <= k + 1, "safe from the next release: {first_safe} vs fault {k}");
+                    assert_eq!(survivor["fault"]["cause"].as_str(), Some("halted"), "{t}");
+                    assert!(out.contains("halted: too few partners left in"), "{out}");
                 }
-                _ => {
+                "freeze" => {
                     assert!(fault.is_null(), "lateness is not a fault: {fault}");
                     assert_eq!(t["agents"][1]["out_for_lateness"].as_u64(), Some(1), "{t}");
                     // Stopped before its answer to tick 999 or 1000: 50 misses held, the 51st out.
                     assert!((1050..=1051).contains(&first_safe), "held for the budget, then safe: first safe tick {first_safe}");
                     let c = json(&run.join("criteria.json"));
                     assert!(c["agents"][1]["held"].as_u64().unwrap() >= 49, "{}", c["agents"][1]);
+                    // Its partner is only out for lateness: the survivor pauses, safe, not faulted.
+                    assert!(survivor["fault"].is_null(), "{t}");
+                    assert!(survivor["paused"].as_u64().unwrap() >= 400, "{t}");
+                    assert!(out.contains("ticks paused (too few partners in)"), "{out}");
+                }
+                _ => {
+                    assert_eq!((fault["cause"].as_str(), fault["injected"].as_bool()), (Some("late"), Some(true)), "{t}");
+                    assert!((1049..=1051).contains(&fault["tick"].as_u64().unwrap()), "{fault}");
+                    assert_eq!(survivor["fault"]["cause"].as_str(), Some("halted"), "{t}");
                 }
             }
-            let survivor = &t["agents"][0]["fault"];
-            assert_eq!(survivor["cause"].as_str(), Some("halted"), "{kind}: {t}");
-            assert!(out.contains("halted: too few partners"), "{kind}: {out}");
             tested = true;
             break;
         }

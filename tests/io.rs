@@ -286,7 +286,10 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     let timing = json(&run.join("timing.json"));
     let io = json(&run.join("io.json"));
     assert!(timing["ticks"].as_u64().is_some_and(|t| t > 0), "{timing}");
-    assert_eq!(io["agents"][0]["periods"], timing["ticks"], "every tick the scheduler released went through the devices: {io}");
+    // Every tick the scheduler released went through the devices, or was skipped as stale
+    // after a stall of the IO process (counted; real drives are never sent old torques).
+    let (periods, skipped) = (io["agents"][0]["periods"].as_u64().unwrap(), io["ticks_skipped"].as_u64().unwrap());
+    assert_eq!(Some(periods + skipped), timing["ticks"].as_u64(), "{io}");
     assert!(io["agents"][0]["late_answers"].as_u64().is_some() && io["plant_late"].as_u64().is_some());
     assert!(leftovers(pid).is_empty(), "shared memory left behind: {:?}", leftovers(pid));
 }

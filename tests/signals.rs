@@ -91,10 +91,12 @@ fn lockstep_waits_out_a_stopped_plant() {
 #[test]
 fn realtime_roles_carry_on_after_stops_of_5_ms_50_ms_and_1_s() {
     let _serial = SERIAL.lock();
-    let cases: [(&str, &[&str], &str); 3] = [
+    // The HIL agent: its drives are stopped while it is out and enabled again once it is back.
+    let cases: [(&str, &[&str], &str); 4] = [
         ("s05_two_wmm_bar.toml", &["agent", "--index", "1"], "agent"),
         ("s05_two_wmm_bar.toml", &["plant"], "plant"),
         ("s12_force_control_hil.toml", &["io"], "io"),
+        ("s12_force_control_hil.toml", &["agent", "--index", "0"], "hil-agent"),
     ];
     for (file, role, name) in cases {
         for pause_ms in [5u64, 50, 1000] {
@@ -120,7 +122,7 @@ fn realtime_roles_carry_on_after_stops_of_5_ms_50_ms_and_1_s() {
             let degraded: u64 = (0..agents.len())
                 .map(|i| criteria["agents"][i]["held"].as_u64().unwrap() + criteria["agents"][i]["safe"].as_u64().unwrap())
                 .sum();
-            if name.contains("io") {
+            if name.contains("-io-") {
                 // The IO process stopped: its drives' and sensor's answers stop with it.
                 let io = json(&dir.join("io.json"));
                 let late: u64 = io["agents"]
@@ -133,8 +135,27 @@ fn realtime_roles_carry_on_after_stops_of_5_ms_50_ms_and_1_s() {
             } else {
                 assert!(misses > 0 && degraded > 0, "{name}: the stop left no trace: misses {misses}, held or safe {degraded}");
             }
-            if name.starts_with("rt-agent") && pause_ms == 1000 {
-                assert_eq!(agents[1]["out_for_lateness"].as_u64(), Some(1), "{name}: past the hold budget: {timing}");
+            if pause_ms == 1000 && !name.contains("-io-") {
+                // Past the hold budget: out, then back in once in time again; a partner left
+                // alone meanwhile pauses. Nobody is faulted, for good or otherwise.
+                for (i, a) in agents.iter().enumerate() {
+                    let stopped = name.contains("plant") || i == usize::from(name.contains("rt-agent"));
+                    if stopped {
+                        assert_eq!((a["out_for_lateness"].as_u64(), a["readmitted"].as_u64()), (Some(1), Some(1)), "{name}: {a}");
+                    }
+                    assert!(a["fault"].is_null(), "{name}: {a}");
+                }
+                if name.contains("rt-agent") {
+                    assert!(agents[0]["paused"].as_u64().unwrap() > 0, "{name}: {timing}");
+                }
+                if name.contains("hil-agent") {
+                    // Commands apply again after it is back: fresh ticks at the end.
+                    let rec = std::fs::read_to_string(dir.join("record.csv")).unwrap();
+                    let head: Vec<&str> = rec.lines().next().unwrap().split(',').collect();
+                    let fresh = head.iter().position(|h| *h == "agent0.fresh").unwrap();
+                    let last: Vec<&str> = rec.lines().last().unwrap().split(',').collect();
+                    assert_eq!(last[fresh], "1.0", "{name}: not back in control at the end");
+                }
             }
         }
     }

@@ -130,6 +130,8 @@ pub struct Observation<'a> {
     /// hold budget). The runtime's word on membership: a controller drops exactly these
     /// neighbours, and takes one back when its bit clears.
     pub out: u64,
+    /// Bit `j`: agent `j` is out for good (faulted or dead); a subset of `out`.
+    pub faulted: u64,
 }
 
 impl Observation<'_> {
@@ -137,14 +139,24 @@ impl Observation<'_> {
     pub fn is_out(&self, j: usize) -> bool {
         j < 64 && self.out & (1 << j) != 0
     }
+
+    /// Agent `j` is out for good (see [`Observation::faulted`]).
+    pub fn is_faulted(&self, j: usize) -> bool {
+        j < 64 && self.faulted & (1 << j) != 0
+    }
 }
 
-/// Why a controller cannot go on at all with the collective it has: the runtime faults the
-/// agent and names the reason, so a lone survivor never just refuses in silence.
+/// Why a controller cannot go on with the collective it has. A halt for good
+/// ([`Halt::latches`]) makes the runtime fault the agent and name the reason, so a lone
+/// survivor never just refuses in silence; a pause only makes its actuators safe while it
+/// lasts, and the agent stays in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Halt {
-    /// Too few partners are left in: one grasp point cannot give the payload's pose.
+    /// Too few partners are left in for good: one grasp point cannot give the payload's pose.
     TooFewPartners,
+    /// Too few partners are in right now, but some are only out for lateness and may come
+    /// back: pause (safe state) until they do.
+    PartnersOut,
     /// The devices behind the agent's readings faulted (its IO process is stopping the
     /// drives): no command can be trusted from such a reading.
     DevicesFaulted,
@@ -156,11 +168,17 @@ impl Halt {
         match self {
             Halt::TooFewPartners => 1,
             Halt::DevicesFaulted => 2,
+            Halt::PartnersOut => 3,
         }
     }
 
     pub fn from_code(code: u32) -> Option<Halt> {
-        [Halt::TooFewPartners, Halt::DevicesFaulted].into_iter().find(|h| h.code() == code)
+        [Halt::TooFewPartners, Halt::DevicesFaulted, Halt::PartnersOut].into_iter().find(|h| h.code() == code)
+    }
+
+    /// `true`: for good (the agent is faulted); `false`: a pause.
+    pub const fn latches(self) -> bool {
+        !matches!(self, Halt::PartnersOut)
     }
 }
 
@@ -169,6 +187,7 @@ impl fmt::Display for Halt {
         match self {
             Halt::TooFewPartners => write!(f, "too few partners left in to carry the payload (one grasp point cannot give its pose)"),
             Halt::DevicesFaulted => write!(f, "its devices faulted (the IO process is stopping its drives)"),
+            Halt::PartnersOut => write!(f, "paused: too few partners in until those out for lateness are back"),
         }
     }
 }
@@ -354,7 +373,7 @@ mod guard_tests {
         let script = vec![None, Some(torques([f64::NAN; 4])), Some(torques([99.0, 0.0, 0.0, 0.0])), Some(torques([1.0; 4]))];
         let mut a = Agent::new(Box::new(Fixed(script)), [40.0; 4]);
         let own = Sensing::Unicycle(nalgebra::Vector3::zeros());
-        let obs = Observation { tick: 0, time: 0.0, own: &own, neighbours: &[], out: 0 };
+        let obs = Observation { tick: 0, time: 0.0, own: &own, neighbours: &[], out: 0, faulted: 0 };
         let outcomes: Vec<TickOutcome> = (0..4).map(|_| a.tick(&obs)).collect();
         assert_eq!(outcomes[1].saturated, 1);
         assert_eq!(outcomes[1].command.map(|c| c.values[0]), Some(40.0));

@@ -13,11 +13,17 @@ pub struct TickMsg {
     pub tick: u64,
     /// Release time on CLOCK_MONOTONIC, ns.
     pub release_ns: u64,
-    /// Bit `i`: agent `i` is faulted; its actuators are held in their safe state.
+    /// Bit `i`: agent `i`'s actuators are held in their safe state this tick (it is out, or
+    /// its controller paused).
     pub safe_mask: u64,
     /// Bit `i`: agent `i`'s command of tick `tick − 1` is in and is to be applied (the
     /// scheduler's verdict, so that every process agrees whatever order samples arrive in).
     pub apply_mask: u64,
+    /// Bit `i`: agent `i` is out of the collective (faulted, or late past its hold budget):
+    /// the membership every controller acts on.
+    pub out_mask: u64,
+    /// Bit `i`: agent `i` is faulted, for good (a subset of `out_mask`).
+    pub faulted_mask: u64,
     /// 1: the run is over; every process finishes and exits.
     pub stop: u32,
     pub _pad: u32,
@@ -38,10 +44,12 @@ pub struct SensorMsg {
     pub sensed: [f64; 16],
     /// The tick's `apply_mask`: whose publications of tick `tick − 1` the agent must use.
     pub fresh_mask: u64,
-    /// The tick's `safe_mask`: the agents the runtime holds out (faulted, dead, or past their
+    /// The tick's `out_mask`: the agents the runtime holds out (faulted, dead, or past their
     /// hold budget). A controller drops exactly these neighbours and takes them back when
     /// their bit clears.
     pub out_mask: u64,
+    /// The tick's `faulted_mask`: those of them out for good.
+    pub faulted_mask: u64,
     /// 1: the run is over.
     pub stop: u32,
     /// Device faults behind this reading (the IO process's `station::FAULT_*` flags; 0 from
@@ -87,10 +95,12 @@ pub struct CommandMsg {
     pub refused: u32,
     /// Bit `i`: value `i` was saturated at its limit by the guard (the command still applies).
     pub saturated: u32,
-    /// Not 0: the controller halted (it cannot go on, e.g. alone), with this reason code; the
-    /// scheduler faults the agent. 0 otherwise.
+    /// Not 0: the controller halted (it cannot go on, e.g. alone), with this reason code. 0
+    /// otherwise.
     pub halt: u32,
-    pub _pad: u32,
+    /// 1: the halt is for good (the scheduler faults the agent); 0: a pause (its actuators are
+    /// safe this tick, and it stays in).
+    pub halt_latches: u32,
     /// Neighbours this agent has given up on (bit per agent).
     pub lost_mask: u64,
     pub publication: PublicationMsg,

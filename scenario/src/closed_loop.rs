@@ -31,8 +31,10 @@ pub struct TickView<'a> {
     pub sensing: &'a [Sensing],
     /// The commands applied from state `k` to `k+1` (computed at tick `k−1`; `None`: safe).
     pub applied: &'a [Option<Command>],
-    /// `true`: the agent's actuators are held in their safe state (it died or was faulted).
+    /// `true`: the agent's actuators are held in their safe state (it is out, or paused).
     pub safe: &'a [bool],
+    /// The agent's membership this tick: 0 in, 1 out for lateness (real time), 2 faulted.
+    pub out: &'a [u8],
     /// Bit `j` of entry `i`: agent `i` has given up on agent `j`, as of tick `lost_as_of`.
     pub lost: &'a [u64],
     pub lost_as_of: u64,
@@ -71,8 +73,10 @@ pub struct ClosedLoop {
     fresh: Vec<bool>,
     refused: Vec<bool>,
     saturated: Vec<bool>,
-    /// Agents whose controller halted: the tick and why.
+    /// Agents whose controller halted for good: the tick and why.
     halts: Vec<Option<(u64, Halt)>>,
+    /// Membership as the runtime's tick would give it (0 in, 2 faulted: dead or halted).
+    out: Vec<u8>,
     tick: u64,
 }
 
@@ -109,6 +113,7 @@ impl ClosedLoop {
             refused: vec![false; n],
             saturated: vec![false; n],
             halts: vec![None; n],
+            out: vec![0; n],
             tick: 0,
         })
     }
@@ -154,14 +159,15 @@ impl ClosedLoop {
             self.alive[agent] = false;
             self.kills.remove(0);
         }
-        // Out this tick: what the runtime's tick message would say (held safe since the last).
-        let out = self.safe.iter().enumerate().filter(|(_, &s)| s).fold(0u64, |m, (j, _)| m | 1u64.checked_shl(j as u32).unwrap_or(0));
+        // Out this tick: what the runtime's tick message would say (faulted since the last;
+        // in one thread nobody is ever late, so out and faulted are the same).
+        let out = self.out.iter().enumerate().filter(|(_, &o)| o != 0).fold(0u64, |m, (j, _)| m | 1u64.checked_shl(j as u32).unwrap_or(0));
         for i in 0..self.agents.len() {
             if !self.alive[i] {
                 self.outcomes[i] = None;
                 continue;
             }
-            let obs = Observation { tick: k, time, own: &self.sensing[i], neighbours: &self.seen, out };
+            let obs = Observation { tick: k, time, own: &self.sensing[i], neighbours: &self.seen, out, faulted: out };
             self.outcomes[i] = Some(self.agents[i].tick(&obs));
             self.lost_next[i] = self.agents[i].controller().lost_neighbours();
         }
@@ -172,6 +178,7 @@ impl ClosedLoop {
             sensing: &self.sensing,
             applied: &self.held,
             safe: &self.safe,
+            out: &self.out,
             lost: &self.lost,
             lost_as_of: k.saturating_sub(1),
             seen: &self.seen,
@@ -181,17 +188,30 @@ impl ClosedLoop {
         });
         self.plant.step(&self.held)?;
         for i in 0..self.agents.len() {
-            if let Some(h) = self.outcomes[i].and_then(|o| o.halt) {
-                // Faulted on its halting answer: no more steps, safe from the next tick; what
-                // it reported with that answer is never applied, as in the runtime.
-                self.halts[i] = Some((k, h));
-                self.alive[i] = false;
-                self.outcomes[i] = None;
+            let halt = self.outcomes[i].and_then(|o| o.halt);
+            if let Some(h) = halt {
+                // Its halting answer is never applied, nor what it reported with it, as in the
+                // runtime; for good: faulted, no more steps, safe from the next tick.
                 self.lost_next[i] = self.lost[i];
+                if h.latches() {
+                    self.halts[i] = Some((k, h));
+                    self.alive[i] = false;
+                    self.outcomes[i] = None;
+                }
+            }
+            if halt.is_some_and(|h| !h.latches()) {
+                // A pause: safe for one tick, still in.
+                self.fresh[i] = false;
+                self.held[i] = None;
+                self.safe[i] = true;
+                self.refused[i] = false;
+                self.saturated[i] = false;
+                continue;
             }
             self.fresh[i] = self.outcomes[i].is_some();
             match &self.outcomes[i] {
                 Some(o) => {
+                    self.safe[i] = false;
                     self.held[i] = o.command;
                     self.seen[i] = Some(o.publication);
                     self.refused[i] = o.command.is_none();
@@ -200,6 +220,7 @@ impl ClosedLoop {
                 None => {
                     self.held[i] = None;
                     self.safe[i] = true;
+                    self.out[i] = 2;
                     self.refused[i] = false;
                     self.saturated[i] = false;
                 }

@@ -362,7 +362,7 @@ impl Metrics {
             out.push(CriterionResult { name, measured, bound, upper: true, passed, unit, not_judged });
         };
         upper("commands_refused", None, self.degradation.agents().iter().map(|d| d.refused).sum::<u64>() as f64, 0.0, "ticks");
-        upper("control_lost", None, self.degradation.control_lost() as f64, 0.0, "agent-ticks");
+        upper("control_lost", None, self.degradation.control_lost() as f64, self.spec.control_lost.unwrap_or(0.0), "agent-ticks");
         let s = &self.spec;
         if let Some(b) = s.payload_error {
             upper("payload_error", Some(b.after), self.payload_error, b.max, "m");

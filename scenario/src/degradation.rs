@@ -12,8 +12,8 @@ use cohort_plant::wmm::positions;
 pub const DIVERGED_DISTANCE: f64 = 1e3;
 
 /// One agent's degraded ticks. `held`: the previous command again (none arrived in time);
-/// `safe`: the safe state (faulted, dead, halted or out for lateness); `refused`: a refused
-/// command (safe state); `saturated`: a command with a value at its limit; `unplanned_safe`:
+/// `safe`: the safe state (faulted, dead, halted, paused or out for lateness); `refused`: a
+/// refused command, fresh or held over a miss (its actuators at zero); `saturated`: a command with a value at its limit; `unplanned_safe`:
 /// ticks in the safe state the scenario did not plan (its own fault not yet injected);
 /// `neighbour_drops`/`neighbour_returns`: neighbours it gave up on and took back.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
@@ -89,14 +89,15 @@ impl DegradationLog {
 
     pub fn on_tick(&mut self, v: &TickView<'_>) {
         for (i, d) in self.agents.iter_mut().enumerate() {
-            // One class per tick: a command held over a miss counts as held, whatever it was.
+            // One class per tick: safe, then refused (fresh or held over a miss: either way the
+            // actuators are at zero), then held.
             if v.safe[i] {
                 d.safe += 1;
                 d.unplanned_safe += u64::from(v.tick < self.planned_from[i]);
-            } else if v.tick > 0 && !v.fresh[i] {
-                d.held += 1;
             } else if v.refused[i] {
                 d.refused += 1;
+            } else if v.tick > 0 && !v.fresh[i] {
+                d.held += 1;
             }
             d.saturated += u64::from(v.saturated[i]);
             let (was, now) = (self.last_lost[i], v.lost[i]);

@@ -61,9 +61,10 @@ pub fn columns(spec: &ScenarioSpec, refs: &[References], links: &[(usize, usize)
     for i in 0..n {
         c.extend((0..spec.plant.kind.command_kind().len()).map(|k| format!("agent{i}.command[{k}]")));
         // Per tick, what the actuators hold: their safe state; a fresh command (else the
-        // previous one holds); a refused one (safe state); one saturated at its limits; and
-        // how many neighbours the agent had dropped when it computed the command held.
-        c.extend(["safe", "fresh", "refused", "saturated", "neighbours_lost"].map(|f| format!("agent{i}.{f}")));
+        // previous one holds); a refused one (safe state); one saturated at its limits; how
+        // many neighbours the agent had dropped when it computed the command held; and its
+        // membership (0 in, 1 out for lateness, 2 faulted).
+        c.extend(["safe", "fresh", "refused", "saturated", "neighbours_lost", "out"].map(|f| format!("agent{i}.{f}")));
     }
     c
 }

@@ -145,6 +145,7 @@ impl Recorder {
             self.push(if v.refused[i] { 1.0 } else { 0.0 });
             self.push(if v.saturated[i] { 1.0 } else { 0.0 });
             self.push(f64::from(v.lost[i].count_ones()));
+            self.push(f64::from(v.out[i]));
         }
     }
 }

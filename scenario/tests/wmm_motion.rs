@@ -203,10 +203,10 @@ fn hosted_controller_validates_and_refuses_nan() {
     let mut own = WmmObservation { q: s.q, zd: s.zd, pin_force_world: Vector2::zeros(), pin_force_link2: Vector2::zeros() };
     let obs = |own: &WmmObservation| Sensing::Wmm(*own);
     let sensing = obs(&own);
-    assert!(c.step(&Observation { tick: 0, time: 0.0, own: &sensing, neighbours: &[None], out: 0 }).is_some());
+    assert!(c.step(&Observation { tick: 0, time: 0.0, own: &sensing, neighbours: &[None], out: 0, faulted: 0 }).is_some());
     own.q[2] = f64::NAN;
     let sensing = obs(&own);
-    assert!(c.step(&Observation { tick: 1, time: 0.001, own: &sensing, neighbours: &[None], out: 0 }).is_none());
+    assert!(c.step(&Observation { tick: 1, time: 0.001, own: &sensing, neighbours: &[None], out: 0, faulted: 0 }).is_none());
 }
 
 fn scenario(name: &str) -> Scenario {

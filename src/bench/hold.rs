@@ -115,7 +115,7 @@ fn measure(args: &HoldArgs) -> Result<(), String> {
         for (what, count) in [
             ("misses", n(a, "misses")),
             ("ticks held", n(d, "held")),
-            ("ticks safe", n(d, "safe")),
+            ("ticks safe, unplanned", n(d, "unplanned_safe")),
             ("out past the hold budget", n(a, "out_for_lateness")),
         ] {
             println!("{:<34} {count:>10} {:>14.2}", format!("agent {i} {what}"), per_10k(count, ticks));

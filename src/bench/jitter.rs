@@ -83,7 +83,7 @@ fn theirs(args: &JitterArgs, ticks: u64, into: &mut Latency) -> Result<bool, Str
 
 /// Reads a cyclictest `--histfile` (one `µs count` line per bucket, `#` comments with the
 /// maximum and the overflows) into `into`; returns the overflows (wake-ups beyond the last
-/// bucket, recorded at the maximum).
+/// bucket, recorded at the maximum; a maximum within the buckets is in its bucket already).
 pub fn read_histogram(text: &str, into: &mut Latency) -> u64 {
     let (mut max_us, mut overflows) = (0u64, 0u64);
     for line in text.lines() {
@@ -104,7 +104,8 @@ pub fn read_histogram(text: &str, into: &mut Latency) -> u64 {
             }
         }
     }
-    for _ in 0..overflows.max(u64::from(max_us > 0)) {
+    // Wake-ups beyond the last bucket are in no bucket: recorded at the maximum.
+    for _ in 0..overflows {
         into.record(max_us * 1000);
     }
     overflows

@@ -40,11 +40,13 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
     let mut published = Vec::new();
     let mut applied = Vec::new();
     let mut safe = Vec::new();
+    let mut membership = Vec::new();
     for i in 0..n {
         sensed.push((0..sensed_len).map(|k| col(format!("agent{i}.sensed[{k}]"))).collect::<Result<Vec<_>, _>>()?);
         published.push((0..PUBLICATION_LEN).map(|k| col(format!("agent{i}.published[{k}]"))).collect::<Result<Vec<_>, _>>()?);
         applied.push((0..cmd_len).map(|k| col(format!("agent{i}.command[{k}]"))).collect::<Result<Vec<_>, _>>()?);
         safe.push(col(format!("agent{i}.safe"))?);
+        membership.push(col(format!("agent{i}.out"))?);
     }
     let period = scenario.spec.period;
     let mut diverged = vec![0u64; n];
@@ -61,8 +63,11 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
             }
             seen[j] = Publication::from_values(&pub_buf);
         }
-        // Who was out at tick k: the record's safe flags are the tick's word.
-        let out = (0..n).filter(|&j| safe[j][k] != 0.0).fold(0u64, |m, j| m | 1u64.checked_shl(j as u32).unwrap_or(0));
+        // Who was out (and faulted) at tick k: the record keeps the tick's word.
+        let mask = |f: &dyn Fn(f64) -> bool| {
+            (0..n).filter(|&j| f(membership[j][k])).fold(0u64, |m, j| m | 1u64.checked_shl(j as u32).unwrap_or(0))
+        };
+        let (out, faulted) = (mask(&|v| v != 0.0), mask(&|v| v == 2.0));
         for i in 0..n {
             if safe[i][k] != 0.0 || safe[i][k + 1] != 0.0 {
                 continue;
@@ -71,7 +76,8 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
                 *b = c[k];
             }
             let own = Sensing::from_values(kind, &buf).ok_or("a sensed row shorter than its robot kind's")?;
-            let out = setup.agents[i].tick(&Observation { tick: k as u64, time: k as f64 * period, own: &own, neighbours: &seen, out });
+            let out =
+                setup.agents[i].tick(&Observation { tick: k as u64, time: k as f64 * period, own: &own, neighbours: &seen, out, faulted });
             let values = out.command.map_or([0.0; 4], |c| c.values);
             compared += 1;
             let diff = (0..cmd_len).map(|c| (values[c] - applied[i][c][k + 1]).abs()).fold(0.0, f64::max);

@@ -132,7 +132,9 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         Err(e) => eprintln!("figures: {e}"),
     }
     // The same rule as `cohort launch`: no plant fault, every criterion held (refusals included).
-    let passed = fault.is_none() && metrics.diverged().is_none() && results.iter().all(|r| r.passed);
+    // A halt for good is never planned (as in `cohort launch`, an unplanned fault fails).
+    let halted = sim.halts().iter().any(Option::is_some);
+    let passed = fault.is_none() && !halted && metrics.diverged().is_none() && results.iter().all(|r| r.passed);
     let partial = results.iter().filter(|r| r.not_judged.is_some()).count();
     println!("{}", verdict_line(passed, partial));
     Ok(passed)

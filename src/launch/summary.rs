@@ -59,8 +59,16 @@ fn cause_name(c: FaultCause) -> &'static str {
     }
 }
 
+/// The misses in a row behind a fault (0 for other causes).
+fn n_of(c: FaultCause) -> u32 {
+    match c {
+        FaultCause::Misses(n) => n,
+        _ => 0,
+    }
+}
+
 /// The scenario injected this fault: a fault of that agent planned no later, of a kind that
-/// causes it (a kill: the process exits; a freeze: silence or lateness).
+/// causes it (a kill: the process exits; a freeze: silence, or lateness begun at the freeze).
 fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
     let spec = &scenario.spec;
     spec.faults.iter().any(|p| {
@@ -68,7 +76,15 @@ fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
             && ((p.at / spec.period).round() as u64) <= f.fault.tick
             && match p.kind {
                 FaultKind::Kill => f.fault.cause == FaultCause::Exited,
-                FaultKind::Freeze => matches!(f.fault.cause, FaultCause::Silent | FaultCause::Misses(_) | FaultCause::Exited),
+                // Silent (lock-step), or late past the budget (latched policy) with the run of
+                // misses begun at the freeze, not before it: the stop goes out as its tick
+                // begins, before the answers to the tick before are in, so a run may begin
+                // there.
+                FaultKind::Freeze => match f.fault.tick.checked_sub(u64::from(n_of(f.fault.cause))) {
+                    _ if f.fault.cause == FaultCause::Silent => true,
+                    Some(before) if matches!(f.fault.cause, FaultCause::Misses(_)) => before + 2 >= (p.at / spec.period).round() as u64,
+                    _ => false,
+                },
             }
     })
 }
@@ -150,8 +166,27 @@ pub fn report(
     }
     // The plant judged the criteria on the true state, and counted what each robot's actuators
     // held; hardware runs have no plant, so neither.
-    let verdict: Option<serde_json::Value> =
+    let mut verdict: Option<serde_json::Value> =
         if with_model { std::fs::read_to_string(out.join("criteria.json")).ok().and_then(|t| serde_json::from_str(&t).ok()) } else { None };
+    // What the scheduler counted per agent joins what the plant counted, in criteria.json too.
+    if let Some(agents) = verdict.as_mut().and_then(|v| v["agents"].as_array_mut()) {
+        for (i, a) in agents.iter_mut().enumerate().take(r.counts.len()) {
+            let c = r.counts[i];
+            for (k, n) in [
+                ("misses", c.misses),
+                ("late_answers", c.late),
+                ("out_for_lateness", c.benched),
+                ("readmitted", c.readmitted),
+                ("paused", c.paused),
+            ] {
+                a[k] = serde_json::json!(n);
+            }
+        }
+        if let Some(v) = &verdict {
+            std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(v).unwrap_or_default())
+                .map_err(|e| format!("criteria.json: {e}"))?;
+        }
+    }
     let degraded = |i: usize| verdict.as_ref().map(|v| v["agents"][i].clone()).filter(|d| !d.is_null());
     for i in 0..r.compute.len() {
         let mut parts = Vec::new();
@@ -160,6 +195,7 @@ pub fn report(
             for (key, words) in [
                 ("held", "ticks held (previous command)"),
                 ("safe", "safe"),
+                ("unplanned_safe", "of them unplanned"),
                 ("refused", "refused"),
                 ("saturated", "saturated"),
                 ("neighbour_drops", "neighbour drops"),
@@ -176,6 +212,9 @@ pub fn report(
         }
         if c.benched > 0 {
             parts.push(format!("out past the hold budget {} time{}, re-admitted {}", c.benched, plural(c.benched), c.readmitted));
+        }
+        if c.paused > 0 {
+            parts.push(format!("{} ticks paused (too few partners in)", c.paused));
         }
         if !parts.is_empty() {
             println!("agent {i}: {}", parts.join(", "));
@@ -229,6 +268,7 @@ pub fn report(
             "late_answers": c.late,
             "out_for_lateness": c.benched,
             "readmitted": c.readmitted,
+            "paused": c.paused,
             "fault": r.faults[i].as_ref().map(|f| serde_json::json!({"tick": f.fault.tick, "cause": cause_name(f.fault.cause), "why": describe(f), "injected": injected(scenario, i, f)})),
             "actuators": degraded(i),
         })
@@ -259,7 +299,12 @@ pub fn report(
             "\ncriteria: not judged (hardware mode: no model holds the true state); the devices' readings: {}/io_agent*.csv",
             out.display()
         );
-        let ok = !r.interrupted && r.plant_died.is_none() && r.ticks_done > 0 && unexpected.is_empty();
+        // No model judges the robots, but a robot out past its hold budget was out of control.
+        let out: u64 = r.counts.iter().map(|c| c.benched).sum();
+        if out > 0 {
+            println!("{out} time(s) an agent was out past its hold budget (its drives stopped)");
+        }
+        let ok = !r.interrupted && r.plant_died.is_none() && r.ticks_done > 0 && unexpected.is_empty() && out == 0;
         println!("{}", if ok { "COMPLETED" } else { "FAIL" });
         return Ok(ok);
     }
@@ -313,6 +358,9 @@ fn io_summary(out: &Path) {
         return;
     };
     println!();
+    if let Some(n) = io["ticks_skipped"].as_u64().filter(|&n| n > 0) {
+        println!("io: {n} ticks skipped after a stall (only the newest tick is served to real drives)");
+    }
     for a in io["agents"].as_array().cloned().unwrap_or_default() {
         let faults: Vec<String> =
             a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();

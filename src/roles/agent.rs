@@ -101,13 +101,21 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
                 m.sensor_stamp_ns = msg.stamp_ns;
                 m.agent = me as u32;
                 m.halt = Halt::DevicesFaulted.code();
+                m.halt_latches = 1;
                 m.publication = PublicationMsg { tick: k, ..PublicationMsg::default() };
                 m.stamp_ns = now_ns();
             })?;
             continue;
         }
         let t0 = now_ns();
-        let outcome = agent.tick(&Observation { tick: k, time: k as f64 * period, own: &own, neighbours: &seen, out: msg.out_mask });
+        let outcome = agent.tick(&Observation {
+            tick: k,
+            time: k as f64 * period,
+            own: &own,
+            neighbours: &seen,
+            out: msg.out_mask,
+            faulted: msg.faulted_mask,
+        });
         let compute = now_ns() - t0;
         let lost = agent.controller().lost_neighbours();
         out.send_with(|m| {
@@ -120,7 +128,10 @@ pub fn run(args: &super::RoleArgs, index: usize) -> Result<(), String> {
                     m.kind = kind_code(c.kind);
                     m.values = c.values;
                 }
-                (None, Some(h)) => m.halt = h.code(),
+                (None, Some(h)) => {
+                    m.halt = h.code();
+                    m.halt_latches = u32::from(h.latches());
+                }
                 (None, None) => m.refused = 1,
             }
             m.saturated = u32::from(outcome.saturated);

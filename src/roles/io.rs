@@ -29,7 +29,8 @@ struct Served {
     station: ArmStation,
     out: Outlet<SensorMsg>,
     held: Option<[f64; 2]>,
-    safe: bool,
+    /// The drives may be enabled: `false` while the agent is held in its safe state.
+    enabled: bool,
     fresh: Option<CommandMsg>,
     first_fault: Option<(u64, u32)>,
     faults_seen: u32,
@@ -76,7 +77,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             station,
             out: ipc.outlet(&node, &names::sensor(e.agent))?,
             held: None,
-            safe: true,
+            enabled: true,
             fresh: None,
             first_fault: None,
             faults_seen: 0,
@@ -94,6 +95,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let poll = args.poll;
     let mut plant_tick: Option<u64> = None;
     let mut plant_late = 0u64;
+    // Real time: ticks that queued up while this process was stopped, never sent to the drives.
+    let mut skipped = 0u64;
     let mut ticking = false;
     // Whatever ends the loop (the stop tick, or an error), the drives are quick-stopped and
     // the report is written.
@@ -105,7 +108,18 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 ticks.wait(Some(period))?;
             }
             let mut got = false;
-            while let Some(t) = ticks.next()? {
+            while let Some(mut t) = ticks.next()? {
+                if !args.lockstep {
+                    // Real drives live in real time: after a stall only the newest tick is
+                    // served (old torques would be sent late); a tick older than a period with
+                    // a newer one queued is skipped, and counted.
+                    let stale_ns = period.as_nanos() as u64;
+                    while t.stop == 0 && now_ns().saturating_sub(t.release_ns) > stale_ns {
+                        let Some(newer) = ticks.next()? else { break };
+                        skipped += 1;
+                        t = newer;
+                    }
+                }
                 got = true;
                 ticking = true;
                 if t.stop != 0 {
@@ -123,7 +137,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 take_commands(&commands, &t, &mut served, args.seen_sample_wait())?;
                 let now = Instant::now();
                 for s in served.iter_mut() {
-                    s.station.send(now, s.held, s.safe);
+                    s.station.send(now, s.held, s.enabled);
                 }
                 let answers_by = now + if args.lockstep { LOCKSTEP_DEVICE_WAIT } else { period };
                 for s in served.iter_mut() {
@@ -143,7 +157,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                             contact_force: Vector2::from(sample.force),
                         }));
                         m.fresh_mask = t.apply_mask;
-                        m.out_mask = t.safe_mask;
+                        m.out_mask = t.out_mask;
+                        m.faulted_mask = t.faulted_mask;
                         m.faults = sample.faults;
                     })?;
                     if s.record.len() < s.record.capacity() {
@@ -174,7 +189,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let _ = s.out.send_with(|m| m.stop = 1);
         s.station.shut_down(period);
     }
-    let written = write_report(args, &served, plant_late);
+    let written = write_report(args, &served, (plant_late, skipped));
     result.and(written)
 }
 
@@ -216,11 +231,15 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
     )?;
     for s in served.iter_mut() {
         match intake.apply(s.agent, s.fresh) {
-            // A refused or malformed command holds zero torque (the drives stay enabled).
-            Applied::Fresh(c) => s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]),
+            // A refused or malformed command holds zero torque (the drives stay enabled); a
+            // command after the safe state (the agent was re-admitted) enables them again.
+            Applied::Fresh(c) => {
+                s.enabled = true;
+                s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]);
+            }
             Applied::Held => {}
             Applied::Safe => {
-                s.safe = false;
+                s.enabled = false;
                 s.held = None;
             }
         }
@@ -228,7 +247,9 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
     Ok(())
 }
 
-fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> Result<(), String> {
+/// `late`: ticks the plant's state came late for (HIL), and ticks skipped after a stall.
+fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64)) -> Result<(), String> {
+    let (plant_late, skipped) = late;
     let mut agents = Vec::new();
     for s in served {
         let c = s.station.counters();
@@ -283,7 +304,7 @@ fn write_report(args: &super::RoleArgs, served: &[Served], plant_late: u64) -> R
             "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
-    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "agents": agents});
+    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "agents": agents});
     let path = args.out.join("io.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }

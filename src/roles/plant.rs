@@ -42,6 +42,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut held: Vec<Option<Command>> = vec![None; n];
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
     let mut safe = vec![false; n];
+    let mut membership = vec![0u8; n];
     let mut lost = vec![0u64; n];
     let mut seen: Vec<Option<cohort_agents::interface::Publication>> = vec![None; n];
     let mut is_fresh = vec![false; n];
@@ -94,7 +95,9 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 },
                 |(intake, _)| intake.complete(everyone),
             )?;
+            let (out_set, faulted_set) = (AgentSet::from_bits(t.out_mask), AgentSet::from_bits(t.faulted_mask));
             for i in 0..n {
+                membership[i] = if faulted_set.contains(i) { 2 } else { u8::from(out_set.contains(i)) };
                 is_fresh[i] = false;
                 match intake.apply(i, fresh[i]) {
                     Applied::Fresh(c) => {
@@ -128,7 +131,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     m.kind = kind;
                     m.sensed = sensed;
                     m.fresh_mask = t.apply_mask;
-                    m.out_mask = t.safe_mask;
+                    m.out_mask = t.out_mask;
+                    m.faulted_mask = t.faulted_mask;
                 })?;
             }
             if let Some(h) = &hil {
@@ -158,6 +162,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 sensing: &sensing,
                 applied: &held,
                 safe: &safe,
+                out: &membership,
                 lost: &lost,
                 lost_as_of: k.saturating_sub(1),
                 seen: &seen,

@@ -146,6 +146,7 @@ impl Controller for CooperativeController {
     }
 
     fn step(&mut self, obs: &Observation<'_>) -> Option<Command> {
+        self.halt = None;
         let Sensing::Wmm(own) = obs.own else { return None };
         // Membership by the runtime's word: a neighbour it holds out (faulted, dead, late past
         // its hold budget), or one that says it is unhealthy, is dropped; one back in returns.
@@ -167,14 +168,19 @@ impl Controller for CooperativeController {
 
         let d = dynamics(&self.law.model, &own.q, &own.zd);
         let members = self.alive.iter().filter(|&&a| a).count();
-        self.halt = (members < PINS_FOR_A_POSE).then_some(Halt::TooFewPartners);
+        if members < PINS_FOR_A_POSE {
+            // For good when even those out for lateness coming back would not be enough.
+            let could_return = (0..self.grasp.len()).filter(|&j| j == self.index || !obs.is_faulted(j)).count();
+            self.halt = Some(if could_return < PINS_FOR_A_POSE { Halt::TooFewPartners } else { Halt::PartnersOut });
+        }
         self.publication = Publication {
             tick: obs.tick,
             pose: [own.q[0], own.q[1], own.q[2]],
             velocity: d.motion.base_cm.velocity(&own.zd).into(),
             ee: d.ee.into(),
             ee_velocity: d.ee_velocity.into(),
-            healthy: self.halt.is_none(),
+            // A pausing agent is healthy: its partners must keep counting on it.
+            healthy: self.halt.is_none_or(|h| !h.latches()),
         };
         if self.halt.is_some() {
             return None;

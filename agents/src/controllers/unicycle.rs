@@ -145,6 +145,8 @@ pub struct UnicycleFormation {
     neighbours: [Vector2<f64>; MAX_NEIGHBOURS],
     publication: Publication,
     limits: [f64; 4],
+    /// The runtime holds the leader out this tick.
+    leader_out: bool,
 }
 
 impl UnicycleFormation {
@@ -177,6 +179,7 @@ impl UnicycleFormation {
             neighbours: [Vector2::zeros(); MAX_NEIGHBOURS],
             publication: Publication::default(),
             limits: ctx.limits,
+            leader_out: false,
         })
     }
 }
@@ -189,9 +192,12 @@ impl Controller for UnicycleFormation {
     fn step(&mut self, obs: &Observation<'_>) -> Option<Command> {
         let pose = own_pose(obs)?;
         let n = neighbour_positions(obs, self.index, &mut self.neighbours);
-        // The leader's publication of the previous tick, only if it is fresh.
+        // The leader's publication of the previous tick, only if it is fresh and the runtime
+        // has it in; otherwise the law goes on without a leader, and the loss is reported.
+        self.leader_out = self.leader.is_some_and(|l| obs.is_out(l));
         let leader = self
             .leader
+            .filter(|_| !self.leader_out)
             .and_then(|l| obs.neighbours.get(l).copied().flatten())
             .filter(|p| p.healthy && p.tick + 1 >= obs.tick)
             .map(|p| Vector3::from(p.pose));
@@ -202,5 +208,12 @@ impl Controller for UnicycleFormation {
 
     fn publication(&self) -> Publication {
         self.publication
+    }
+
+    fn lost_neighbours(&self) -> u64 {
+        match self.leader {
+            Some(l) if self.leader_out => 1u64.checked_shl(l as u32).unwrap_or(0),
+            _ => 0,
+        }
     }
 }

@@ -61,7 +61,16 @@ pub struct ArmStation {
     answer_fault: bool,
     /// Start-up is over: faults latch.
     armed: bool,
+    /// The agent's robot may be enabled (it is not held safe), and since when it may again
+    /// (after being held safe): until [`REENABLE_GRACE`] later, drives still on their way
+    /// back to operation enabled are not a fault.
+    wants_enabled: bool,
+    enable_from: Duration,
 }
+
+/// How long drives may take to come back to operation enabled from a quick stop the runtime
+/// asked for (the CiA 402 transitions take a few SYNC periods each).
+pub const REENABLE_GRACE: Duration = Duration::from_millis(100);
 
 /// Why a robot's devices could not be opened or brought up.
 #[derive(Debug, thiserror::Error)]
@@ -127,6 +136,8 @@ impl ArmStation {
             force_fault: false,
             answer_fault: false,
             armed: false,
+            wants_enabled: true,
+            enable_from: Duration::ZERO,
         })
     }
 
@@ -170,6 +181,10 @@ impl ArmStation {
     /// to quick-stop every drive. Frames that arrived since the last period are handled first.
     pub fn send(&mut self, now: Instant, torques: Option<[f64; 2]>, safe: bool) {
         let t = now.saturating_duration_since(self.epoch);
+        if safe && !self.wants_enabled {
+            self.enable_from = t;
+        }
+        self.wants_enabled = safe;
         // A device fault this station latched (the force sensor, a missed answer in a strict
         // run) stops the drives as the master's own faults do.
         self.master.set_agent_safe(safe && !self.force_fault && !self.answer_fault);
@@ -304,7 +319,12 @@ impl ArmStation {
                 s.faults |= FAULT_TORQUE;
             }
         }
-        if !self.master.all_enabled() {
+        // Drives the runtime holds stopped (the agent is out), or that are coming back from
+        // such a stop, are not enabled by design: not a device fault; stopped by a fault this
+        // station latched, they are.
+        let coming_back = self.sync_at.saturating_sub(self.enable_from) <= REENABLE_GRACE;
+        let by_design = !self.wants_enabled || coming_back;
+        if !self.master.all_enabled() && (!by_design || self.force_fault || self.answer_fault) {
             s.faults |= FAULT_NOT_ENABLED;
         }
         if let Some((client, mount)) = &mut self.force {

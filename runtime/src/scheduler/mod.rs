@@ -196,6 +196,8 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                 release_ns: release,
                 safe_mask: verdict.safe.bits(),
                 apply_mask: verdict.apply.bits(),
+                out_mask: verdict.out.bits(),
+                faulted_mask: verdict.faulted.bits(),
                 stop: 0,
                 _pad: 0,
             })?;
@@ -224,18 +226,19 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
         }
     }
 
-    /// Offers every command in the port to the ledger (answers to `tick`); times those taken.
-    /// An answer that says its controller halted faults the agent (rule 7).
+    /// Offers every command in the port to the ledger (answers to `tick`); times those taken
+    /// that carry a command. An answer that says its controller halted goes to the ledger's
+    /// halt rule, in time or not (rule 7).
     fn collect(&mut self, tick: u64, cutoff: Option<u64>) -> Result<(), P::Error> {
         let (ledger, res) = (&mut self.ledger, &mut self.res);
         self.ports.drain_commands(&mut |c: &CommandMsg| {
-            if ledger.offer(c.agent, c.tick, tick, c.stamp_ns, cutoff) {
-                let i = c.agent as usize;
+            let taken = ledger.offer(c.agent, c.tick, tick, c.stamp_ns, cutoff);
+            let i = c.agent as usize;
+            if c.halt != 0 {
+                ledger.halt(i, c.tick, tick, c.halt, c.halt_latches != 0);
+            } else if taken {
                 res.compute[i].record(c.compute_ns);
                 res.state_to_command[i].record(c.stamp_ns.saturating_sub(c.sensor_stamp_ns));
-                if c.halt != 0 {
-                    ledger.fault(i, tick, FaultCause::Halted(c.halt));
-                }
             }
         })
     }
@@ -243,10 +246,12 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
     /// Real time: the deadline of the answers to `tick` (released at `release`) has passed.
     fn deadline(&mut self, tick: u64, hold: Option<HoldPolicy>, release: u64) {
         let procs = &mut *self.procs;
+        // An agent already out (late past its budget) does not make every tick over budget.
+        let out_before = self.ledger.benched();
         let report = self.ledger.deadline(tick, hold, |i| procs.agent_alive(i));
         self.progress.misses.fetch_add(report.missed.len() as u64, Ordering::Relaxed);
         self.res.budget_ticks += 1;
-        let mut over = !report.missed.is_empty();
+        let mut over = !report.missed.minus(out_before).is_empty();
         if let Some(last) = report.last_stamp.filter(|&s| s > 0) {
             let e2e = last.saturating_sub(release);
             self.res.end_to_end.record(e2e);

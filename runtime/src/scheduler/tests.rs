@@ -121,7 +121,7 @@ impl TickPorts for World {
                     refused: 0,
                     saturated: 0,
                     halt: (self.halts)(i, t.tick),
-                    _pad: 0,
+                    halt_latches: u32::from((self.halts)(i, t.tick) == 1),
                     lost_mask: 0,
                     publication: Default::default(),
                 });
@@ -303,7 +303,8 @@ fn realtime_holds_late_answers_then_puts_the_agent_out_past_the_hold_budget() {
     // Misses 250 … 298 (the answer to 299 has no deadline in this run); each is also late.
     assert_eq!(r.misses[1], 49);
     assert!(r.counts[1].late >= 48, "{:?}", r.counts[1]);
-    assert_eq!((r.over_budget, r.first_over), (49, Some(250)));
+    // Over budget until it is out; then its misses no longer make every tick over budget.
+    assert_eq!((r.over_budget, r.first_over), (3, Some(250)));
     assert!(r.faults[0].is_none());
     assert_eq!(r.misses[0], 0);
     // Its late answers never applied: held at 251 and 252, out (safe) from 253 on.

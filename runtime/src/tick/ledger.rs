@@ -15,13 +15,16 @@
 //!    for the policy's run of ticks (a miss restarts that run), or never, when the policy
 //!    latches: then lateness past the budget is a fault.
 //! 4. **Release.** Tick `k` applies the answers that are in (none at tick 0), except those of
-//!    agents out (faulted, or out for lateness), which are held in their safe state. Then
-//!    collection starts afresh.
+//!    agents out (faulted, or out for lateness) and of agents whose answer paused, which are
+//!    held in their safe state. It names who is out (the membership every controller acts on)
+//!    and who of them is faulted. Then collection starts afresh.
 //! 5. **Faults latch**: the first fault of an agent is kept, with its tick and cause.
 //! 6. **Silence** (lock-step): a live agent that has not answered a tick within the silence
 //!    limit of having its sensing is faulted; others answering does not restart its clock.
-//! 7. **Halt**: an agent whose controller says it cannot go on (e.g. a lone survivor that
-//!    cannot carry the payload alone) is faulted with the reason it gave.
+//! 7. **Halt**: an agent whose controller says it cannot go on for good (a lone survivor whose
+//!    partners are faulted) is faulted with the reason it gave, whether its answer was in time
+//!    or not; one that pauses (its partners are only out for lateness) has its actuators made
+//!    safe for the tick its answer applies to, and stays in.
 
 use super::agent_set::AgentSet;
 
@@ -66,10 +69,14 @@ pub struct Fault {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Verdict {
     pub tick: u64,
-    /// Agents held in their safe state (faulted).
+    /// Agents whose actuators are held in their safe state: out, or paused.
     pub safe: AgentSet,
     /// Agents whose answer to `tick − 1` is in and is applied.
     pub apply: AgentSet,
+    /// Agents out of the collective: faulted, or late past the hold budget.
+    pub out: AgentSet,
+    /// Agents faulted (out for good).
+    pub faulted: AgentSet,
 }
 
 /// What the deadline of one tick found.
@@ -105,6 +112,8 @@ pub struct TickLedger {
     /// Out for lateness (not faulted), and each one's run of answers in time since.
     benched: AgentSet,
     in_time: Vec<u32>,
+    /// Answers in that paused (their actuators safe for the tick they apply to).
+    paused: AgentSet,
     counts: Vec<AgentCounts>,
 }
 
@@ -118,6 +127,8 @@ pub struct AgentCounts {
     /// Times it was put out for lateness, and times it was re-admitted.
     pub benched: u64,
     pub readmitted: u64,
+    /// Answers that paused (its controller waiting for partners out for lateness).
+    pub paused: u64,
 }
 
 impl TickLedger {
@@ -133,6 +144,7 @@ impl TickLedger {
             faults: vec![None; n],
             benched: AgentSet::EMPTY,
             in_time: vec![0; n],
+            paused: AgentSet::EMPTY,
             counts: vec![AgentCounts::default(); n],
         })
     }
@@ -257,12 +269,33 @@ impl TickLedger {
         }
     }
 
-    /// Rule 4: releases `tick`: what applies and what is safe; collection starts afresh.
+    /// Rule 4: releases `tick`: what applies, what is safe, who is out; collection starts
+    /// afresh.
     pub fn release(&mut self, tick: u64) -> Verdict {
-        let safe = self.out();
+        let out = self.out();
+        let safe = out.union(self.paused);
         let apply = if tick == 0 { AgentSet::EMPTY } else { self.answered.minus(safe) };
         self.answered = AgentSet::EMPTY;
-        Verdict { tick, safe, apply }
+        self.paused = AgentSet::EMPTY;
+        Verdict { tick, safe, apply, out, faulted: self.faulted() }
+    }
+
+    /// Rule 7: agent `i`'s answer to `answers` (while collecting `collecting`) says its
+    /// controller halted with `code`. A halt for good faults it (even from a late answer: it
+    /// will not answer otherwise again); a pause makes its actuators safe for the tick its
+    /// answer applies to, if that answer was taken. `true`: the agent was faulted by it.
+    pub fn halt(&mut self, i: usize, answers: u64, collecting: u64, code: u32, latches: bool) -> bool {
+        if i >= self.n || answers > collecting {
+            return false;
+        }
+        if latches {
+            return self.fault(i, answers, FaultCause::Halted(code));
+        }
+        if answers == collecting && self.answered.contains(i) && !self.paused.contains(i) {
+            self.paused.insert(i);
+            self.counts[i].paused += 1;
+        }
+        false
     }
 
     /// The agents held in their safe state: faulted, or out for lateness.

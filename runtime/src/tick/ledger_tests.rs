@@ -76,7 +76,7 @@ fn release_applies_what_is_in_except_the_faulted_then_starts_afresh() {
     }
     l.fault(1, 4, FaultCause::Exited);
     let v = l.release(5);
-    assert_eq!(v, Verdict { tick: 5, safe: set(&[1]), apply: set(&[0, 2]) });
+    assert_eq!(v, Verdict { tick: 5, safe: set(&[1]), apply: set(&[0, 2]), out: set(&[1]), faulted: set(&[1]) });
     assert_eq!(l.answered(), AgentSet::EMPTY);
     assert_eq!(l.release(6).apply, AgentSet::EMPTY);
 }
@@ -198,7 +198,8 @@ fn outs(policy: Option<HoldPolicy>, pattern: &[bool]) -> (Vec<bool>, TickLedger)
     for (k, &in_time) in pattern.iter().enumerate() {
         let k = k as u64;
         if in_time {
-            assert!(l.offer(0, k, k, 5, Some(10)));
+            // Taken, unless the agent is faulted (nothing of it is taken any more).
+            assert!(l.offer(0, k, k, 5, Some(10)) != l.fault_of(0).is_some());
         }
         l.deadline(k, policy, |_| true);
         out.push(l.release(k + 1).safe.contains(0));
@@ -215,7 +216,7 @@ fn past_the_hold_budget_an_agent_is_out_then_readmitted_after_a_run_in_time() {
     let (out, l) = outs(readmit(2, 3), &pattern);
     assert_eq!(out, expect, "a miss during the run in time restarts it");
     assert_eq!(l.fault_of(0), None, "out for lateness is not a fault");
-    assert_eq!(l.counts(0), AgentCounts { misses: 4, late: 0, benched: 1, readmitted: 1 });
+    assert_eq!(l.counts(0), AgentCounts { misses: 4, late: 0, benched: 1, readmitted: 1, paused: 0 });
 }
 
 #[test]
@@ -226,13 +227,13 @@ fn an_agent_out_applies_nothing_but_its_answers_count_toward_re_admission() {
     l.offer(0, 1, 1, 1, Some(10));
     let r = l.deadline(1, readmit(0, 2), |_| true);
     assert!(r.readmitted.is_empty());
-    assert_eq!(l.release(2), Verdict { tick: 2, safe: set(&[0, 1]), apply: AgentSet::EMPTY });
+    assert_eq!(l.release(2), Verdict { tick: 2, safe: set(&[0, 1]), apply: AgentSet::EMPTY, out: set(&[0, 1]), faulted: AgentSet::EMPTY });
     l.offer(0, 2, 2, 1, Some(10));
     let r = l.deadline(2, readmit(0, 2), |_| true);
     assert_eq!(r.readmitted, set(&[0]));
     l.offer(0, 3, 3, 1, Some(10));
     l.deadline(3, readmit(0, 2), |_| true);
-    assert_eq!(l.release(4), Verdict { tick: 4, safe: set(&[1]), apply: set(&[0]) });
+    assert_eq!(l.release(4), Verdict { tick: 4, safe: set(&[1]), apply: set(&[0]), out: set(&[1]), faulted: AgentSet::EMPTY });
 }
 
 #[test]
@@ -286,9 +287,38 @@ fn late_answers_are_counted_never_taken() {
 }
 
 #[test]
-fn a_halted_controller_is_faulted_with_its_reason() {
+fn a_halt_for_good_faults_even_from_a_late_answer() {
+    // (answers, taken in time, faulted)
+    for (answers, in_time, faulted) in [(7u64, true, true), (7, false, true), (6, false, true), (8, false, false)] {
+        let mut l = TickLedger::new(2).unwrap();
+        if in_time {
+            assert!(l.offer(1, answers, 7, 1, Some(10)));
+        }
+        assert_eq!(l.halt(1, answers, 7, 1, true), faulted, "answers {answers}");
+        assert_eq!(l.fault_of(1).map(|f| f.cause), faulted.then_some(FaultCause::Halted(1)));
+        assert_eq!(l.release(8).safe.contains(1), faulted);
+    }
+}
+
+#[test]
+fn a_pause_makes_safe_for_one_tick_and_stays_in() {
     let mut l = TickLedger::new(2).unwrap();
-    assert!(l.fault(1, 7, FaultCause::Halted(1)));
-    assert_eq!(l.release(8).safe, set(&[1]));
-    assert_eq!(l.fault_of(1), Some(Fault { tick: 7, cause: FaultCause::Halted(1) }));
+    for a in 0..2 {
+        assert!(l.offer(a, 4, 4, 1, Some(10)));
+    }
+    assert!(!l.halt(1, 4, 4, 3, false));
+    l.deadline(4, readmit(0, 1), |_| true);
+    let v = l.release(5);
+    assert_eq!((v.safe, v.apply, v.out, v.faulted), (set(&[1]), set(&[0]), AgentSet::EMPTY, AgentSet::EMPTY));
+    assert_eq!(l.counts(1).misses, 0, "a pause is an answer in time");
+    assert_eq!(l.counts(1).paused, 1);
+    // The next answer is a command again: it applies.
+    for a in 0..2 {
+        l.offer(a, 5, 5, 1, Some(10));
+    }
+    l.deadline(5, readmit(0, 1), |_| true);
+    assert_eq!(l.release(6).apply, set(&[0, 1]));
+    // A late pause is not taken and changes nothing (the miss holds the previous command).
+    assert!(!l.halt(0, 5, 6, 3, false));
+    assert_eq!(l.release(7).safe, AgentSet::EMPTY);
 }

@@ -171,6 +171,14 @@ impl Scenario {
         check_positive("duration", s.duration)?;
         check_positive("period", s.period)?;
         s.runtime.validate()?;
+        if let Some(c) = s.criteria.control_lost {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(ParamError {
+                    field: "criteria.control_lost".into(),
+                    message: format!("must be a finite number of agent-ticks >= 0, got {c}"),
+                });
+            }
+        }
         if s.agents.len() > MAX_AGENTS {
             return Err(ParamError {
                 field: "agents".into(),

@@ -156,6 +156,9 @@ pub struct CriteriaSpec {
     /// Applied speeds within the robots' limits (unicycles).
     #[serde(default)]
     pub speed_limits: bool,
+    /// Agent-ticks of control lost without a planned fault that the run may have (default 0).
+    #[serde(default)]
+    pub control_lost: Option<f64>,
     #[serde(default)]
     pub contact: Option<ContactCriteria>,
     #[serde(default)]

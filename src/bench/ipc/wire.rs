@@ -137,7 +137,7 @@ mod tests {
             4 * 8 + 2 * 4 + 4 * 8 + 4 * 4 + 8 + std::mem::size_of::<cohort_msgs::PublicationMsg>()
         );
         assert_eq!(std::mem::size_of::<cohort_msgs::PublicationMsg>(), 8 + 9 * 8 + 2 * 4);
-        assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 16 * 8 + 2 * 8 + 2 * 4);
-        assert_eq!(std::mem::size_of::<TickMsg>(), 4 * 8 + 2 * 4);
+        assert_eq!(std::mem::size_of::<SensorMsg>(), 2 * 8 + 2 * 4 + 16 * 8 + 3 * 8 + 2 * 4);
+        assert_eq!(std::mem::size_of::<TickMsg>(), 6 * 8 + 2 * 4);
     }
 }

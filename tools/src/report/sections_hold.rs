@@ -12,18 +12,19 @@ fn per_10k(v: &Value) -> String {
 
 pub fn hold(inp: &Inputs) -> String {
     let mut s = String::from(
-        "## The hold policy at work (`cohort bench hold`)\n\nEach shipped case below ran in real time with the default policy (a late command holds for the 50 ms hold budget, then the robot is made safe), with cyclictest running beside it at the same period and priority for the same time. Per 10 000 ticks (or wake-ups):\n\n",
+        "## The hold policy at work (`cohort bench hold`)\n\nEach shipped case below ran in real time with its own policy (a late command holds for the hold budget, then the robot is made safe), with cyclictest running beside it at the same period and priority for the same time. Counts, and per 10 000 ticks (or wake-ups) in brackets:\n\n",
     );
     if inp.hold.is_empty() {
         return s + "Not measured in this run.\n\n";
     }
-    s += "| case | agent | misses | ticks held | ticks safe | out past the budget |\n|---|---:|---:|---:|---:|---:|\n";
+    s += "| case | agent | misses | ticks held | ticks safe, unplanned | times out past the budget |\n|---|---:|---:|---:|---:|---:|\n";
     for h in &inp.hold {
         let id = h["scenario"].as_str().unwrap_or("?");
         let rows = h["agents"].as_array().cloned().unwrap_or_default();
         let agents = rows.iter().filter_map(|r| r["agent"].as_u64()).max().map_or(0, |m| m + 1);
         for a in 0..agents {
             let get = |what: &str| {
+                let what = if what == "ticks safe" { "ticks safe, unplanned" } else { what };
                 rows.iter()
                     .find(|r| r["agent"] == a && r["what"] == what)
                     .map_or("–".into(), |r| format!("{} ({})", r["count"], per_10k(&r["per_10k"])))
@@ -38,21 +39,23 @@ pub fn hold(inp: &Inputs) -> String {
             ]);
         }
     }
-    s += "\n| case | cyclictest wake-ups | later than 1 period | later than the hold budget | max |\n|---|---:|---:|---:|---:|\n";
+    s += "\n| case | hold budget | cyclictest wake-ups | later than 1 period | later than the hold budget | max |\n|---|---:|---:|---:|---:|---:|\n";
     for h in &inp.hold {
         let c = &h["cyclictest"];
+        let budget = format!("{:.0} ms", h["hold_ticks"].as_f64().unwrap_or(f64::NAN) * h["period_s"].as_f64().unwrap_or(f64::NAN) * 1e3);
         if c.is_null() {
-            s += &row(&[h["scenario"].as_str().unwrap_or("?").to_string(), "not run".into(), "–".into(), "–".into(), "–".into()]);
+            s += &row(&[h["scenario"].as_str().unwrap_or("?").to_string(), budget, "not run".into(), "–".into(), "–".into(), "–".into()]);
             continue;
         }
         s += &row(&[
             h["scenario"].as_str().unwrap_or("?").to_string(),
+            budget,
             c["wakeups"].to_string(),
             c["later_than_period"].to_string(),
             c["later_than_hold_budget"].to_string(),
             format!("{} µs", super::us(&c["summary_ns"]["max"])),
         ]);
     }
-    s += "\nA safe tick that the scenario planned (S11's killed agent) is counted with the others; the summary of each run (`unplanned_safe`, `control_lost`) separates them. Where cyclictest saw no wake-up later than the hold budget, no robot should have been made safe for lateness: a tick held is a stall of one process, a tick safe one of more than 50 ms.\n\n";
+    s += "\nSafe ticks the scenario planned (S11's killed agent) are left out. A tick held is a stall of one process shorter than the budget; a time out past the budget, a stall longer than it — of the kind cyclictest counts in its last column.\n\n";
     s
 }
