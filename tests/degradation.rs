@@ -117,9 +117,9 @@ fn realtime_death_faults_at_once_and_a_freeze_holds_for_the_budget_then_goes_saf
                 "kill" => {
                     assert_eq!(fault["cause"].as_str(), Some("exited"), "{t}");
                     let k = fault["tick"].as_u64().unwrap();
-                    // The kill goes out as tick 1000 begins, before the answers to 999 are in:
-                    // the first answer it misses is that of 999 or 1000.
-                    assert!((999..=1002).contains(&k), "detected at tick {k}");
+                    // The kill goes out with tick 1000: the first answer it misses is to 1000.
+                    assert!((1000..=1002).contains(&k), "detected at tick {k}");
+                    assert_eq!(fault["injected"].as_bool(), Some(true), "{fault}");
                     assert!(first_safe as u64 <= k + 1, "safe from the next release: {first_safe} vs fault {k}");
                     assert_eq!(survivor["fault"]["cause"].as_str(), Some("halted"), "{t}");
                     assert!(out.contains("halted: too few partners left in"), "{out}");
@@ -127,8 +127,9 @@ fn realtime_death_faults_at_once_and_a_freeze_holds_for_the_budget_then_goes_saf
                 "freeze" => {
                     assert!(fault.is_null(), "lateness is not a fault: {fault}");
                     assert_eq!(t["agents"][1]["out_for_lateness"].as_u64(), Some(1), "{t}");
-                    // Stopped before its answer to tick 999 or 1000: 50 misses held, the 51st out.
-                    assert!((1050..=1051).contains(&first_safe), "held for the budget, then safe: first safe tick {first_safe}");
+                    // Stopped with tick 1000: its answers to 1000 … 1049 missed and held, the
+                    // 51st miss puts it out at the release of 1051.
+                    assert_eq!(first_safe, 1051, "held for the budget, then safe");
                     let c = json(&run.join("criteria.json"));
                     assert!(c["agents"][1]["held"].as_u64().unwrap() >= 49, "{}", c["agents"][1]);
                     // Its partner is only out for lateness: the survivor pauses, safe, not faulted.
@@ -138,7 +139,7 @@ fn realtime_death_faults_at_once_and_a_freeze_holds_for_the_budget_then_goes_saf
                 }
                 _ => {
                     assert_eq!((fault["cause"].as_str(), fault["injected"].as_bool()), (Some("late"), Some(true)), "{t}");
-                    assert!((1049..=1051).contains(&fault["tick"].as_u64().unwrap()), "{fault}");
+                    assert_eq!(fault["tick"].as_u64(), Some(1050), "{fault}");
                     assert_eq!(survivor["fault"]["cause"].as_str(), Some("halted"), "{t}");
                 }
             }
@@ -168,7 +169,8 @@ fn thirty_seconds_of_realtime_s5_and_s11_report_every_degraded_tick() {
         for i in 0..n {
             let a = |s: &str| format!("agent{i}.{s}");
             let (safe, fresh, refused) = (rec.col(&a("safe")), rec.col(&a("fresh")), rec.col(&a("refused")));
-            let held = (1..rec.rows.len()).filter(|&k| safe[k] == 0.0 && fresh[k] == 0.0).count() as u64;
+            // Held: neither safe nor refused (a refused command held over a miss is refused).
+            let held = (1..rec.rows.len()).filter(|&k| safe[k] == 0.0 && fresh[k] == 0.0 && refused[k] == 0.0).count() as u64;
             let d = &c["agents"][i];
             // The record, criteria.json and timing.json count the same ticks.
             assert_eq!(safe.iter().filter(|&&v| v != 0.0).count() as u64, d["safe"].as_u64().unwrap(), "{file} agent {i}");

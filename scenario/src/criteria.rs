@@ -327,10 +327,11 @@ impl Metrics {
             if self.detection[k].is_some() || v.lost_as_of < at {
                 continue;
             }
-            let everyone = (0..v.safe.len())
-                .filter(|&i| i != dead && !v.safe[i])
-                .all(|i| v.lost[i].checked_shr(dead as u32).is_some_and(|m| m & 1 != 0));
-            if everyone {
+            // Every survivor in control reports it lost (and there is at least one).
+            let mut survivors = (0..v.safe.len()).filter(|&i| i != dead && !v.safe[i]).peekable();
+            let any = survivors.peek().is_some();
+            let everyone = survivors.all(|i| v.lost[i].checked_shr(dead as u32).is_some_and(|m| m & 1 != 0));
+            if any && everyone {
                 self.detection[k] = Some(v.lost_as_of - at);
             }
         }

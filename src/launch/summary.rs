@@ -77,12 +77,10 @@ fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
             && match p.kind {
                 FaultKind::Kill => f.fault.cause == FaultCause::Exited,
                 // Silent (lock-step), or late past the budget (latched policy) with the run of
-                // misses begun at the freeze, not before it: the stop goes out as its tick
-                // begins, before the answers to the tick before are in, so a run may begin
-                // there.
+                // misses begun at the freeze (the first answer it cannot give), not before.
                 FaultKind::Freeze => match f.fault.tick.checked_sub(u64::from(n_of(f.fault.cause))) {
                     _ if f.fault.cause == FaultCause::Silent => true,
-                    Some(before) if matches!(f.fault.cause, FaultCause::Misses(_)) => before + 2 >= (p.at / spec.period).round() as u64,
+                    Some(before) if matches!(f.fault.cause, FaultCause::Misses(_)) => before + 1 >= (p.at / spec.period).round() as u64,
                     _ => false,
                 },
             }
@@ -365,10 +363,11 @@ fn io_summary(out: &Path) {
         let faults: Vec<String> =
             a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();
         println!(
-            "io agent {}: {} periods, {} with late drive answers, {} without a new force record; CAN malformed {}, Net F/T lost {} malformed {}; device faults: {}",
+            "io agent {}: {} periods, {} with late drive answers, {} with its drives not enabled while in control (zero torque), {} without a new force record; CAN malformed {}, Net F/T lost {} malformed {}; device faults: {}",
             a["agent"],
             a["periods"],
             a["late_answers"],
+            a["ticks_drives_not_enabled"],
             a["force_missing"],
             a["can"]["malformed"],
             a["netft"]["lost"],

@@ -33,6 +33,9 @@ struct Served {
     enabled: bool,
     fresh: Option<CommandMsg>,
     first_fault: Option<(u64, u32)>,
+    /// Ticks its agent was in control but the drives were not enabled (coming back from a
+    /// stop, or stopped by a device fault): zero torque, whatever the command.
+    not_enabled_in: u64,
     faults_seen: u32,
     /// Per tick: q, qd, force, torque sent, fault flags (preallocated; written at the end).
     record: Vec<(u64, ArmSample, [f64; 2])>,
@@ -80,6 +83,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             enabled: true,
             fresh: None,
             first_fault: None,
+            not_enabled_in: 0,
             faults_seen: 0,
             record: Vec::with_capacity(capacity),
             events: Vec::with_capacity(MAX_EVENTS_KEPT),
@@ -146,6 +150,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                         s.first_fault = Some((k, sample.faults));
                     }
                     s.faults_seen |= sample.faults;
+                    s.not_enabled_in += u64::from(s.enabled && !sample.enabled);
                     s.out.send_with(|m| {
                         m.tick = k;
                         m.stamp_ns = now_ns();
@@ -294,6 +299,7 @@ fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64)) -> 
             "agent": s.agent,
             "periods": c.periods,
             "late_answers": c.late_answers,
+            "ticks_drives_not_enabled": s.not_enabled_in,
             "force_missing": c.force_missing,
             "faults": fault_names(s.faults_seen),
             "first_fault_tick": s.first_fault.map(|f| f.0),

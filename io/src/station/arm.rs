@@ -24,6 +24,8 @@ pub struct ArmSample {
     pub force_fresh: bool,
     /// `FAULT_*` flags; any of them and the drives are being quick-stopped.
     pub faults: u32,
+    /// Every drive is in operation enabled (torque is applied).
+    pub enabled: bool,
 }
 
 /// What the station counted.
@@ -66,11 +68,14 @@ pub struct ArmStation {
     /// back to operation enabled are not a fault.
     wants_enabled: bool,
     enable_from: Duration,
+    syncs_since_enable: u32,
 }
 
 /// How long drives may take to come back to operation enabled from a quick stop the runtime
-/// asked for (the CiA 402 transitions take a few SYNC periods each).
+/// asked for: four CiA 402 transitions of a few SYNC periods each — at least this long, and at
+/// least [`REENABLE_SYNCS`] SYNC periods (slow loops, drives with brake-release delays).
 pub const REENABLE_GRACE: Duration = Duration::from_millis(100);
+pub const REENABLE_SYNCS: u32 = 32;
 
 /// Why a robot's devices could not be opened or brought up.
 #[derive(Debug, thiserror::Error)]
@@ -138,6 +143,7 @@ impl ArmStation {
             armed: false,
             wants_enabled: true,
             enable_from: Duration::ZERO,
+            syncs_since_enable: 0,
         })
     }
 
@@ -183,7 +189,9 @@ impl ArmStation {
         let t = now.saturating_duration_since(self.epoch);
         if safe && !self.wants_enabled {
             self.enable_from = t;
+            self.syncs_since_enable = 0;
         }
+        self.syncs_since_enable = self.syncs_since_enable.saturating_add(1);
         self.wants_enabled = safe;
         // A device fault this station latched (the force sensor, a missed answer in a strict
         // run) stops the drives as the master's own faults do.
@@ -322,7 +330,8 @@ impl ArmStation {
         // Drives the runtime holds stopped (the agent is out), or that are coming back from
         // such a stop, are not enabled by design: not a device fault; stopped by a fault this
         // station latched, they are.
-        let coming_back = self.sync_at.saturating_sub(self.enable_from) <= REENABLE_GRACE;
+        s.enabled = self.master.all_enabled();
+        let coming_back = self.sync_at.saturating_sub(self.enable_from) <= REENABLE_GRACE || self.syncs_since_enable <= REENABLE_SYNCS;
         let by_design = !self.wants_enabled || coming_back;
         if !self.master.all_enabled() && (!by_design || self.force_fault || self.answer_fault) {
             s.faults |= FAULT_NOT_ENABLED;

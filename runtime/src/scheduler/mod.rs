@@ -162,10 +162,6 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                 self.res.interrupted = true;
                 break;
             }
-            while injections.last().is_some_and(|&(at, _, _)| at <= k) {
-                let Some((_, j, sig)) = injections.pop() else { break };
-                self.inject(j, sig);
-            }
             let paced = cfg.mode == Mode::Realtime && k >= warmup;
             let release = if paced {
                 let schedule = schedule.get_or_insert_with(|| self.clock.schedule(cfg.period, SCHEDULE_LEAD, cfg.wait));
@@ -189,6 +185,12 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
                     self.res.plant_died = Some(why);
                     break;
                 }
+            }
+            // Injected faults land as tick k goes out, after the answers to k − 1 are judged:
+            // the first answer a killed or stopped agent cannot give is that to tick k.
+            while injections.last().is_some_and(|&(at, _, _)| at <= k) {
+                let Some((_, j, sig)) = injections.pop() else { break };
+                self.inject(j, sig);
             }
             let verdict = self.ledger.release(k);
             self.ports.release(&TickMsg {

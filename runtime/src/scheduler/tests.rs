@@ -121,7 +121,8 @@ impl TickPorts for World {
                     refused: 0,
                     saturated: 0,
                     halt: (self.halts)(i, t.tick),
-                    halt_latches: u32::from((self.halts)(i, t.tick) == 1),
+                    // Code 3 is a pause; every other code is for good.
+                    halt_latches: u32::from(!matches!((self.halts)(i, t.tick), 0 | 3)),
                     lost_mask: 0,
                     publication: Default::default(),
                 });
@@ -312,6 +313,8 @@ fn realtime_holds_late_answers_then_puts_the_agent_out_past_the_hold_budget() {
     assert_eq!(w.masks(251), (0b01, 0));
     assert_eq!(w.masks(252), (0b01, 0));
     assert_eq!(w.masks(253), (0b01, 0b10));
+    let t = w.released.borrow()[253];
+    assert_eq!((t.out_mask, t.faulted_mask), (0b10, 0), "out, not faulted");
 }
 
 #[test]
@@ -323,10 +326,12 @@ fn realtime_readmits_an_agent_after_a_run_in_time() {
     assert_eq!((r.counts[0].benched, r.counts[0].readmitted), (1, 1));
     assert!(r.faults[0].is_none());
     // Out from the release of 253; answers to 260 … 264 in time re-admit it at the release of
-    // 265, which applies the answer to 264.
+    // 265 (in, still safe for that tick); 266 applies its answer to 265.
     assert_eq!(w.masks(253).1, 1);
     assert_eq!(w.masks(264), (0, 1));
-    assert_eq!(w.masks(265), (1, 0));
+    assert_eq!(w.masks(265), (0, 1));
+    assert_eq!(w.released.borrow()[265].out_mask, 0);
+    assert_eq!(w.masks(266), (1, 0));
 }
 
 #[test]
@@ -350,6 +355,26 @@ fn a_halted_controller_faults_its_agent_in_both_modes() {
         assert_eq!(fault(&r, 1), Some((230, "halted (reason 1)".into())), "{mode:?}");
         assert!(r.faults[0].is_none());
         assert_eq!(w.masks(231), (0b01, 0b10), "{mode:?}: its halting answer is not applied");
+        let t = w.released.borrow()[231];
+        assert_eq!((t.out_mask, t.faulted_mask), (0b10, 0b10), "{mode:?}");
+    }
+}
+
+#[test]
+fn a_pause_is_safe_for_one_tick_and_stays_in_in_both_modes() {
+    for mode in [Mode::Lockstep, Mode::Realtime] {
+        let mut w = World::new(vec![prompt(), prompt()]);
+        // Agent 1 pauses (code 3) in its answers to 230 … 232.
+        w.halts = Box::new(|i, k| if i == 1 && (230..233).contains(&k) { 3 } else { 0 });
+        let r = go(&config(mode, 2, 260), &w);
+        assert!(r.faults.iter().all(Option::is_none), "{mode:?}: a pause is no fault");
+        assert_eq!(r.counts[1].paused, 3, "{mode:?}");
+        assert_eq!(r.misses[1], 0, "{mode:?}: a pause is an answer in time");
+        for k in 231..234 {
+            let t = w.released.borrow()[k];
+            assert_eq!((t.apply_mask, t.safe_mask, t.out_mask), (0b01, 0b10, 0), "{mode:?} tick {k}");
+        }
+        assert_eq!(w.masks(234), (0b11, 0), "{mode:?}: commands apply again");
     }
 }
 

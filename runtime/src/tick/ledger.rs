@@ -13,7 +13,9 @@
 //!    the run.
 //! 3. **Re-admission.** An agent out for lateness comes back in once it has answered in time
 //!    for the policy's run of ticks (a miss restarts that run), or never, when the policy
-//!    latches: then lateness past the budget is a fault.
+//!    latches: then lateness past the budget is a fault. Back in at release `k`, it is still
+//!    held safe for `k`: its answer to `k − 1`, and its partners', were computed with it out;
+//!    from `k` on everyone computes with it in, so its commands apply from `k + 1`.
 //! 4. **Release.** Tick `k` applies the answers that are in (none at tick 0), except those of
 //!    agents out (faulted, or out for lateness) and of agents whose answer paused, which are
 //!    held in their safe state. It names who is out (the membership every controller acts on)
@@ -114,6 +116,8 @@ pub struct TickLedger {
     in_time: Vec<u32>,
     /// Answers in that paused (their actuators safe for the tick they apply to).
     paused: AgentSet,
+    /// Re-admitted at this deadline: in from the next release, still safe for it (rule 3).
+    entering: AgentSet,
     counts: Vec<AgentCounts>,
 }
 
@@ -145,6 +149,7 @@ impl TickLedger {
             benched: AgentSet::EMPTY,
             in_time: vec![0; n],
             paused: AgentSet::EMPTY,
+            entering: AgentSet::EMPTY,
             counts: vec![AgentCounts::default(); n],
         })
     }
@@ -194,6 +199,7 @@ impl TickLedger {
                     if let Some(Readmit::AfterInTime(run)) = policy.map(|p| p.readmit) {
                         if self.in_time[i] >= run {
                             self.benched.remove(i);
+                            self.entering.insert(i);
                             self.counts[i].readmitted += 1;
                             report.readmitted.insert(i);
                         }
@@ -273,23 +279,25 @@ impl TickLedger {
     /// afresh.
     pub fn release(&mut self, tick: u64) -> Verdict {
         let out = self.out();
-        let safe = out.union(self.paused);
+        let safe = out.union(self.paused).union(self.entering);
         let apply = if tick == 0 { AgentSet::EMPTY } else { self.answered.minus(safe) };
         self.answered = AgentSet::EMPTY;
         self.paused = AgentSet::EMPTY;
+        self.entering = AgentSet::EMPTY;
         Verdict { tick, safe, apply, out, faulted: self.faulted() }
     }
 
     /// Rule 7: agent `i`'s answer to `answers` (while collecting `collecting`) says its
-    /// controller halted with `code`. A halt for good faults it (even from a late answer: it
-    /// will not answer otherwise again); a pause makes its actuators safe for the tick its
-    /// answer applies to, if that answer was taken. `true`: the agent was faulted by it.
+    /// controller halted with `code`. A halt for good faults it, dated `collecting` (even from
+    /// a late answer: it will not answer otherwise again); a pause makes its actuators safe
+    /// for the tick its answer applies to, if that answer was taken. `true`: the agent was
+    /// faulted by it.
     pub fn halt(&mut self, i: usize, answers: u64, collecting: u64, code: u32, latches: bool) -> bool {
         if i >= self.n || answers > collecting {
             return false;
         }
         if latches {
-            return self.fault(i, answers, FaultCause::Halted(code));
+            return self.fault(i, collecting, FaultCause::Halted(code));
         }
         if answers == collecting && self.answered.contains(i) && !self.paused.contains(i) {
             self.paused.insert(i);

@@ -212,7 +212,8 @@ fn past_the_hold_budget_an_agent_is_out_then_readmitted_after_a_run_in_time() {
     // Hold 2 misses, re-admit after 3 answers in time in a row.
     let (t, f) = (true, false);
     let pattern = [t, f, f, f, t, t, f, t, t, t, t];
-    let expect = [f, f, f, t, t, t, t, t, t, f, f];
+    // Back in at the release after the third answer in time, still safe for that one tick.
+    let expect = [f, f, f, t, t, t, t, t, t, t, f];
     let (out, l) = outs(readmit(2, 3), &pattern);
     assert_eq!(out, expect, "a miss during the run in time restarts it");
     assert_eq!(l.fault_of(0), None, "out for lateness is not a fault");
@@ -231,6 +232,10 @@ fn an_agent_out_applies_nothing_but_its_answers_count_toward_re_admission() {
     l.offer(0, 2, 2, 1, Some(10));
     let r = l.deadline(2, readmit(0, 2), |_| true);
     assert_eq!(r.readmitted, set(&[0]));
+    // In again (everyone computes with it in from this tick), but its answer computed while
+    // it was out does not apply: safe for this one tick.
+    let v = l.release(3);
+    assert_eq!((v.safe, v.apply, v.out), (set(&[0, 1]), AgentSet::EMPTY, set(&[1])));
     l.offer(0, 3, 3, 1, Some(10));
     l.deadline(3, readmit(0, 2), |_| true);
     assert_eq!(l.release(4), Verdict { tick: 4, safe: set(&[1]), apply: set(&[0]), out: set(&[1]), faulted: AgentSet::EMPTY });
@@ -288,16 +293,54 @@ fn late_answers_are_counted_never_taken() {
 
 #[test]
 fn a_halt_for_good_faults_even_from_a_late_answer() {
-    // (answers, taken in time, faulted)
+    // (answers, taken in time, faulted); dated at the tick being collected when it was seen.
     for (answers, in_time, faulted) in [(7u64, true, true), (7, false, true), (6, false, true), (8, false, false)] {
         let mut l = TickLedger::new(2).unwrap();
         if in_time {
             assert!(l.offer(1, answers, 7, 1, Some(10)));
         }
         assert_eq!(l.halt(1, answers, 7, 1, true), faulted, "answers {answers}");
-        assert_eq!(l.fault_of(1).map(|f| f.cause), faulted.then_some(FaultCause::Halted(1)));
+        assert_eq!(l.fault_of(1), faulted.then_some(Fault { tick: 7, cause: FaultCause::Halted(1) }));
         assert_eq!(l.release(8).safe.contains(1), faulted);
     }
+}
+
+#[test]
+fn everyone_out_and_pausing_comes_back_together() {
+    // A plant stall: every agent misses past the budget; then each answers in time, but with
+    // a pause (its partners are out). A pause is an answer in time: all are re-admitted.
+    let mut l = TickLedger::new(3).unwrap();
+    for k in 0..3 {
+        l.deadline(k, readmit(1, 2), |_| true);
+        l.release(k + 1);
+    }
+    assert_eq!(l.benched(), set(&[0, 1, 2]));
+    for k in 3..5 {
+        for a in 0..3 {
+            assert!(l.offer(a, k, k, 1, Some(10)));
+            l.halt(a as usize, k, k, 3, false);
+        }
+        l.deadline(k, readmit(1, 2), |_| true);
+        let v = l.release(k + 1);
+        assert_eq!(v.safe, set(&[0, 1, 2]), "tick {k}");
+        assert_eq!(v.out.is_empty(), k == 4, "tick {k}: back in after two answers in time");
+    }
+    for a in 0..3 {
+        l.offer(a, 5, 5, 1, Some(10));
+    }
+    l.deadline(5, readmit(1, 2), |_| true);
+    assert_eq!(l.release(6).apply, set(&[0, 1, 2]), "commands apply again");
+    assert!(l.faulted().is_empty());
+}
+
+#[test]
+fn a_halt_for_good_from_an_agent_out_for_lateness_faults_it() {
+    let mut l = TickLedger::new(1).unwrap();
+    l.deadline(0, readmit(0, 5), |_| true);
+    assert_eq!(l.benched(), set(&[0]));
+    // Its devices faulted (code 2): for good, whatever its lateness.
+    assert!(l.halt(0, 1, 1, 2, true));
+    assert_eq!(l.fault_of(0), Some(Fault { tick: 1, cause: FaultCause::Halted(2) }));
 }
 
 #[test]
