@@ -1,6 +1,8 @@
 //! The run's record as MCAP: one channel per group of columns (`payload`, `agent0`, …),
-//! JSON-encoded messages with JSON schemas, so Foxglove and PlotJuggler open it as it is.
-//! Written once after the loop, from the in-memory record, never from the control loop.
+//! JSON-encoded messages with JSON schemas, so Foxglove and PlotJuggler open it as it is;
+//! zstd-compressed chunks. [`McapRows`] encodes rows one by one (the streaming writer's and
+//! [`write_mcap`]'s one encoder); [`read_mcap`] reads a finished file, or what a run that was
+//! killed had flushed.
 
 use crate::Record;
 use std::collections::BTreeMap;
@@ -34,9 +36,9 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RecordError + '_ {
 }
 
 /// Column `a.b.c` belongs to group `a` with field `b.c`; `time` goes into every message.
-fn groups(record: &Record) -> BTreeMap<String, Vec<(String, usize)>> {
+fn groups(names: &[String]) -> BTreeMap<String, Vec<(String, usize)>> {
     let mut g: BTreeMap<String, Vec<(String, usize)>> = BTreeMap::new();
-    for (i, name) in record.names.iter().enumerate() {
+    for (i, name) in names.iter().enumerate() {
         if name == "time" {
             continue;
         }
@@ -46,50 +48,108 @@ fn groups(record: &Record) -> BTreeMap<String, Vec<(String, usize)>> {
     g
 }
 
-pub fn write_mcap(path: &Path, scenario_id: &str, record: &Record) -> Result<(), RecordError> {
-    let file = std::fs::File::create(path).map_err(io(path))?;
-    let mut w = mcap::Writer::new(BufWriter::new(file))?;
-    let time = record.column("time").ok_or(RecordError::NoTimeColumn)?;
-    let mut channels = Vec::new();
-    for (group, fields) in groups(record) {
-        let mut props = serde_json::Map::new();
-        props.insert("time".into(), serde_json::json!({"type": "number", "description": "simulated time, s"}));
-        for (f, _) in &fields {
-            props.insert(f.clone(), serde_json::json!({"type": "number"}));
-        }
-        let schema = serde_json::json!({"type": "object", "title": format!("cohort.{group}"), "properties": props});
-        let sid = w.add_schema(&format!("cohort.{group}"), "jsonschema", schema.to_string().as_bytes())?;
-        let mut meta = BTreeMap::new();
-        meta.insert("scenario".to_string(), scenario_id.to_string());
-        let cid = w.add_channel(sid, &format!("/{group}"), "json", &meta)?;
-        channels.push((cid, fields));
-    }
-    for (row, &t) in time.iter().enumerate() {
-        let stamp = (t * 1e9).round().max(0.0) as u64;
-        for (cid, fields) in &channels {
-            let mut obj = serde_json::Map::new();
-            obj.insert("time".into(), serde_json::json!(t));
-            for (f, col) in fields {
-                let v = record.columns[*col][row];
-                obj.insert(f.clone(), if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null });
-            }
-            let data = serde_json::Value::Object(obj).to_string();
-            let header = mcap::records::MessageHeader { channel_id: *cid, sequence: row as u32, log_time: stamp, publish_time: stamp };
-            w.write_to_known_channel(&header, data.as_bytes())?;
-        }
-    }
-    w.finish()?;
-    Ok(())
+/// Encodes rows into an MCAP file, one message per group of columns per row.
+pub struct McapRows<W: std::io::Write + std::io::Seek> {
+    writer: mcap::Writer<W>,
+    channels: Vec<(u16, Vec<(String, usize)>)>,
+    time: usize,
+    text: Vec<u8>,
 }
 
-/// Reads a record back from an MCAP file written by [`write_mcap`].
-pub fn read_mcap(path: &Path) -> Result<Record, RecordError> {
+impl McapRows<BufWriter<std::fs::File>> {
+    /// Creates `path` for a record with columns `names` (one of them `time`).
+    pub fn create(path: &Path, scenario_id: &str, names: &[String]) -> Result<Self, RecordError> {
+        let file = std::fs::File::create(path).map_err(io(path))?;
+        McapRows::new(BufWriter::new(file), scenario_id, names)
+    }
+}
+
+impl<W: std::io::Write + std::io::Seek> McapRows<W> {
+    pub fn new(w: W, scenario_id: &str, names: &[String]) -> Result<Self, RecordError> {
+        let time = names.iter().position(|n| n == "time").ok_or(RecordError::NoTimeColumn)?;
+        // Compressed chunks, compressed on this thread (no threads of the crate's own).
+        let mut writer = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).create(w)?;
+        let mut channels = Vec::new();
+        for (group, fields) in groups(names) {
+            let mut props = serde_json::Map::new();
+            props.insert("time".into(), serde_json::json!({"type": "number", "description": "simulated time, s"}));
+            for (f, _) in &fields {
+                props.insert(f.clone(), serde_json::json!({"type": "number"}));
+            }
+            let schema = serde_json::json!({"type": "object", "title": format!("cohort.{group}"), "properties": props});
+            let sid = writer.add_schema(&format!("cohort.{group}"), "jsonschema", schema.to_string().as_bytes())?;
+            let mut meta = BTreeMap::new();
+            meta.insert("scenario".to_string(), scenario_id.to_string());
+            let cid = writer.add_channel(sid, &format!("/{group}"), "json", &meta)?;
+            channels.push((cid, fields));
+        }
+        Ok(McapRows { writer, channels, time, text: Vec::new() })
+    }
+
+    /// Writes row number `seq` (values in column order).
+    pub fn write(&mut self, seq: u32, row: &[f64]) -> Result<(), RecordError> {
+        use std::io::Write as _;
+        let t = row.get(self.time).copied().unwrap_or(f64::NAN);
+        let stamp = if t.is_finite() { (t * 1e9).round().max(0.0) as u64 } else { 0 };
+        for (cid, fields) in &self.channels {
+            // JSON written in place: serde_json's numbers (a non-finite one is null), no
+            // allocation per value.
+            self.text.clear();
+            self.text.extend_from_slice(b"{\"time\":");
+            serde_json::to_writer(&mut self.text, &t)?;
+            for (f, col) in fields {
+                let _ = write!(self.text, ",\"{f}\":");
+                serde_json::to_writer(&mut self.text, &row.get(*col).copied().unwrap_or(f64::NAN))?;
+            }
+            self.text.push(b'}');
+            let header = mcap::records::MessageHeader { channel_id: *cid, sequence: seq, log_time: stamp, publish_time: stamp };
+            self.writer.write_to_known_channel(&header, &self.text)?;
+        }
+        Ok(())
+    }
+
+    /// Ends the current chunk and flushes it to the file: everything so far survives a kill.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.writer.flush()?;
+        Ok(())
+    }
+
+    /// Writes the summary and the indexes.
+    pub fn finish(mut self) -> Result<(), RecordError> {
+        self.writer.finish()?;
+        Ok(())
+    }
+}
+
+pub fn write_mcap(path: &Path, scenario_id: &str, record: &Record) -> Result<(), RecordError> {
+    let mut w = McapRows::create(path, scenario_id, &record.names)?;
+    let mut row = vec![0.0; record.names.len()];
+    for r in 0..record.rows() {
+        for (v, c) in row.iter_mut().zip(&record.columns) {
+            *v = c[r];
+        }
+        w.write(r as u32, &row)?;
+    }
+    w.finish()
+}
+
+/// Reads a record back from an MCAP file written by [`McapRows`]. A file a run did not
+/// finish (it was killed, or the disk filled) is read up to its last complete chunk; then the
+/// second value says so.
+pub fn read_mcap(path: &Path) -> Result<(Record, Option<String>), RecordError> {
     let bytes = std::fs::read(path).map_err(io(path))?;
     let mut columns: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut time: Vec<f64> = Vec::new();
     let mut seen_time = std::collections::BTreeSet::new();
+    let mut truncated = None;
     for m in mcap::MessageStream::new(&bytes)? {
-        let m = m?;
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                truncated = Some(format!("{}: not finished ({e}); read up to its last complete chunk", path.display()));
+                break;
+            }
+        };
         let group = m.channel.topic.trim_start_matches('/').to_string();
         let v: serde_json::Value = serde_json::from_slice(&m.data)?;
         let obj = v.as_object().ok_or(RecordError::NotAnObject)?;
@@ -105,10 +165,14 @@ pub fn read_mcap(path: &Path) -> Result<Record, RecordError> {
             columns.entry(name).or_default().push(val.as_f64().unwrap_or(f64::NAN));
         }
     }
+    // Only whole rows: every column as long as the time column.
+    let rows = columns.values().map(Vec::len).chain([time.len()]).min().unwrap_or(0);
+    time.truncate(rows);
     let mut r = Record { names: vec!["time".into()], columns: vec![time] };
-    for (k, v) in columns {
+    for (k, mut v) in columns {
+        v.truncate(rows);
         r.names.push(k);
         r.columns.push(v);
     }
-    Ok(r)
+    Ok((r, truncated))
 }

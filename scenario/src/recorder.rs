@@ -12,9 +12,31 @@ use cohort_plant::wmm::positions;
 pub use cohort_record::Record;
 use nalgebra::Vector2;
 
-/// Records every tick of a closed loop into a [`Record`].
-pub struct Recorder {
-    pub record: Record,
+/// Where a recorder's rows go: kept in memory ([`Record`]), or streamed to disk by the
+/// caller's sink (a real-time process's flight recorder).
+pub trait RowSink {
+    fn row(&mut self, row: &[f64]);
+}
+
+impl RowSink for Record {
+    fn row(&mut self, row: &[f64]) {
+        for (col, val) in self.columns.iter_mut().zip(row) {
+            col.push(*val);
+        }
+    }
+}
+
+/// The flight recorder: rows queued for the writer thread (a full ring drops and counts).
+impl RowSink for cohort_record::RecordStream {
+    fn row(&mut self, row: &[f64]) {
+        self.push(row);
+    }
+}
+
+/// Records every tick of a closed loop into its sink.
+pub struct Recorder<S: RowSink = Record> {
+    pub sink: S,
+    width: usize,
     refs: Vec<References>,
     grasp: Option<GraspMatrix>,
     internal: Vec<f64>,
@@ -24,27 +46,57 @@ pub struct Recorder {
     row: Vec<f64>,
 }
 
-impl Recorder {
+fn grasp_of(scenario: &Scenario) -> Option<GraspMatrix> {
+    let s = &scenario.spec;
+    s.plant.payload.as_ref().and_then(|p| p.params(s.agents.len()).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok())
+}
+
+fn refs_of(scenario: &Scenario) -> Vec<References> {
+    scenario.spec.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect()
+}
+
+/// The record's column names for `scenario` (what a streaming sink is created with).
+pub fn columns(scenario: &Scenario) -> Vec<String> {
+    let grasp = grasp_of(scenario);
+    record_schema::columns(&scenario.spec, &refs_of(scenario), grasp.as_ref().map_or(&[][..], |g| g.links()))
+}
+
+impl Recorder<Record> {
+    /// Keeps the record in memory (grows with the run: for in-process runs).
     pub fn new(scenario: &Scenario, every: u64) -> Self {
+        let names = columns(scenario);
+        let record = Record { columns: names.iter().map(|_| Vec::new()).collect(), names };
+        Recorder::with_sink(scenario, every, record)
+    }
+
+    pub fn record(&self) -> &Record {
+        &self.sink
+    }
+}
+
+impl<S: RowSink> Recorder<S> {
+    /// Sends every recorded row (columns in [`columns`] order) to `sink`.
+    pub fn with_sink(scenario: &Scenario, every: u64, sink: S) -> Self {
         let s = &scenario.spec;
         let n = s.agents.len();
-        let grasp = s.plant.payload.as_ref().and_then(|p| p.params(n).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok());
+        let grasp = grasp_of(scenario);
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
-        let refs: Vec<References> = s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect();
-        let names = record_schema::columns(s, &refs, grasp.as_ref().map_or(&[][..], |g| g.links()));
-        let width = names.len();
-        // Rows reserved up front, so recording a run of the scenario's length never allocates.
-        let rows = (scenario.ticks() / every.max(1)) as usize + 2;
-        let columns = names.iter().map(|_| Vec::with_capacity(rows)).collect();
+        let width = columns(scenario).len();
         Recorder {
-            record: Record { names, columns },
-            refs,
+            sink,
+            width,
+            refs: refs_of(scenario),
             grasp,
             internal: vec![0.0; links],
             applied: vec![Vector2::zeros(); n],
             every: every.max(1),
             row: Vec::with_capacity(width),
         }
+    }
+
+    /// The sink, once recording is over.
+    pub fn into_sink(self) -> S {
+        self.sink
     }
 
     /// The next value of the row being built, in [`record_schema::columns`] order.
@@ -150,7 +202,7 @@ impl Recorder {
     }
 }
 
-impl Observer for Recorder {
+impl<S: RowSink> Observer for Recorder<S> {
     fn on_tick(&mut self, v: &TickView<'_>) {
         if !v.tick.is_multiple_of(self.every) {
             return;
@@ -158,10 +210,8 @@ impl Observer for Recorder {
         self.row.clear();
         self.collect(v);
         // The schema was named from the scenario; a row that does not fit it is a bug here.
-        assert_eq!(self.row.len(), self.record.names.len(), "a record row does not match the record's schema");
-        for (col, val) in self.record.columns.iter_mut().zip(&self.row) {
-            col.push(*val);
-        }
+        assert_eq!(self.row.len(), self.width, "a record row does not match the record's schema");
+        self.sink.row(&self.row);
     }
 }
 

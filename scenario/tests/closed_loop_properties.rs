@@ -16,7 +16,7 @@ fn record(text: &str, seconds: f64) -> Record {
     let mut sim = ClosedLoop::new(&s).unwrap();
     let mut r = Recorder::new(&s, 1);
     sim.run((seconds / s.spec.period) as u64, &mut r).unwrap();
-    r.record
+    r.into_sink()
 }
 
 fn bits(r: &Record) -> Vec<Vec<u64>> {
@@ -55,8 +55,8 @@ fn commands_act_one_period_late() {
     // (all but) at zero, as a drive at its torque limit would.
     assert!(sim.agents().iter().all(|a| a.refusals() == 0 && a.saturations() == 3));
     let x = |rec: &Record, k: usize| rec.column("agent0.phi").unwrap()[k];
-    assert_eq!(x(&r, 1).to_bits(), x(&z.record, 1).to_bits(), "tick 1 must not feel command 0");
-    assert_ne!(x(&r, 2).to_bits(), x(&z.record, 2).to_bits(), "tick 2 must feel command 0");
+    assert_eq!(x(&r, 1).to_bits(), x(z.record(), 1).to_bits(), "tick 1 must not feel command 0");
+    assert_ne!(x(&r, 2).to_bits(), x(z.record(), 2).to_bits(), "tick 2 must feel command 0");
 }
 
 fn internal_deviation(file: &str) -> f64 {

@@ -36,19 +36,30 @@ fn cooperative_closed_loop_allocates_nothing() {
     assert!(allocations() > before);
 }
 
+/// The plant process's sink: rows into the flight recorder's ring (a full ring drops them).
+struct Ring(cohort_record::RowProducer);
+
+impl cohort_scenario::recorder::RowSink for Ring {
+    fn row(&mut self, row: &[f64]) {
+        self.0.push(row);
+    }
+}
+
 #[test]
 fn metrics_and_recorder_allocate_nothing_either() {
     use cohort_scenario::criteria::Metrics;
-    use cohort_scenario::recorder::{Both, Recorder};
+    use cohort_scenario::recorder::{columns, Both, Recorder};
     for file in ["s05_two_wmm_bar.toml", "s11_agent_failure.toml", "s03_unicycles_head_on.toml", "s09_force_control.toml"] {
         let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(file);
         let s = Scenario::load(&path).unwrap();
         let mut sim = ClosedLoop::new(&s).unwrap();
         let mut m = Metrics::new(&s);
-        let mut r = Recorder::new(&s, 1);
+        let (p, _unread) = cohort_record::row_ring(columns(&s).len(), 64);
+        let mut r = Recorder::with_sink(&s, 1, Ring(p));
         sim.run(10, &mut Both(&mut m, &mut r)).unwrap();
         let before = allocations();
         sim.run(1000, &mut Both(&mut m, &mut r)).unwrap();
         assert_eq!(allocations() - before, 0, "{file}");
+        assert!(r.sink.0.dropped() > 0, "{file}: the rows went into the ring (and, unread, filled it)");
     }
 }

@@ -17,22 +17,22 @@ fn every_shipped_scenario_fills_its_named_columns() {
         }
         let s = Scenario::load(&path).unwrap();
         let r = Recorder::new(&s, 1);
-        let names = r.record.names.clone();
+        let names = r.record().names.clone();
         assert_eq!(names[0], "time");
-        assert!(r.record.columns.iter().all(Vec::is_empty), "{}: named, not yet filled", path.display());
+        assert!(r.record().columns.iter().all(Vec::is_empty), "{}: named, not yet filled", path.display());
         let unique: std::collections::BTreeSet<_> = names.iter().collect();
         assert_eq!(unique.len(), names.len(), "{}: duplicate column names", path.display());
         let mut sim = ClosedLoop::new(&s).unwrap();
         let mut r = r;
         sim.run(3, &mut r).unwrap();
-        assert_eq!(r.record.names, names, "{}: the schema does not change while recording", path.display());
-        assert!(r.record.columns.iter().all(|c| c.len() == 3), "{}", path.display());
+        assert_eq!(r.record().names, names, "{}: the schema does not change while recording", path.display());
+        assert!(r.record().columns.iter().all(|c| c.len() == 3), "{}", path.display());
         let n = s.spec.agents.len();
         let k = s.spec.plant.kind;
         for i in 0..n {
-            assert!(r.record.column(&format!("agent{i}.sensed[{}]", k.sensing_len() - 1)).is_some());
-            assert!(r.record.column(&format!("agent{i}.sensed[{}]", k.sensing_len())).is_none());
-            assert!(r.record.column(&format!("agent{i}.command[{}]", k.command_kind().len() - 1)).is_some());
+            assert!(r.record().column(&format!("agent{i}.sensed[{}]", k.sensing_len() - 1)).is_some());
+            assert!(r.record().column(&format!("agent{i}.sensed[{}]", k.sensing_len())).is_none());
+            assert!(r.record().column(&format!("agent{i}.command[{}]", k.command_kind().len() - 1)).is_some());
         }
         seen += 1;
     }

@@ -231,7 +231,7 @@ fn assert_passes(name: &str) -> cohort_scenario::recorder::Record {
     assert!(!m.results().is_empty(), "{name} configures no criteria");
     let failed: Vec<String> = m.results().iter().filter(|r| !r.passed).map(|r| r.to_string()).collect();
     assert!(failed.is_empty(), "{name} failed:\n{}", failed.join("\n"));
-    rec.record
+    rec.into_sink()
 }
 
 /// The recorded torque history of every agent: finite, within the guard, and not idle.

@@ -27,7 +27,10 @@ pub fn replay(args: &ReplayArgs) -> ExitCode {
 }
 
 fn run(args: &ReplayArgs) -> Result<bool, String> {
-    let record = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
+    let (record, unfinished) = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
+    if let Some(u) = unfinished {
+        eprintln!("cohort replay: {u}");
+    }
     let scenario = crate::roles::plan::scenario_of_run(&args.run)?;
     let mut setup = scenario.setup().map_err(|e| e.to_string())?;
     let kind = scenario.spec.plant.kind;

@@ -26,35 +26,57 @@ pub struct PlotArgs {
 }
 
 pub fn export(args: &ExportArgs) -> ExitCode {
-    let record = match cohort_record::read_mcap(&args.run.join("record.mcap")) {
+    let (record, unfinished) = match cohort_record::read_mcap(&args.run.join("record.mcap")) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("cohort export: {e}");
             return ExitCode::from(2);
         }
     };
-    let csv = record.to_csv();
-    match &args.out {
-        Some(p) => match std::fs::write(p, csv) {
-            Ok(()) => {
-                println!("{} rows × {} columns → {}", record.rows(), record.names.len(), p.display());
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("cohort export: {}: {e}", p.display());
-                ExitCode::from(2)
-            }
+    if let Some(u) = &unfinished {
+        eprintln!("cohort export: {u}");
+    }
+    let written = match &args.out {
+        Some(p) => std::fs::File::create(p)
+            .and_then(|f| write_csv(&record, &mut std::io::BufWriter::new(f)))
+            .map(|()| println!("{} rows × {} columns → {}", record.rows(), record.names.len(), p.display()))
+            .map_err(|e| format!("{}: {e}", p.display())),
+        None => match write_csv(&record, &mut std::io::BufWriter::new(std::io::stdout().lock())) {
+            // A reader that stops early (`| head`) is not an error.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+            r => r.map_err(|e| format!("stdout: {e}")),
         },
-        None => {
-            print!("{csv}");
-            ExitCode::SUCCESS
+    };
+    match written {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cohort export: {e}");
+            ExitCode::from(2)
         }
     }
 }
 
+/// The record as CSV, row by row (full `f64` precision), never as one string in memory.
+fn write_csv(record: &cohort_record::Record, out: &mut impl std::io::Write) -> std::io::Result<()> {
+    writeln!(out, "{}", record.names.join(","))?;
+    for r in 0..record.rows() {
+        for (k, c) in record.columns.iter().enumerate() {
+            if k > 0 {
+                out.write_all(b",")?;
+            }
+            write!(out, "{:?}", c[r])?;
+        }
+        out.write_all(b"\n")?;
+    }
+    out.flush()
+}
+
 pub fn plot(args: &PlotArgs) -> ExitCode {
     let run = || -> Result<Vec<PathBuf>, String> {
-        let record = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
+        let (record, unfinished) = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
+        if let Some(u) = unfinished {
+            eprintln!("cohort plot: {u}");
+        }
         let scenario = crate::roles::plan::scenario_of_run(&args.run)?;
         let out = args.out.clone().unwrap_or_else(|| args.run.join("figures"));
         crate::figures::write_figures(&record, &scenario.spec, &out)

@@ -125,9 +125,9 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         println!("{r}");
     }
     let csv = out.join("record.csv");
-    std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
+    std::fs::write(&csv, recorder.record().to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
     println!("\nrecord: {}", csv.display());
-    match crate::figures::write_figures(&recorder.record, spec, &out) {
+    match crate::figures::write_figures(recorder.record(), spec, &out) {
         Ok(paths) => paths.iter().for_each(|p| println!("figure: {}", p.display())),
         Err(e) => eprintln!("figures: {e}"),
     }

@@ -273,7 +273,7 @@ fn real_run(file: &str, seconds: Option<f64>, dir: &Path) -> Result<Vec<PathBuf>
     let mut rec = Recorder::new(&s, 10);
     let ticks = seconds.map_or(s.ticks(), |d| (d / s.spec.period).round() as u64);
     sim.run(ticks, &mut Both(&mut metrics, &mut rec)).map_err(|e| format!("plant fault {e}"))?;
-    write_figures(&rec.record, &s.spec, dir)
+    write_figures(rec.record(), &s.spec, dir)
 }
 
 #[test]

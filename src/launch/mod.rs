@@ -308,7 +308,7 @@ fn supervise(
     if io != IoMode::Hardware {
         match cohort_record::read_mcap(&out.join("record.mcap"))
             .map_err(String::from)
-            .and_then(|r| crate::figures::write_figures(&r, spec, &out.join("figures")))
+            .and_then(|(r, _)| crate::figures::write_figures(&r, spec, &out.join("figures")))
         {
             Ok(paths) => println!("figures: {} in {}", paths.len(), out.join("figures").display()),
             Err(e) => println!("figures: none ({e})"),

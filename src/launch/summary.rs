@@ -329,6 +329,17 @@ pub fn report(
         );
     }
     println!("\nrecord: {0}/record.mcap, {0}/record.csv; histograms: {0}/*.hgrm; summary: {0}/timing.json", out.display());
+    let rec = &verdict["record"];
+    let n = |k: &str| rec[k].as_u64().unwrap_or(0);
+    if n("dropped") + n("lost") > 0 || !rec["error"].is_null() {
+        println!(
+            "record incomplete: {} rows written, {} dropped (the disk fell behind), {} lost{}",
+            n("rows"),
+            n("dropped"),
+            n("lost"),
+            rec["error"].as_str().map_or(String::new(), |e| format!(" after an error: {e}"))
+        );
+    }
     let completed = !r.interrupted && r.plant_died.is_none() && verdict["fault"].is_null() && r.ticks_done > 0;
     let ok = completed && unexpected.is_empty() && all && diverged.is_none() && ticks_lost == 0;
     if r.interrupted {

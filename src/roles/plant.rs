@@ -5,6 +5,7 @@
 use super::plant_hil::Hil;
 use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
+use cohort_record::{RecordStream, StreamOptions, StreamReport};
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::tick::{AgentSet, Applied, Intake};
@@ -38,7 +39,15 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let ready = ipc.notifier(&node, names::READY)?;
 
     let mut metrics = Metrics::new(scenario);
-    let mut recorder = Recorder::new(scenario, 1);
+    // The flight recorder streams from here on (files created now: an unwritable record
+    // directory fails the start, naming the file).
+    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
+    let names = cohort_scenario::recorder::columns(scenario);
+    // Lock-step has no deadline: it waits for the disk rather than lose a row.
+    let opts =
+        StreamOptions { ring_rows: ring_rows(names.len(), scenario.spec.period), lossless: args.lockstep, ..StreamOptions::default() };
+    let stream = RecordStream::start(&args.out, &scenario.spec.id, names, opts).map_err(|e| e.to_string())?;
+    let mut recorder = Recorder::with_sink(scenario, 1, stream);
     let mut held: Vec<Option<Command>> = vec![None; n];
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
     let mut safe = vec![false; n];
@@ -191,35 +200,45 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let report = serde_json::json!({"late_readings": late, "robots": devices});
         let _ = std::fs::write(args.out.join("devices_sim.json"), serde_json::to_string_pretty(&report).unwrap_or_default());
     }
-    write_outputs(&args.out, &scenario.spec.id, &metrics, &recorder, (ticks_done, ticks_lost), fault.as_deref())?;
+    let record = recorder.into_sink().finish();
+    write_outputs(&args.out, &metrics, &record, (ticks_done, ticks_lost), fault.as_deref())?;
     match fault {
         Some(f) => Err(f),
         None => Ok(()),
     }
 }
 
-/// The record (CSV and MCAP) and the criteria verdict, written after the loop.
+/// This process's peak resident memory, KiB (`getrusage`): it must not grow with the run.
+fn peak_rss_kib() -> i64 {
+    // SAFETY: getrusage fills the struct it is given; zeroed is a valid initial value.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: as above.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } == 0 {
+        u.ru_maxrss
+    } else {
+        -1
+    }
+}
+
+/// Rows the flight recorder's ring holds: two seconds of the run, within 16 MiB.
+fn ring_rows(width: usize, period: f64) -> usize {
+    let two_seconds = (2.0 / period).clamp(256.0, 1e6) as usize;
+    let fits = (16 << 20) / (8 * width.max(1));
+    two_seconds.min(fits).max(64)
+}
+
+/// The criteria verdict (the record streamed during the run; what its writer did is in it).
 /// `ticks`: the ticks done, and those lost on the way (never seen by the plant).
-fn write_outputs(
-    out: &Path,
-    id: &str,
-    metrics: &Metrics,
-    recorder: &Recorder,
-    ticks: (u64, u64),
-    fault: Option<&str>,
-) -> Result<(), String> {
+fn write_outputs(out: &Path, metrics: &Metrics, record: &StreamReport, ticks: (u64, u64), fault: Option<&str>) -> Result<(), String> {
     let (ticks, ticks_lost) = ticks;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let csv = out.join("record.csv");
-    std::fs::write(&csv, recorder.record.to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
-    cohort_record::write_mcap(&out.join("record.mcap"), id, &recorder.record).map_err(|e| format!("record.mcap: {e}"))?;
     let results: Vec<serde_json::Value> = metrics
         .results()
         .iter()
         .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit, "judged": r.not_judged.is_none(), "not_judged": r.not_judged}))
         .collect();
-    let verdict = serde_json::json!({"ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged()});
+    let record = serde_json::json!({"rows": record.rows, "dropped": record.dropped, "lost": record.lost, "flushes": record.flushes, "waits": record.waits, "error": record.error, "peak_rss_kib": peak_rss_kib()});
+    let verdict = serde_json::json!({"ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged(), "record": record});
     std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())
-        .map_err(|e| format!("criteria.json: {e}"))?;
+        .map_err(|e| format!("{}: {e}", out.join("criteria.json").display()))?;
     Ok(())
 }

@@ -1,0 +1,271 @@
+//! The flight recorder: rows go from the control loop into a [`row_ring`] and a writer thread
+//! streams them to `record.mcap` (zstd chunks, one at least every `flush_every`) and
+//! `record.csv`, so memory does not grow with the run and a run that is killed keeps all but
+//! its last chunk. A disk that fails is reported once, with the path; the loop never waits.
+
+use crate::mcap_io::{McapRows, RecordError};
+use crate::ring::{row_ring, RowConsumer, RowProducer};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// How the writer runs.
+#[derive(Debug, Clone, Copy)]
+pub struct StreamOptions {
+    /// Rows the ring holds: how far the disk may fall behind the loop.
+    pub ring_rows: usize,
+    /// At most this long between two flushed chunks (what a kill can lose).
+    pub flush_every: Duration,
+    /// How long the writer sleeps when the ring is empty.
+    pub idle: Duration,
+    /// A full ring makes [`RecordStream::push`] wait for room instead of dropping the row
+    /// (lock-step runs, which have no deadline and must lose nothing).
+    pub lossless: bool,
+}
+
+impl Default for StreamOptions {
+    fn default() -> Self {
+        StreamOptions { ring_rows: 8192, flush_every: Duration::from_millis(500), idle: Duration::from_millis(2), lossless: false }
+    }
+}
+
+/// What the writer did, when it ends.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StreamReport {
+    /// Rows written to both files.
+    pub rows: u64,
+    /// Rows the loop could not queue (the ring was full: the disk fell behind).
+    pub dropped: u64,
+    /// Rows taken from the ring but not written (after a write error).
+    pub lost: u64,
+    /// The first write error, naming the file.
+    pub error: Option<String>,
+    /// Chunks flushed.
+    pub flushes: u64,
+    /// Lossless streams: pushes that waited for the writer (the disk set the pace).
+    pub waits: u64,
+}
+
+/// A record being streamed to `dir`.
+pub struct RecordStream {
+    producer: RowProducer,
+    writer: Option<std::thread::JoinHandle<StreamReport>>,
+    lossless: bool,
+    /// Pushes that had to wait for room (lossless), counted instead of dropped.
+    waits: u64,
+}
+
+impl RecordStream {
+    /// Creates `dir/record.mcap` and `dir/record.csv` for columns `names` (errors here name the
+    /// file) and starts the writer thread.
+    pub fn start(dir: &Path, scenario_id: &str, names: Vec<String>, opts: StreamOptions) -> Result<RecordStream, RecordError> {
+        let mcap_path = dir.join("record.mcap");
+        let csv_path = dir.join("record.csv");
+        let mcap = McapRows::create(&mcap_path, scenario_id, &names)?;
+        let file = std::fs::File::create(&csv_path).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
+        let mut csv = std::io::BufWriter::new(file);
+        writeln!(csv, "{}", names.join(",")).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
+        let (producer, consumer) = row_ring(names.len(), opts.ring_rows);
+        let writer = std::thread::Builder::new()
+            .name("record-writer".into())
+            .spawn(move || Writer { consumer, mcap: Some(mcap), csv: Some(csv), mcap_path, csv_path, opts }.run())
+            .map_err(|source| RecordError::Io { path: dir.to_path_buf(), source })?;
+        Ok(RecordStream { producer, writer: Some(writer), lossless: opts.lossless, waits: 0 })
+    }
+
+    /// Queues one row without allocating. `false`: dropped (the ring was full). Never blocks,
+    /// unless the stream is lossless: then it waits for the writer to make room.
+    pub fn push(&mut self, row: &[f64]) -> bool {
+        if !self.lossless {
+            return self.producer.push(row);
+        }
+        while !self.producer.push_or_keep(row) {
+            self.waits += 1;
+            if self.writer.as_ref().is_none_or(|w| w.is_finished()) {
+                return false;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        true
+    }
+
+    /// No more rows: waits for the writer to write what is queued and finish both files.
+    pub fn finish(mut self) -> StreamReport {
+        self.producer.close();
+        let dropped = self.producer.dropped();
+        let mut report = self
+            .writer
+            .take()
+            .and_then(|w| w.join().ok())
+            .unwrap_or_else(|| StreamReport { error: Some("the record writer panicked".into()), ..StreamReport::default() });
+        report.dropped = dropped;
+        report.waits = self.waits;
+        report
+    }
+}
+
+struct Writer {
+    consumer: RowConsumer,
+    mcap: Option<McapRows<std::io::BufWriter<std::fs::File>>>,
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    mcap_path: PathBuf,
+    csv_path: PathBuf,
+    opts: StreamOptions,
+}
+
+impl Writer {
+    fn run(mut self) -> StreamReport {
+        let mut report = StreamReport::default();
+        let mut row = vec![0.0; self.consumer.width()];
+        let mut line = String::new();
+        let mut last_flush = Instant::now();
+        let mut dirty = false;
+        loop {
+            let mut got = false;
+            while self.consumer.pop(&mut row) {
+                got = true;
+                if report.error.is_some() {
+                    report.lost += 1;
+                    continue;
+                }
+                if let Err(e) = self.write(report.rows, &row, &mut line) {
+                    report.error = Some(e);
+                    report.lost += 1;
+                    continue;
+                }
+                report.rows += 1;
+                dirty = true;
+                if last_flush.elapsed() >= self.opts.flush_every {
+                    break;
+                }
+            }
+            if dirty && (last_flush.elapsed() >= self.opts.flush_every || !got) && report.error.is_none() {
+                match self.flush() {
+                    Ok(()) => report.flushes += 1,
+                    Err(e) => report.error = Some(e),
+                }
+                last_flush = Instant::now();
+                dirty = false;
+            }
+            if self.consumer.finished() {
+                break;
+            }
+            if !got {
+                std::thread::sleep(self.opts.idle);
+            }
+        }
+        if report.error.is_none() {
+            if let Err(e) = self.close() {
+                report.error = Some(e);
+            }
+        }
+        report
+    }
+
+    fn write(&mut self, seq: u64, row: &[f64], line: &mut String) -> Result<(), String> {
+        use std::fmt::Write as _;
+        if let Some(m) = &mut self.mcap {
+            m.write(seq as u32, row).map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
+        }
+        line.clear();
+        for (k, v) in row.iter().enumerate() {
+            if k > 0 {
+                line.push(',');
+            }
+            let _ = write!(line, "{v:?}");
+        }
+        line.push('\n');
+        if let Some(c) = &mut self.csv {
+            c.write_all(line.as_bytes()).map_err(|e| format!("{}: {e}", self.csv_path.display()))?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), String> {
+        if let Some(m) = &mut self.mcap {
+            m.flush().map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
+        }
+        if let Some(c) = &mut self.csv {
+            c.flush().map_err(|e| format!("{}: {e}", self.csv_path.display()))?;
+        }
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<(), String> {
+        if let Some(m) = self.mcap.take() {
+            m.finish().map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
+        }
+        if let Some(mut c) = self.csv.take() {
+            c.flush().map_err(|e| format!("{}: {e}", self.csv_path.display()))?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::read_mcap;
+
+    fn names() -> Vec<String> {
+        ["time", "payload.x", "agent0.command[0]"].iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn a_streamed_record_reads_back_exactly() {
+        let dir = std::env::temp_dir().join(format!("cohort-stream-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut s = RecordStream::start(&dir, "T", names(), StreamOptions { ring_rows: 64, ..StreamOptions::default() }).unwrap();
+        let rows: Vec<[f64; 3]> =
+            (0..5000).map(|k| [k as f64 * 1e-3, (k as f64).sin(), if k == 7 { f64::NAN } else { 0.1 * k as f64 }]).collect();
+        let mut queued = 0;
+        for r in &rows {
+            while !s.push(r) {
+                std::thread::sleep(Duration::from_micros(50));
+            }
+            queued += 1;
+        }
+        let report = s.finish();
+        assert_eq!((report.rows, report.lost, report.error.clone()), (queued, 0, None), "{report:?}");
+        let (rec, truncated) = read_mcap(&dir.join("record.mcap")).unwrap();
+        assert!(truncated.is_none());
+        assert_eq!(rec.rows(), 5000);
+        for (k, r) in rows.iter().enumerate() {
+            assert_eq!(rec.column("time").unwrap()[k].to_bits(), r[0].to_bits());
+            assert_eq!(rec.column("payload.x").unwrap()[k].to_bits(), r[1].to_bits());
+            let c = rec.column("agent0.command[0]").unwrap()[k];
+            assert!(c.to_bits() == r[2].to_bits() || (c.is_nan() && r[2].is_nan()));
+        }
+        let csv = std::fs::read_to_string(dir.join("record.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 5001);
+        assert_eq!(csv.lines().nth(8).unwrap(), "0.007,0.6569865987187891,NaN");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_unfinished_record_reads_up_to_its_last_flushed_chunk() {
+        let dir = std::env::temp_dir().join(format!("cohort-stream-cut-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let mut w = McapRows::create(&path, "T", &names()).unwrap();
+        for k in 0..1000u32 {
+            w.write(k, &[f64::from(k), 1.0, 2.0]).unwrap();
+        }
+        w.flush().unwrap();
+        for k in 1000..1500u32 {
+            w.write(k, &[f64::from(k), 1.0, 2.0]).unwrap();
+        }
+        // Killed here: the second chunk was never written, nor the summary.
+        std::mem::forget(w);
+        let (rec, truncated) = read_mcap(&path).unwrap();
+        assert_eq!(rec.rows(), 1000);
+        assert!(truncated.is_some_and(|t| t.contains("not finished")));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_unwritable_directory_is_named_at_start() {
+        let e = RecordStream::start(Path::new("/proc/no-such-dir"), "T", names(), StreamOptions::default()).err().unwrap();
+        assert!(e.to_string().contains("/proc/no-such-dir/record.mcap"), "{e}");
+    }
+}

@@ -1,0 +1,82 @@
+//! The flight recorder end to end: the plant streams its record to disk during the run, so a
+//! kill loses at most the last chunk and memory does not grow with the run's length. Real
+//! processes, real files.
+
+mod common;
+
+use common::{bin, cohort, json, role_pid, scenario, text, tmp, Serial};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+static SERIAL: Serial = Serial::new();
+
+#[test]
+fn killing_the_plant_keeps_the_record_up_to_its_last_second() {
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "kill");
+    let run = dir.join("run");
+    let mut child = Command::new(bin())
+        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "20", "--record", run.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let pid = loop {
+        if let Some(p) = role_pid(&run, &["plant"]).filter(|_| run.join("plan.json").exists()) {
+            break p;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no plant process");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // Three seconds into the run (after the start-up), the plant dies without a word.
+    std::thread::sleep(Duration::from_secs(3));
+    // SAFETY: signalling the plant of the run this test started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let _ = child.wait();
+    let timing = json(&run.join("timing.json"));
+    let released = timing["ticks"].as_u64().unwrap();
+    assert!(released > 1500 && released < 20_000, "{timing}");
+    let out = dir.join("x.csv");
+    let e = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", out.to_str().unwrap()]);
+    assert!(e.status.success(), "{}", text(&e));
+    assert!(text(&e).contains("not finished"), "the export says the record was cut: {}", text(&e));
+    let rows = std::fs::read_to_string(&out).unwrap().lines().count() as u64 - 1;
+    // All but the last second (the writer flushes a chunk at least every half second).
+    assert!(rows + 1000 >= released && rows <= released, "{rows} rows of {released} released ticks");
+    // The CSV beside it streamed too, and holds at least as much.
+    let csv_rows = std::fs::read_to_string(run.join("record.csv")).unwrap().lines().count() as u64 - 1;
+    assert!(csv_rows >= rows, "{csv_rows} CSV rows");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_long_lockstep_run_streams_in_bounded_memory() {
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "long");
+    let mut peak = Vec::new();
+    for secs in [20u64, 200] {
+        let run = dir.join(format!("s{secs}"));
+        let o = cohort(&[
+            "launch",
+            &scenario("s05_two_wmm_bar.toml"),
+            "--mode",
+            "lockstep",
+            "--duration",
+            &secs.to_string(),
+            "--record",
+            run.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        let c = json(&run.join("criteria.json"));
+        let r = &c["record"];
+        assert_eq!(r["rows"].as_u64(), Some(secs * 1000), "every tick recorded: {r}");
+        assert_eq!((r["dropped"].as_u64(), r["lost"].as_u64(), r["error"].is_null()), (Some(0), Some(0), true), "{r}");
+        let csv_rows = std::fs::read_to_string(run.join("record.csv")).unwrap().lines().count() as u64 - 1;
+        assert_eq!(csv_rows, secs * 1000);
+        peak.push(r["peak_rss_kib"].as_i64().unwrap());
+    }
+    eprintln!("plant peak RSS: {} KiB for 20 s, {} KiB for 200 s of S5", peak[0], peak[1]);
+    assert!(peak[0] > 0 && peak[1] < 2 * peak[0], "memory grew with the run: {peak:?} KiB");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
