@@ -80,3 +80,39 @@ fn a_long_lockstep_run_streams_in_bounded_memory() {
     assert!(peak[0] > 0 && peak[1] < 2 * peak[0], "memory grew with the run: {peak:?} KiB");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_disk_that_fills_mid_run_is_named_once_and_control_goes_on() {
+    use std::os::unix::process::CommandExt;
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "full");
+    let run = dir.join("run");
+    let mut cmd = Command::new(bin());
+    cmd.args(["launch", &scenario("s05_two_wmm_bar.toml"), "--mode", "lockstep", "--duration", "10", "--record", run.to_str().unwrap()]);
+    // SAFETY: only async-signal-safe calls between fork and exec. Files of this run may grow to
+    // 8 MiB: past that, writes fail (EFBIG) as on a full disk; the signal that would kill the
+    // writer is ignored, as a daemon's would be.
+    unsafe {
+        cmd.pre_exec(|| {
+            let lim = libc::rlimit { rlim_cur: 8 << 20, rlim_max: 8 << 20 };
+            libc::setrlimit(libc::RLIMIT_FSIZE, &lim);
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let o = cmd.output().unwrap();
+    let out = text(&o);
+    assert_eq!(o.status.code(), Some(0), "control does not depend on recording: {out}");
+    let r = json(&run.join("criteria.json"))["record"].clone();
+    let e = r["error"].as_str().unwrap_or_else(|| panic!("no error reported: {r}"));
+    assert!(e.contains(&run.display().to_string()) && e.contains("File too large"), "{e}");
+    assert_eq!(out.matches("File too large").count(), 1, "reported once: {out}");
+    assert_eq!(r["rows"].as_u64().unwrap() + r["lost"].as_u64().unwrap(), 10_000, "{r}");
+    assert!(r["lost"].as_u64().unwrap() > 0, "{r}");
+    // What was written reads back.
+    let x = dir.join("x.csv");
+    let ex = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", x.to_str().unwrap()]);
+    assert!(ex.status.success(), "{}", text(&ex));
+    assert!(std::fs::read_to_string(&x).unwrap().lines().count() > 1000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

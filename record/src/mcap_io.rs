@@ -14,7 +14,9 @@ use std::path::{Path, PathBuf};
 pub enum RecordError {
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{0}")]
+    #[error("{}: {message}", path.display())]
+    McapFile { path: PathBuf, message: String },
+    #[error("{}", describe(.0))]
     Mcap(#[from] mcap::McapError),
     #[error("{0}")]
     Json(#[from] serde_json::Error),
@@ -22,6 +24,15 @@ pub enum RecordError {
     NoTimeColumn,
     #[error("message is not a JSON object")]
     NotAnObject,
+}
+
+/// An MCAP error in words, with the operating system's own for an I/O one ("No space left on
+/// device", "File too large").
+fn describe(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        e => e.to_string(),
+    }
 }
 
 /// Tools report at the CLI edge, as text.
@@ -60,7 +71,10 @@ impl McapRows<BufWriter<std::fs::File>> {
     /// Creates `path` for a record with columns `names` (one of them `time`).
     pub fn create(path: &Path, scenario_id: &str, names: &[String]) -> Result<Self, RecordError> {
         let file = std::fs::File::create(path).map_err(io(path))?;
-        McapRows::new(BufWriter::new(file), scenario_id, names)
+        McapRows::new(BufWriter::new(file), scenario_id, names).map_err(|e| match e {
+            RecordError::Mcap(source) => RecordError::McapFile { path: path.to_path_buf(), message: describe(&source) },
+            e => e,
+        })
     }
 }
 

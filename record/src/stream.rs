@@ -154,10 +154,10 @@ impl Writer {
                 std::thread::sleep(self.opts.idle);
             }
         }
-        if report.error.is_none() {
-            if let Err(e) = self.close() {
-                report.error = Some(e);
-            }
+        // Finish both files whatever happened: what was written stays readable.
+        let closed = self.close();
+        if let (None, Err(e)) = (&report.error, closed) {
+            report.error = Some(e);
         }
         report
     }
@@ -260,6 +260,18 @@ mod tests {
         let (rec, truncated) = read_mcap(&path).unwrap();
         assert_eq!(rec.rows(), 1000);
         assert!(truncated.is_some_and(|t| t.contains("not finished")));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_full_disk_at_start_is_named() {
+        let dir = std::env::temp_dir().join(format!("cohort-stream-full-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Every write to /dev/full fails with ENOSPC, as a full disk does.
+        let _ = std::fs::remove_file(dir.join("record.mcap"));
+        std::os::unix::fs::symlink("/dev/full", dir.join("record.mcap")).unwrap();
+        let e = RecordStream::start(&dir, "T", names(), StreamOptions::default()).err().unwrap().to_string();
+        assert!(e.contains("record.mcap") && e.contains("No space left"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -3,6 +3,7 @@
 //! `cohort check SCENARIO` validates a file without running it.
 
 use clap::Args;
+use cohort_record::{RecordStream, StreamOptions};
 use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_scenario::criteria::Metrics;
 use cohort_scenario::recorder::{Both, Recorder};
@@ -22,7 +23,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub duration: Option<f64>,
     /// Record one tick in this many (the criteria always see every tick).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 1)]
     pub record_every: u64,
 }
 
@@ -80,7 +81,12 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut sim = ClosedLoop::new(scenario).map_err(|e| e.to_string())?;
     let mut metrics = Metrics::new(scenario);
-    let mut recorder = Recorder::new(scenario, args.record_every);
+    // The same record as a launch's (streamed MCAP and CSV, the scenario beside them), so
+    // `plot`, `replay` and `export` work on it; in-process, nothing may be dropped.
+    std::fs::copy(&args.scenario, out.join("scenario.toml")).map_err(|e| format!("{}: {e}", out.display()))?;
+    let opts = StreamOptions { lossless: true, ..StreamOptions::default() };
+    let stream = RecordStream::start(&out, &spec.id, cohort_scenario::recorder::columns(scenario), opts).map_err(|e| e.to_string())?;
+    let mut recorder = Recorder::with_sink(scenario, args.record_every, stream);
     println!(
         "{} — {}: {} agents, {} ticks of {} ms (lock-step, in-process)",
         spec.id,
@@ -124,10 +130,15 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     for r in &results {
         println!("{r}");
     }
-    let csv = out.join("record.csv");
-    std::fs::write(&csv, recorder.record().to_csv()).map_err(|e| format!("{}: {e}", csv.display()))?;
-    println!("\nrecord: {}", csv.display());
-    match crate::figures::write_figures(recorder.record(), spec, &out) {
+    let written = recorder.into_sink().finish();
+    if let Some(e) = &written.error {
+        return Err(format!("record: {e}"));
+    }
+    println!("\nrecord: {0}/record.mcap, {0}/record.csv ({1} rows)", out.display(), written.rows);
+    match cohort_record::read_mcap(&out.join("record.mcap"))
+        .map_err(String::from)
+        .and_then(|(r, _)| crate::figures::write_figures(&r, spec, &out))
+    {
         Ok(paths) => paths.iter().for_each(|p| println!("figure: {}", p.display())),
         Err(e) => eprintln!("figures: {e}"),
     }
