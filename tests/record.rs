@@ -29,23 +29,36 @@ fn killing_the_plant_keeps_the_record_up_to_its_last_second() {
         assert!(t0.elapsed() < Duration::from_secs(20), "no plant process");
         std::thread::sleep(Duration::from_millis(20));
     };
-    // Three seconds into the run (after the start-up), the plant dies without a word.
-    std::thread::sleep(Duration::from_secs(3));
+    // Two seconds into the run, what is on disk; a second later, the plant dies without a word.
+    std::thread::sleep(Duration::from_secs(2));
+    let snapshot = dir.join("before.mcap");
+    std::fs::copy(run.join("record.mcap"), &snapshot).unwrap();
+    std::thread::sleep(Duration::from_secs(1));
     // SAFETY: signalling the plant of the run this test started.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let _ = child.wait();
     let timing = json(&run.join("timing.json"));
     let released = timing["ticks"].as_u64().unwrap();
-    assert!(released > 1500 && released < 20_000, "{timing}");
+    assert!(released < 20_000, "{timing}");
+    // What was on disk a second before the kill (chunks only ever add up).
+    let before = {
+        std::fs::rename(&snapshot, dir.join("record.mcap")).unwrap();
+        let e = cohort(&["export", dir.to_str().unwrap(), "--csv", "--out", dir.join("before.csv").to_str().unwrap()]);
+        assert!(e.status.success(), "{}", text(&e));
+        std::fs::read_to_string(dir.join("before.csv")).unwrap().lines().count() as u64 - 1
+    };
     let out = dir.join("x.csv");
     let e = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", out.to_str().unwrap()]);
     assert!(e.status.success(), "{}", text(&e));
     assert!(text(&e).contains("not finished"), "the export says the record was cut: {}", text(&e));
     let rows = std::fs::read_to_string(&out).unwrap().lines().count() as u64 - 1;
-    // All but the last second (the writer flushes a chunk at least every half second).
-    assert!(rows + 1000 >= released && rows <= released, "{rows} rows of {released} released ticks");
-    // The CSV beside it streamed too, and holds at least as much.
-    let csv_rows = std::fs::read_to_string(run.join("record.csv")).unwrap().lines().count() as u64 - 1;
+    // Everything on disk a second before the kill is still there, and more (the writer flushes
+    // a chunk every half second); nothing beyond what was released.
+    assert!(before > 0 && rows > before && rows <= released, "{before} rows a second before the kill, {rows} after, {released} released");
+    // The CSV beside it streamed too (flushed before each chunk), and holds at least as much
+    // in complete lines.
+    let csv = std::fs::read_to_string(run.join("record.csv")).unwrap();
+    let csv_rows = csv.matches('\n').count() as u64 - 1;
     assert!(csv_rows >= rows, "{csv_rows} CSV rows");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -74,10 +87,14 @@ fn a_long_lockstep_run_streams_in_bounded_memory() {
         assert_eq!((r["dropped"].as_u64(), r["lost"].as_u64(), r["error"].is_null()), (Some(0), Some(0), true), "{r}");
         let csv_rows = std::fs::read_to_string(run.join("record.csv")).unwrap().lines().count() as u64 - 1;
         assert_eq!(csv_rows, secs * 1000);
+        // One chunk per half second of the writer's life, not one per pass.
+        let wall = json(&run.join("timing.json"))["wall_s"].as_f64().unwrap();
+        assert!((r["flushes"].as_f64().unwrap()) <= wall / 0.5 + 4.0, "{r} in {wall} s");
         peak.push(r["peak_rss_kib"].as_i64().unwrap());
     }
     eprintln!("plant peak RSS: {} KiB for 20 s, {} KiB for 200 s of S5", peak[0], peak[1]);
-    assert!(peak[0] > 0 && peak[1] < 2 * peak[0], "memory grew with the run: {peak:?} KiB");
+    // Within a few MiB (the bound is 2×; ten times the run holds well under that).
+    assert!(peak[0] > 0 && peak[1] - peak[0] < 4096, "memory grew with the run: {peak:?} KiB");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

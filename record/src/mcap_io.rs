@@ -71,10 +71,8 @@ impl McapRows<BufWriter<std::fs::File>> {
     /// Creates `path` for a record with columns `names` (one of them `time`).
     pub fn create(path: &Path, scenario_id: &str, names: &[String]) -> Result<Self, RecordError> {
         let file = std::fs::File::create(path).map_err(io(path))?;
-        McapRows::new(BufWriter::new(file), scenario_id, names).map_err(|e| match e {
-            RecordError::Mcap(source) => RecordError::McapFile { path: path.to_path_buf(), message: describe(&source) },
-            e => e,
-        })
+        McapRows::new(BufWriter::new(file), scenario_id, names)
+            .map_err(|e| RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() })
     }
 }
 
@@ -97,6 +95,9 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
             let cid = writer.add_channel(sid, &format!("/{group}"), "json", &meta)?;
             channels.push((cid, fields));
         }
+        // The header, schemas and channels on disk now: a record killed before its first rows
+        // still names its columns, and a disk that cannot take them fails the start.
+        writer.flush()?;
         Ok(McapRows { writer, channels, time, text: Vec::new() })
     }
 
@@ -136,21 +137,29 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
 }
 
 pub fn write_mcap(path: &Path, scenario_id: &str, record: &Record) -> Result<(), RecordError> {
+    let named = |e: RecordError| RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() };
     let mut w = McapRows::create(path, scenario_id, &record.names)?;
     let mut row = vec![0.0; record.names.len()];
     for r in 0..record.rows() {
         for (v, c) in row.iter_mut().zip(&record.columns) {
             *v = c[r];
         }
-        w.write(r as u32, &row)?;
+        w.write(r as u32, &row).map_err(named)?;
     }
-    w.finish()
+    w.finish().map_err(named)
 }
 
 /// Reads a record back from an MCAP file written by [`McapRows`]. A file a run did not
 /// finish (it was killed, or the disk filled) is read up to its last complete chunk; then the
 /// second value says so.
 pub fn read_mcap(path: &Path) -> Result<(Record, Option<String>), RecordError> {
+    read(path).map_err(|e| match e {
+        e @ (RecordError::Io { .. } | RecordError::McapFile { .. }) => e,
+        e => RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() },
+    })
+}
+
+fn read(path: &Path) -> Result<(Record, Option<String>), RecordError> {
     let bytes = std::fs::read(path).map_err(io(path))?;
     let mut columns: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut time: Vec<f64> = Vec::new();

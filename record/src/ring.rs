@@ -3,25 +3,27 @@
 //! A full ring drops the row and counts it — the loop never waits for the disk.
 
 use std::cell::UnsafeCell;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 struct Shared {
     width: usize,
     rows: usize,
     slots: Box<[UnsafeCell<f64>]>,
-    /// Rows pushed and rows popped so far; `head − tail` rows are waiting.
-    head: AtomicUsize,
-    tail: AtomicUsize,
+    /// Rows pushed and rows popped so far (64-bit: they never wrap); `head − tail` wait.
+    head: AtomicU64,
+    tail: AtomicU64,
     dropped: AtomicU64,
     closed: AtomicBool,
 }
 
-// SAFETY: a slot is written only by the one producer while it is free (`head − tail < rows`)
-// and read only by the one consumer after the producer published it (`head` with Release,
-// read with Acquire); the counters are atomics.
+// SAFETY: there is exactly one producer and one consumer (`row_ring` makes one of each; neither
+// is `Clone`, and `push`/`pop` take `&mut self`). A slot is written only by the producer while
+// it is free (`head − tail < rows`), and read only by the consumer after the producer
+// published it (`head` stored with Release, loaded with Acquire); the consumer frees it by
+// storing `tail` with Release, which the producer loads with Acquire. The counters are
+// 64-bit and never wrap.
 unsafe impl Sync for Shared {}
-unsafe impl Send for Shared {}
 
 /// The loop's end of the ring.
 pub struct RowProducer(Arc<Shared>);
@@ -37,8 +39,8 @@ pub fn row_ring(width: usize, rows: usize) -> (RowProducer, RowConsumer) {
         width,
         rows,
         slots,
-        head: AtomicUsize::new(0),
-        tail: AtomicUsize::new(0),
+        head: AtomicU64::new(0),
+        tail: AtomicU64::new(0),
         dropped: AtomicU64::new(0),
         closed: AtomicBool::new(false),
     });
@@ -61,16 +63,21 @@ impl RowProducer {
     pub fn push_or_keep(&mut self, row: &[f64]) -> bool {
         let s = &*self.0;
         let head = s.head.load(Ordering::Relaxed);
-        if head - s.tail.load(Ordering::Acquire) >= s.rows {
+        if head - s.tail.load(Ordering::Acquire) >= s.rows as u64 {
             return false;
         }
-        let base = (head % s.rows) * s.width;
+        let base = (head % s.rows as u64) as usize * s.width;
         for k in 0..s.width {
             // SAFETY: the slot is free (see `Shared`), and only this producer writes it.
             unsafe { *s.slots[base + k].get() = row.get(k).copied().unwrap_or(f64::NAN) };
         }
         s.head.store(head + 1, Ordering::Release);
         true
+    }
+
+    /// Counts a row the caller could not queue at all.
+    pub fn count_dropped(&self) {
+        self.0.dropped.fetch_add(1, Ordering::Relaxed);
     }
 
     /// No more rows will come: the consumer ends once it has drained the ring.
@@ -101,7 +108,7 @@ impl RowConsumer {
         if tail == s.head.load(Ordering::Acquire) {
             return false;
         }
-        let base = (tail % s.rows) * s.width;
+        let base = (tail % s.rows as u64) as usize * s.width;
         for (k, o) in out.iter_mut().enumerate().take(s.width) {
             // SAFETY: the producer published this slot (Acquire above) and will not touch it
             // until `tail` moves past it.

@@ -42,7 +42,7 @@ pub struct StreamReport {
     pub error: Option<String>,
     /// Chunks flushed.
     pub flushes: u64,
-    /// Lossless streams: pushes that waited for the writer (the disk set the pace).
+    /// Lossless streams: pushes that had to wait for the writer (the disk set the pace).
     pub waits: u64,
 }
 
@@ -79,13 +79,17 @@ impl RecordStream {
         if !self.lossless {
             return self.producer.push(row);
         }
+        let mut waited = false;
         while !self.producer.push_or_keep(row) {
-            self.waits += 1;
             if self.writer.as_ref().is_none_or(|w| w.is_finished()) {
+                // The writer is gone: nothing will make room. Counted as dropped.
+                self.producer.count_dropped();
                 return false;
             }
+            waited = true;
             std::thread::sleep(Duration::from_micros(200));
         }
+        self.waits += u64::from(waited);
         true
     }
 
@@ -119,33 +123,47 @@ impl Writer {
         let mut row = vec![0.0; self.consumer.width()];
         let mut line = String::new();
         let mut last_flush = Instant::now();
-        let mut dirty = false;
+        // Rows written since the last flush that reached the disk: counted as written only
+        // once a flush succeeds (a failed one loses them, and says so).
+        let mut pending = 0u64;
+        let mut seq = 0u64;
         loop {
             let mut got = false;
             while self.consumer.pop(&mut row) {
                 got = true;
+                seq += 1;
                 if report.error.is_some() {
                     report.lost += 1;
                     continue;
                 }
-                if let Err(e) = self.write(report.rows, &row, &mut line) {
-                    report.error = Some(e);
-                    report.lost += 1;
-                    continue;
+                match self.write(seq - 1, &row, &mut line) {
+                    Ok(()) => pending += 1,
+                    Err(e) => {
+                        report.error = Some(e);
+                        report.lost += pending + 1;
+                        pending = 0;
+                    }
                 }
-                report.rows += 1;
-                dirty = true;
                 if last_flush.elapsed() >= self.opts.flush_every {
                     break;
                 }
             }
-            if dirty && (last_flush.elapsed() >= self.opts.flush_every || !got) && report.error.is_none() {
-                match self.flush() {
-                    Ok(()) => report.flushes += 1,
-                    Err(e) => report.error = Some(e),
+            // One chunk per `flush_every`, busy or idle: never a chunk per pass.
+            if last_flush.elapsed() >= self.opts.flush_every {
+                if pending > 0 && report.error.is_none() {
+                    match self.flush() {
+                        Ok(()) => {
+                            report.rows += pending;
+                            report.flushes += 1;
+                        }
+                        Err(e) => {
+                            report.error = Some(e);
+                            report.lost += pending;
+                        }
+                    }
+                    pending = 0;
                 }
                 last_flush = Instant::now();
-                dirty = false;
             }
             if self.consumer.finished() {
                 break;
@@ -155,9 +173,13 @@ impl Writer {
             }
         }
         // Finish both files whatever happened: what was written stays readable.
-        let closed = self.close();
-        if let (None, Err(e)) = (&report.error, closed) {
-            report.error = Some(e);
+        match (report.error.is_none(), self.close()) {
+            (true, Ok(())) => report.rows += pending,
+            (true, Err(e)) => {
+                report.error = Some(e);
+                report.lost += pending;
+            }
+            (false, _) => {}
         }
         report
     }
@@ -181,12 +203,13 @@ impl Writer {
         Ok(())
     }
 
+    /// The CSV first, then the MCAP chunk: a kill in between leaves the CSV ahead, never behind.
     fn flush(&mut self) -> Result<(), String> {
-        if let Some(m) = &mut self.mcap {
-            m.flush().map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
-        }
         if let Some(c) = &mut self.csv {
             c.flush().map_err(|e| format!("{}: {e}", self.csv_path.display()))?;
+        }
+        if let Some(m) = &mut self.mcap {
+            m.flush().map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
         }
         Ok(())
     }

@@ -83,7 +83,8 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     let mut metrics = Metrics::new(scenario);
     // The same record as a launch's (streamed MCAP and CSV, the scenario beside them), so
     // `plot`, `replay` and `export` work on it; in-process, nothing may be dropped.
-    std::fs::copy(&args.scenario, out.join("scenario.toml")).map_err(|e| format!("{}: {e}", out.display()))?;
+    let copy = out.join("scenario.toml");
+    std::fs::copy(&args.scenario, &copy).map_err(|e| format!("{} → {}: {e}", args.scenario.display(), copy.display()))?;
     let opts = StreamOptions { lossless: true, ..StreamOptions::default() };
     let stream = RecordStream::start(&out, &spec.id, cohort_scenario::recorder::columns(scenario), opts).map_err(|e| e.to_string())?;
     let mut recorder = Recorder::with_sink(scenario, args.record_every, stream);
@@ -131,10 +132,15 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         println!("{r}");
     }
     let written = recorder.into_sink().finish();
-    if let Some(e) = &written.error {
-        return Err(format!("record: {e}"));
-    }
     println!("\nrecord: {0}/record.mcap, {0}/record.csv ({1} rows)", out.display(), written.rows);
+    if written.dropped + written.lost > 0 || written.error.is_some() {
+        println!(
+            "record incomplete: {} dropped, {} lost{}",
+            written.dropped,
+            written.lost,
+            written.error.as_deref().map_or(String::new(), |e| format!(" after an error: {e}"))
+        );
+    }
     match cohort_record::read_mcap(&out.join("record.mcap"))
         .map_err(String::from)
         .and_then(|(r, _)| crate::figures::write_figures(&r, spec, &out))
