@@ -134,6 +134,12 @@ pub struct Observation<'a> {
     pub faulted: u64,
 }
 
+/// The membership bits of agents `indices` (bit `j` for agent `j`; an index beyond 63 names no
+/// bit: a scenario has at most 64 agents, none is folded onto another).
+pub fn agent_mask(indices: impl IntoIterator<Item = usize>) -> u64 {
+    indices.into_iter().fold(0, |m, j| m | 1u64.checked_shl(j as u32).unwrap_or(0))
+}
+
 impl Observation<'_> {
     /// Agent `j` is out (see [`Observation::out`]).
     pub fn is_out(&self, j: usize) -> bool {

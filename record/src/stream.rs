@@ -46,6 +46,21 @@ pub struct StreamReport {
     pub waits: u64,
 }
 
+impl StreamReport {
+    /// The line a run prints when its record is not whole (`None`: it is).
+    pub fn incomplete(&self) -> Option<String> {
+        (self.dropped + self.lost > 0 || self.error.is_some()).then(|| {
+            format!(
+                "record incomplete: {} rows written, {} dropped (the disk fell behind), {} lost{}",
+                self.rows,
+                self.dropped,
+                self.lost,
+                self.error.as_deref().map_or(String::new(), |e| format!(" after an error: {e}"))
+            )
+        })
+    }
+}
+
 /// A record being streamed to `dir`.
 pub struct RecordStream {
     producer: RowProducer,

@@ -16,7 +16,7 @@
 //! halts (a lone survivor) is faulted the same way: its halting answer is not applied.
 
 use crate::{FaultKind, Scenario, ScenarioError, Setup};
-use cohort_agents::interface::{Agent, Halt, Observation, Publication, TickOutcome};
+use cohort_agents::interface::{agent_mask, Agent, Halt, Observation, Publication, TickOutcome};
 use cohort_plant::collective::PlantFault;
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
 use cohort_plant::sensors::Sensors;
@@ -93,7 +93,7 @@ impl ClosedLoop {
             .iter()
             // A frozen agent answers no more either: in one thread the two are the same.
             .filter(|f| matches!(f.kind, FaultKind::Kill | FaultKind::Freeze))
-            .map(|f| ((f.at / period).round() as u64, f.agent))
+            .map(|f| (f.tick(period), f.agent))
             .collect();
         kills.sort();
         Ok(ClosedLoop {
@@ -161,7 +161,7 @@ impl ClosedLoop {
         }
         // Out this tick: what the runtime's tick message would say (faulted since the last;
         // in one thread nobody is ever late, so out and faulted are the same).
-        let out = self.out.iter().enumerate().filter(|(_, &o)| o != 0).fold(0u64, |m, (j, _)| m | 1u64.checked_shl(j as u32).unwrap_or(0));
+        let out = agent_mask((0..self.out.len()).filter(|&j| self.out[j] != 0));
         for i in 0..self.agents.len() {
             if !self.alive[i] {
                 self.outcomes[i] = None;

@@ -115,7 +115,7 @@ impl Metrics {
         let refs: Vec<References> = s.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect();
         let grasp = s.plant.payload.as_ref().and_then(|p| p.params(n).ok()).and_then(|p| GraspMatrix::new(&p.grasp).ok());
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
-        let mut kills: Vec<(u64, usize)> = s.faults.iter().map(|f| ((f.at / s.period).round() as u64, f.agent)).collect();
+        let mut kills: Vec<(u64, usize)> = s.faults.iter().map(|f| (f.tick(s.period), f.agent)).collect();
         kills.sort();
         Metrics {
             spec: s.criteria.clone(),

@@ -41,11 +41,21 @@ impl Degradation {
 }
 
 /// The first tick the state left the floor, and what left it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Divergence {
     pub tick: u64,
     pub what: String,
     pub value: f64,
+}
+
+impl std::fmt::Display for Divergence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "DIVERGED at tick {}: {} reached {:.3e} m (more than {DIVERGED_DISTANCE} m from the origin)",
+            self.tick, self.what, self.value
+        )
+    }
 }
 
 /// Counts every agent's degraded ticks and watches for divergence.
@@ -63,7 +73,7 @@ impl DegradationLog {
         let mut planned_from = vec![u64::MAX; s.agents.len()];
         for f in &s.faults {
             if let Some(p) = planned_from.get_mut(f.agent) {
-                *p = (*p).min((f.at / s.period).round() as u64);
+                *p = (*p).min(f.tick(s.period));
             }
         }
         DegradationLog {

@@ -81,11 +81,12 @@ impl<S: RowSink> Recorder<S> {
         let n = s.agents.len();
         let grasp = grasp_of(scenario);
         let links = grasp.as_ref().map_or(0, |g| g.links().len());
-        let width = columns(scenario).len();
+        let refs = refs_of(scenario);
+        let width = record_schema::columns(s, &refs, grasp.as_ref().map_or(&[][..], |g| g.links())).len();
         Recorder {
             sink,
             width,
-            refs: refs_of(scenario),
+            refs,
             grasp,
             internal: vec![0.0; links],
             applied: vec![Vector2::zeros(); n],

@@ -4,7 +4,7 @@
 //! a real-time run shows where misses made the run differ from its controllers' intent.
 
 use clap::Args;
-use cohort_agents::interface::{Observation, Publication, PUBLICATION_LEN};
+use cohort_agents::interface::{agent_mask, Observation, Publication, PUBLICATION_LEN};
 use cohort_plant::hosted::{Sensing, MAX_SENSING_LEN};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -67,9 +67,7 @@ fn run(args: &ReplayArgs) -> Result<bool, String> {
             seen[j] = Publication::from_values(&pub_buf);
         }
         // Who was out (and faulted) at tick k: the record keeps the tick's word.
-        let mask = |f: &dyn Fn(f64) -> bool| {
-            (0..n).filter(|&j| f(membership[j][k])).fold(0u64, |m, j| m | 1u64.checked_shl(j as u32).unwrap_or(0))
-        };
+        let mask = |f: &dyn Fn(f64) -> bool| agent_mask((0..n).filter(|&j| f(membership[j][k])));
         let (out, faulted) = (mask(&|v| v != 0.0), mask(&|v| v == 2.0));
         for i in 0..n {
             if safe[i][k] != 0.0 || safe[i][k + 1] != 0.0 {

@@ -118,13 +118,7 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         }
     }
     if let Some(d) = metrics.diverged() {
-        println!(
-            "DIVERGED at tick {}: {} reached {:.3e} m (more than {} m from the origin)",
-            d.tick,
-            d.what,
-            d.value,
-            cohort_scenario::degradation::DIVERGED_DISTANCE
-        );
+        println!("{d}");
     }
     println!("\ncriterion                        measured    bound");
     let results = metrics.results();
@@ -133,13 +127,8 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     }
     let written = recorder.into_sink().finish();
     println!("\nrecord: {0}/record.mcap, {0}/record.csv ({1} rows)", out.display(), written.rows);
-    if written.dropped + written.lost > 0 || written.error.is_some() {
-        println!(
-            "record incomplete: {} dropped, {} lost{}",
-            written.dropped,
-            written.lost,
-            written.error.as_deref().map_or(String::new(), |e| format!(" after an error: {e}"))
-        );
+    if let Some(line) = written.incomplete() {
+        println!("{line}");
     }
     match cohort_record::read_mcap(&out.join("record.mcap"))
         .map_err(String::from)

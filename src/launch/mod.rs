@@ -244,7 +244,7 @@ fn supervise(
     let injections = spec
         .faults
         .iter()
-        .map(|f| ((f.at / spec.period).round() as u64, f.agent, if f.kind == FaultKind::Kill { libc::SIGKILL } else { libc::SIGSTOP }))
+        .map(|f| (f.tick(spec.period), f.agent, if f.kind == FaultKind::Kill { libc::SIGKILL } else { libc::SIGSTOP }))
         .collect();
     let cfg = LoopConfig {
         mode,

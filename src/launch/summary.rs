@@ -3,9 +3,11 @@
 //! runs, only when stdout is a terminal.
 
 use cohort_agents::interface::Halt;
+use cohort_record::StreamReport;
 use cohort_runtime::scheduler::{AgentFault, LoopResult, Mode, Progress};
 use cohort_runtime::stats::{table_header, table_row, Latency};
-use cohort_runtime::tick::{FaultCause, HoldPolicy, Readmit};
+use cohort_runtime::tick::{AgentCounts, FaultCause, HoldPolicy, Readmit};
+use cohort_scenario::degradation::Divergence;
 use cohort_scenario::{FaultKind, Scenario};
 use std::io::{IsTerminal, Write};
 use std::path::Path;
@@ -49,6 +51,12 @@ fn describe(f: &AgentFault) -> String {
     }
 }
 
+/// What the scheduler counted for one agent, by the names `timing.json` and `criteria.json`
+/// give them.
+fn ledger_counts(c: AgentCounts) -> [(&'static str, u64); 5] {
+    [("misses", c.misses), ("late_answers", c.late), ("out_for_lateness", c.benched), ("readmitted", c.readmitted), ("paused", c.paused)]
+}
+
 /// The cause's name in `timing.json`.
 fn cause_name(c: FaultCause) -> &'static str {
     match c {
@@ -59,30 +67,21 @@ fn cause_name(c: FaultCause) -> &'static str {
     }
 }
 
-/// The misses in a row behind a fault (0 for other causes).
-fn n_of(c: FaultCause) -> u32 {
-    match c {
-        FaultCause::Misses(n) => n,
-        _ => 0,
-    }
-}
-
 /// The scenario injected this fault: a fault of that agent planned no later, of a kind that
 /// causes it (a kill: the process exits; a freeze: silence, or lateness begun at the freeze).
 fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
     let spec = &scenario.spec;
     spec.faults.iter().any(|p| {
+        let at = p.tick(spec.period);
         p.agent == i
-            && ((p.at / spec.period).round() as u64) <= f.fault.tick
-            && match p.kind {
-                FaultKind::Kill => f.fault.cause == FaultCause::Exited,
+            && at <= f.fault.tick
+            && match (p.kind, f.fault.cause) {
+                (FaultKind::Kill, FaultCause::Exited) => true,
                 // Silent (lock-step), or late past the budget (latched policy) with the run of
                 // misses begun at the freeze (the first answer it cannot give), not before.
-                FaultKind::Freeze => match f.fault.tick.checked_sub(u64::from(n_of(f.fault.cause))) {
-                    _ if f.fault.cause == FaultCause::Silent => true,
-                    Some(before) if matches!(f.fault.cause, FaultCause::Misses(_)) => before + 1 >= (p.at / spec.period).round() as u64,
-                    _ => false,
-                },
+                (FaultKind::Freeze, FaultCause::Silent) => true,
+                (FaultKind::Freeze, FaultCause::Misses(n)) => f.fault.tick >= u64::from(n) && f.fault.tick + 1 >= at + u64::from(n),
+                _ => false,
             }
     })
 }
@@ -113,7 +112,7 @@ pub fn report(
     if mode == Mode::Realtime {
         println!("{}", table_row("scheduler wake-up", &r.wake.summary(), None));
     }
-    let total_misses: u64 = r.misses.iter().sum();
+    let total_misses: u64 = r.counts.iter().map(|c| c.misses).sum();
     println!("{}", table_row("end-to-end tick", &r.end_to_end.summary(), (mode == Mode::Realtime).then_some(total_misses)));
     for i in 0..r.compute.len() {
         println!("{}", table_row(&format!("agent {i} compute"), &r.compute[i].summary(), None));
@@ -122,7 +121,7 @@ pub fn report(
             table_row(
                 &format!("agent {i} state→command"),
                 &r.state_to_command[i].summary(),
-                (mode == Mode::Realtime).then_some(r.misses[i])
+                (mode == Mode::Realtime).then_some(r.counts[i].misses)
             )
         );
     }
@@ -169,14 +168,7 @@ pub fn report(
     // What the scheduler counted per agent joins what the plant counted, in criteria.json too.
     if let Some(agents) = verdict.as_mut().and_then(|v| v["agents"].as_array_mut()) {
         for (i, a) in agents.iter_mut().enumerate().take(r.counts.len()) {
-            let c = r.counts[i];
-            for (k, n) in [
-                ("misses", c.misses),
-                ("late_answers", c.late),
-                ("out_for_lateness", c.benched),
-                ("readmitted", c.readmitted),
-                ("paused", c.paused),
-            ] {
+            for (k, n) in ledger_counts(r.counts[i]) {
                 a[k] = serde_json::json!(n);
             }
         }
@@ -248,28 +240,20 @@ pub fn report(
         );
     }
     let diverged = verdict.as_ref().map(|v| v["diverged"].clone()).filter(|d| !d.is_null());
-    if let Some(d) = &diverged {
-        println!(
-            "DIVERGED at tick {}: {} reached {:.3e} m (more than {} m from the origin)",
-            d["tick"],
-            d["what"].as_str().unwrap_or("?"),
-            d["value"].as_f64().unwrap_or(f64::NAN),
-            cohort_scenario::degradation::DIVERGED_DISTANCE
-        );
+    if let Some(d) = diverged.as_ref().and_then(|d| serde_json::from_value::<Divergence>(d.clone()).ok()) {
+        println!("{d}");
     }
     let agent_json = |i: usize| {
-        let c = r.counts[i];
-        serde_json::json!({
+        let mut a = serde_json::json!({
             "compute_ns": r.compute[i].summary(),
             "state_to_command_ns": r.state_to_command[i].summary(),
-            "misses": r.misses[i],
-            "late_answers": c.late,
-            "out_for_lateness": c.benched,
-            "readmitted": c.readmitted,
-            "paused": c.paused,
             "fault": r.faults[i].as_ref().map(|f| serde_json::json!({"tick": f.fault.tick, "cause": cause_name(f.fault.cause), "why": describe(f), "injected": injected(scenario, i, f)})),
             "actuators": degraded(i),
-        })
+        });
+        for (k, n) in ledger_counts(r.counts[i]) {
+            a[k] = serde_json::json!(n);
+        }
+        a
     };
     let timing = serde_json::json!({
         "mode": format!("{mode:?}"),
@@ -331,14 +315,15 @@ pub fn report(
     println!("\nrecord: {0}/record.mcap, {0}/record.csv; histograms: {0}/*.hgrm; summary: {0}/timing.json", out.display());
     let rec = &verdict["record"];
     let n = |k: &str| rec[k].as_u64().unwrap_or(0);
-    if n("dropped") + n("lost") > 0 || !rec["error"].is_null() {
-        println!(
-            "record incomplete: {} rows written, {} dropped (the disk fell behind), {} lost{}",
-            n("rows"),
-            n("dropped"),
-            n("lost"),
-            rec["error"].as_str().map_or(String::new(), |e| format!(" after an error: {e}"))
-        );
+    let written = StreamReport {
+        rows: n("rows"),
+        dropped: n("dropped"),
+        lost: n("lost"),
+        error: rec["error"].as_str().map(String::from),
+        ..StreamReport::default()
+    };
+    if let Some(line) = written.incomplete() {
+        println!("{line}");
     }
     let completed = !r.interrupted && r.plant_died.is_none() && verdict["fault"].is_null() && r.ticks_done > 0;
     let ok = completed && unexpected.is_empty() && all && diverged.is_none() && ticks_lost == 0;

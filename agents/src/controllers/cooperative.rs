@@ -3,7 +3,7 @@
 //! of a neighbour by the runtime's word (S11) and the law of [`crate::wmm::cooperative`].
 
 use super::BuildContext;
-use crate::interface::{Command, CommandKind, Controller, Diagnostics, Halt, Observation, Publication, Sensing};
+use crate::interface::{agent_mask, Command, CommandKind, Controller, Diagnostics, Halt, Observation, Publication, Sensing};
 use crate::payload::{estimate, AgentShare, GraspMatrix, PayloadLaw, PinMeasurement, PoseReference};
 use crate::reference::{PathSpec, PointPath, PosePath};
 use crate::wmm::cooperative::{CooperativeGains, CooperativeInputs, CooperativeLaw, CooperativeOutput, PointReference};
@@ -237,8 +237,7 @@ impl Controller for CooperativeController {
     }
 
     fn lost_neighbours(&self) -> u64 {
-        // Agent j is bit j of 64 (a scenario has at most 64 agents); none is folded onto another.
-        self.alive.iter().enumerate().filter(|(_, &a)| !a).fold(0, |m, (j, _)| m | 1u64.checked_shl(j as u32).unwrap_or(0))
+        agent_mask((0..self.alive.len()).filter(|&j| !self.alive[j]))
     }
 
     fn diagnostics(&self) -> Diagnostics {

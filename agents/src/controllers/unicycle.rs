@@ -3,7 +3,7 @@
 //! scenario when the controller's own table names none.
 
 use super::BuildContext;
-use crate::interface::{Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
+use crate::interface::{agent_mask, Command, CommandKind, Controller, Diagnostics, Observation, Publication, Sensing};
 use crate::unicycle::avoidance::StaticObstacleSpec;
 use crate::unicycle::law::MAX_NEIGHBOURS;
 use crate::unicycle::{FormationConfig, FormationController, TrackingConfig, TrackingController};
@@ -212,7 +212,7 @@ impl Controller for UnicycleFormation {
 
     fn lost_neighbours(&self) -> u64 {
         match self.leader {
-            Some(l) if self.leader_out => 1u64.checked_shl(l as u32).unwrap_or(0),
+            Some(l) if self.leader_out => agent_mask([l]),
             _ => 0,
         }
     }

@@ -56,7 +56,6 @@ pub struct LoopResult {
     pub end_to_end: Latency,
     pub compute: Vec<Latency>,
     pub state_to_command: Vec<Latency>,
-    pub misses: Vec<u64>,
     /// What the ledger counted per agent: misses, late answers, times out and back in.
     pub counts: Vec<AgentCounts>,
     /// Each agent's fault (tick and cause), and the cause in words.
@@ -129,7 +128,6 @@ where
         end_to_end: Latency::new("end-to-end tick"),
         compute: (0..n).map(|i| Latency::new(format!("agent {i} compute"))).collect(),
         state_to_command: (0..n).map(|i| Latency::new(format!("agent {i} state→command"))).collect(),
-        misses: vec![0; n],
         counts: vec![AgentCounts::default(); n],
         faults: vec![None; n],
         plant_died: None,
@@ -340,7 +338,6 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
 
     fn finish(mut self) -> LoopResult {
         for i in 0..self.cfg.agents {
-            self.res.misses[i] = self.ledger.misses(i);
             self.res.counts[i] = self.ledger.counts(i);
             self.res.faults[i] = self.ledger.fault_of(i).map(|fault| {
                 let why = match fault.cause {

@@ -302,12 +302,12 @@ fn realtime_holds_late_answers_then_puts_the_agent_out_past_the_hold_budget() {
     assert_eq!(r.counts[1].benched, 1);
     assert_eq!(r.counts[1].readmitted, 0, "never in time again");
     // Misses 250 … 298 (the answer to 299 has no deadline in this run); each is also late.
-    assert_eq!(r.misses[1], 49);
+    assert_eq!(r.counts[1].misses, 49);
     assert!(r.counts[1].late >= 48, "{:?}", r.counts[1]);
     // Over budget until it is out; then its misses no longer make every tick over budget.
     assert_eq!((r.over_budget, r.first_over), (3, Some(250)));
     assert!(r.faults[0].is_none());
-    assert_eq!(r.misses[0], 0);
+    assert_eq!(r.counts[0].misses, 0);
     // Its late answers never applied: held at 251 and 252, out (safe) from 253 on.
     assert_eq!(w.masks(250), (0b11, 0));
     assert_eq!(w.masks(251), (0b01, 0));
@@ -342,7 +342,7 @@ fn realtime_latched_policy_faults_past_the_hold_budget() {
     cfg.hold.readmit = Readmit::Latched;
     let r = go(&cfg, &w);
     assert_eq!(fault(&r, 1), Some((252, "3 deadline misses in a row, past the hold budget (latched)".into())));
-    assert_eq!(r.misses[1], 3, "a faulted agent's misses are no longer counted");
+    assert_eq!(r.counts[1].misses, 3, "a faulted agent's misses are no longer counted");
     assert_eq!(w.masks(253), (0b01, 0b10));
 }
 
@@ -369,7 +369,7 @@ fn a_pause_is_safe_for_one_tick_and_stays_in_in_both_modes() {
         let r = go(&config(mode, 2, 260), &w);
         assert!(r.faults.iter().all(Option::is_none), "{mode:?}: a pause is no fault");
         assert_eq!(r.counts[1].paused, 3, "{mode:?}");
-        assert_eq!(r.misses[1], 0, "{mode:?}: a pause is an answer in time");
+        assert_eq!(r.counts[1].misses, 0, "{mode:?}: a pause is an answer in time");
         for k in 231..234 {
             let t = w.released.borrow()[k];
             assert_eq!((t.apply_mask, t.safe_mask, t.out_mask), (0b01, 0b10, 0), "{mode:?} tick {k}");
@@ -385,7 +385,7 @@ fn realtime_misses_in_the_grace_are_counted_but_fault_nobody() {
     let w = World::new(vec![late]);
     let r = go(&config(Mode::Realtime, 1, 400), &w);
     assert!(r.faults[0].is_none());
-    assert_eq!(r.misses[0], 41);
+    assert_eq!(r.counts[0].misses, 41);
     assert_eq!(r.over_budget, 41);
     assert_eq!(w.masks(399).0, 1);
 }
@@ -396,7 +396,7 @@ fn realtime_warmup_runs_in_lockstep_and_is_never_a_miss() {
     let slow: Behaviour = Box::new(|k| Some(if k < WARMUP_TICKS { 3_000_000 } else { 100_000 }));
     let w = World::new(vec![slow]);
     let r = go(&config(Mode::Realtime, 1, 150), &w);
-    assert_eq!(r.misses[0], 0);
+    assert_eq!(r.counts[0].misses, 0);
     assert_eq!(r.wake.count(), 50, "only paced ticks are timed as wake-ups");
 }
 
@@ -408,7 +408,7 @@ fn a_stalled_scheduler_shifts_the_schedule() {
     let r = go(&config(Mode::Realtime, 1, 200), &w);
     assert_eq!(r.overruns, 1);
     assert!(r.shifted_ns >= 29 * PERIOD_NS);
-    assert_eq!(r.misses[0], 0, "the answer was stamped before the late release");
+    assert_eq!(r.counts[0].misses, 0, "the answer was stamped before the late release");
     assert!(r.faults[0].is_none(), "one stall of the scheduler is not the agent's fault");
 }
 

@@ -328,11 +328,6 @@ impl TickLedger {
     pub fn fault_of(&self, i: usize) -> Option<Fault> {
         self.faults.get(i).copied().flatten()
     }
-
-    /// Deadline misses of agent `i` so far.
-    pub fn misses(&self, i: usize) -> u64 {
-        self.counts(i).misses
-    }
 }
 
 #[cfg(test)]

@@ -100,7 +100,7 @@ fn latched_policy_faults_past_the_hold_budget_and_an_answer_resets_the_run() {
     }
     assert_eq!(faulted_at, Some(5));
     assert_eq!(l.fault_of(0), Some(Fault { tick: 5, cause: FaultCause::Misses(3) }));
-    assert_eq!(l.misses(0), 5);
+    assert_eq!(l.counts(0).misses, 5);
 }
 
 #[test]
@@ -126,7 +126,7 @@ fn the_grace_counts_misses_but_never_faults() {
         let r = l.deadline(k, None, |_| true);
         assert!(r.faulted.is_empty());
     }
-    assert_eq!(l.misses(0), 500);
+    assert_eq!(l.counts(0).misses, 500);
     // The grace over, the run so far counts.
     assert!(l.deadline(500, latched(2), |_| true).faulted.contains(0));
 }
@@ -139,7 +139,7 @@ fn faulted_agents_are_neither_counted_nor_timed() {
     let r = l.deadline(1, latched(0), |_| true);
     assert_eq!(r.missed, set(&[1]));
     assert_eq!(r.last_stamp, None, "a faulted agent's answer does not time the tick");
-    assert_eq!(l.misses(0), 0);
+    assert_eq!(l.counts(0).misses, 0);
 }
 
 #[test]

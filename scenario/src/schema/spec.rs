@@ -70,6 +70,13 @@ pub struct FaultSpec {
     pub kind: FaultKind,
 }
 
+impl FaultSpec {
+    /// The tick the fault takes effect at, in a loop of `period` seconds.
+    pub fn tick(&self, period: f64) -> u64 {
+        (self.at / period).round() as u64
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FaultKind {
