@@ -133,3 +133,34 @@ fn a_disk_that_fills_mid_run_is_named_once_and_control_goes_on() {
     assert!(std::fs::read_to_string(&x).unwrap().lines().count() > 1000);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The record as an independent implementation reads it: the Python `mcap` reader with its
+/// ROS 2 decoder decodes every message of every channel, and each value equals the CSV's bit
+/// for bit, for each plant kind (WMMs with a bar, eight around a disc, unicycles among
+/// obstacles, the arm at a wall). Needs python3 with `mcap` and `mcap-ros2-support`
+/// (`.ci/run` installs them and runs this).
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support); .ci/run installs them and runs it"]
+fn an_independent_reader_decodes_every_message_bit_for_bit() {
+    let _serial = SERIAL.lock();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/decode_record.py");
+    for case in ["s05_two_wmm_bar.toml", "s10_ring_8.toml", "s02_unicycle_obstacle.toml", "s09_force_control.toml"] {
+        let run = tmp("record", &format!("python-{case}"));
+        let o = cohort(&["launch", &scenario(case), "--mode", "lockstep", "--duration", "2", "--record", run.to_str().unwrap()]);
+        // A short run may miss its criteria (exit 1); the record is whole either way.
+        assert!(matches!(o.status.code(), Some(0 | 1)), "{case}: {}", text(&o));
+        let d = Command::new("python3").arg(script).arg(&run).output().expect("python3");
+        let out = text(&d);
+        assert!(d.status.success(), "{case}: {out}");
+        assert!(out.contains("bit for bit") && out.contains("agent0"), "{case}: {out}");
+        if case.starts_with("s10") {
+            assert!(out.contains("'agent7'") && out.contains("'payload'"), "{out}");
+        }
+        if case.starts_with("s02") {
+            assert!(out.contains("'obstacle0'"), "{out}");
+        }
+        if case.starts_with("s09") {
+            assert!(out.contains("'wall'"), "{out}");
+        }
+    }
+}

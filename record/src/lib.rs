@@ -1,13 +1,17 @@
-//! A run's record: the column table every tool reads, and its sinks (CSV, MCAP), written at
-//! once or streamed from a lock-free ring by a writer thread. Knows nothing of controllers,
+//! A run's record: the column table every tool reads, and its sinks (CSV, MCAP of typed ROS 2
+//! messages and Foxglove's scene), streamed from a lock-free ring by a writer thread. Knows nothing of controllers,
 //! scenarios or processes.
 
+pub mod cdr;
+pub mod foxglove;
 mod mcap_io;
 mod ring;
+mod schema;
 mod stream;
 mod table;
 
-pub use mcap_io::{read_mcap, write_mcap, McapRows, RecordError};
+pub use mcap_io::{now_ns, read_mcap, DerivedChannel, McapRows, RecordError, RecordLayout};
 pub use ring::{row_ring, RowConsumer, RowProducer};
+pub use schema::{layout, ChannelLayout, Column, SchemaError};
 pub use stream::{RecordStream, StreamOptions, StreamReport};
 pub use table::Record;

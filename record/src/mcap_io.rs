@@ -1,9 +1,12 @@
-//! The run's record as MCAP: one channel per group of columns (`payload`, `agent0`, …),
-//! JSON-encoded messages with JSON schemas, so Foxglove and PlotJuggler open it as it is;
-//! zstd-compressed chunks. [`McapRows`] encodes rows one by one (the streaming writer's and
-//! [`write_mcap`]'s one encoder); [`read_mcap`] reads a finished file, or what a run that was
-//! killed had flushed.
+//! The run's record as MCAP: one channel per group of columns (`/payload`, `/agent0`, …), each
+//! a ROS 2 message (`ros2msg` schema, CDR body, every value a `float64` with its unit in the
+//! schema), so Foxglove, PlotJuggler and ROS 2 tools decode it as it is; channels derived from
+//! the rows in the writer thread (the 3D scene) beside them; zstd-compressed chunks; `log_time`
+//! on the wall clock (the run's start plus the tick's time). [`McapRows`] encodes rows one by
+//! one; [`read_mcap`] reads a finished file, or what a killed run had flushed.
 
+use crate::cdr::{read_f64s, CdrWriter};
+use crate::schema::{layout, ChannelLayout, Column, SchemaError};
 use crate::Record;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -20,10 +23,10 @@ pub enum RecordError {
     Mcap(#[from] mcap::McapError),
     #[error("{0}")]
     Json(#[from] serde_json::Error),
-    #[error("record has no time column")]
-    NoTimeColumn,
-    #[error("message is not a JSON object")]
-    NotAnObject,
+    #[error("record schema: {0}")]
+    Schema(#[from] SchemaError),
+    #[error("channel {topic}: {message}")]
+    Message { topic: String, message: String },
 }
 
 /// An MCAP error in words, with the operating system's own for an I/O one ("No space left on
@@ -46,79 +49,132 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RecordError + '_ {
     move |source| RecordError::Io { path: path.to_path_buf(), source }
 }
 
-/// Column `a.b.c` belongs to group `a` with field `b.c`; `time` goes into every message.
-fn groups(names: &[String]) -> BTreeMap<String, Vec<(String, usize)>> {
-    let mut g: BTreeMap<String, Vec<(String, usize)>> = BTreeMap::new();
-    for (i, name) in names.iter().enumerate() {
-        if name == "time" {
-            continue;
-        }
-        let (group, field) = name.split_once('.').unwrap_or(("plant", name.as_str()));
-        g.entry(group.to_string()).or_default().push((field.to_string(), i));
-    }
-    g
+/// A channel computed from the rows by the writer thread, off the control loop (the 3D
+/// scene): at most one message per `interval_ns` of tick time.
+pub trait DerivedChannel: Send {
+    fn topic(&self) -> String;
+    /// ROS 2 type name and definition (`ros2msg`).
+    fn schema_name(&self) -> String;
+    fn schema(&self) -> String;
+    fn interval_ns(&self) -> u64;
+    /// Encodes the message for `row` (columns in record order) into `buf` as CDR.
+    fn encode(&mut self, row: &[f64], stamp_ns: u64, buf: &mut Vec<u8>);
 }
 
-/// Encodes rows into an MCAP file, one message per group of columns per row.
+/// What a record holds: the run's id, its columns, the channels derived from them, and the
+/// wall-clock time of tick time 0.
+pub struct RecordLayout {
+    pub scenario_id: String,
+    pub columns: Vec<Column>,
+    pub derived: Vec<Box<dyn DerivedChannel>>,
+    /// ns since the UNIX epoch at tick time 0: each message's `log_time` is this plus its time.
+    pub start_ns: u64,
+}
+
+impl RecordLayout {
+    /// Columns alone, starting now.
+    pub fn new(scenario_id: &str, columns: Vec<Column>) -> Self {
+        RecordLayout { scenario_id: scenario_id.to_string(), columns, derived: Vec::new(), start_ns: now_ns() }
+    }
+
+    pub fn names(&self) -> Vec<String> {
+        self.columns.iter().map(|c| c.name.clone()).collect()
+    }
+}
+
+/// The wall clock, ns since the UNIX epoch.
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Metadata key of a record channel: its columns, comma-separated, in CDR order.
+const COLUMNS_KEY: &str = "cohort.columns";
+
+/// One channel of the file being written: a record group, or a derived one.
+struct Data {
+    id: u16,
+    columns: Vec<usize>,
+}
+
+struct Derived {
+    id: u16,
+    channel: Box<dyn DerivedChannel>,
+    next_ns: u64,
+}
+
+/// Encodes rows into an MCAP file, one message per channel per row.
 pub struct McapRows<W: std::io::Write + std::io::Seek> {
     writer: mcap::Writer<W>,
-    channels: Vec<(u16, Vec<(String, usize)>)>,
+    data: Vec<Data>,
+    derived: Vec<Derived>,
     time: usize,
-    text: Vec<u8>,
+    start_ns: u64,
+    buf: Vec<u8>,
 }
 
 impl McapRows<BufWriter<std::fs::File>> {
-    /// Creates `path` for a record with columns `names` (one of them `time`).
-    pub fn create(path: &Path, scenario_id: &str, names: &[String]) -> Result<Self, RecordError> {
+    /// Creates `path` for a record laid out as `layout`.
+    pub fn create(path: &Path, layout: RecordLayout) -> Result<Self, RecordError> {
         let file = std::fs::File::create(path).map_err(io(path))?;
-        McapRows::new(BufWriter::new(file), scenario_id, names)
-            .map_err(|e| RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() })
+        McapRows::new(BufWriter::new(file), layout).map_err(|e| RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() })
     }
 }
 
 impl<W: std::io::Write + std::io::Seek> McapRows<W> {
-    pub fn new(w: W, scenario_id: &str, names: &[String]) -> Result<Self, RecordError> {
-        let time = names.iter().position(|n| n == "time").ok_or(RecordError::NoTimeColumn)?;
+    pub fn new(w: W, layout: RecordLayout) -> Result<Self, RecordError> {
+        let channels = self::layout(&layout.columns)?;
+        let time = layout.columns.iter().position(|c| c.name == "time").ok_or(SchemaError::NoTime)?;
         // Compressed chunks, compressed on this thread (no threads of the crate's own).
-        let mut writer = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).create(w)?;
-        let mut channels = Vec::new();
-        for (group, fields) in groups(names) {
-            let mut props = serde_json::Map::new();
-            props.insert("time".into(), serde_json::json!({"type": "number", "description": "simulated time, s"}));
-            for (f, _) in &fields {
-                props.insert(f.clone(), serde_json::json!({"type": "number"}));
-            }
-            let schema = serde_json::json!({"type": "object", "title": format!("cohort.{group}"), "properties": props});
-            let sid = writer.add_schema(&format!("cohort.{group}"), "jsonschema", schema.to_string().as_bytes())?;
-            let mut meta = BTreeMap::new();
-            meta.insert("scenario".to_string(), scenario_id.to_string());
-            let cid = writer.add_channel(sid, &format!("/{group}"), "json", &meta)?;
-            channels.push((cid, fields));
+        let mut writer =
+            mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).profile("ros2").create(w)?;
+        let mut meta = BTreeMap::from([("scenario".to_string(), layout.scenario_id.clone())]);
+        meta.insert("start_time_ns".into(), layout.start_ns.to_string());
+        meta.insert("columns".into(), layout.columns.len().to_string());
+        writer.write_metadata(&mcap::records::Metadata { name: "cohort".into(), metadata: meta })?;
+        let mut data = Vec::new();
+        for ChannelLayout { topic, schema_name, schema, columns } in channels {
+            let sid = writer.add_schema(&schema_name, "ros2msg", schema.as_bytes())?;
+            let names: Vec<&str> = columns.iter().map(|&c| layout.columns[c].name.as_str()).collect();
+            let meta = BTreeMap::from([(COLUMNS_KEY.to_string(), names.join(","))]);
+            let id = writer.add_channel(sid, &topic, "cdr", &meta)?;
+            data.push(Data { id, columns });
+        }
+        let mut derived = Vec::new();
+        for channel in layout.derived {
+            let sid = writer.add_schema(&channel.schema_name(), "ros2msg", channel.schema().as_bytes())?;
+            let id = writer.add_channel(sid, &channel.topic(), "cdr", &BTreeMap::new())?;
+            derived.push(Derived { id, channel, next_ns: 0 });
         }
         // The header, schemas and channels on disk now: a record killed before its first rows
         // still names its columns, and a disk that cannot take them fails the start.
         writer.flush()?;
-        Ok(McapRows { writer, channels, time, text: Vec::new() })
+        Ok(McapRows { writer, data, derived, time, start_ns: layout.start_ns, buf: Vec::new() })
     }
 
-    /// Writes row number `seq` (values in column order).
-    pub fn write(&mut self, seq: u32, row: &[f64]) -> Result<(), RecordError> {
-        use std::io::Write as _;
+    /// Writes row number `seq` (values in column order). The sequence wraps at 2³², as MCAP's
+    /// does; readers order by position, never by it.
+    pub fn write(&mut self, seq: u64, row: &[f64]) -> Result<(), RecordError> {
         let t = row.get(self.time).copied().unwrap_or(f64::NAN);
-        let stamp = if t.is_finite() { (t * 1e9).round().max(0.0) as u64 } else { 0 };
-        for (cid, fields) in &self.channels {
-            // JSON written in place: serde_json's numbers (a non-finite one is null), no
-            // allocation per value.
-            self.text.clear();
-            self.text.extend_from_slice(b"{\"time\":");
-            serde_json::to_writer(&mut self.text, &t)?;
-            for (f, col) in fields {
-                let _ = write!(self.text, ",\"{f}\":");
-                serde_json::to_writer(&mut self.text, &row.get(*col).copied().unwrap_or(f64::NAN))?;
+        let t_ns = if t.is_finite() { (t * 1e9).round().max(0.0) as u64 } else { 0 };
+        let stamp = self.start_ns.saturating_add(t_ns);
+        for d in &self.data {
+            let mut w = CdrWriter::new(&mut self.buf);
+            for &c in &d.columns {
+                w.f64(row.get(c).copied().unwrap_or(f64::NAN));
             }
-            self.text.push(b'}');
-            let header = mcap::records::MessageHeader { channel_id: *cid, sequence: seq, log_time: stamp, publish_time: stamp };
-            self.writer.write_to_known_channel(&header, &self.text)?;
+            let header = mcap::records::MessageHeader { channel_id: d.id, sequence: seq as u32, log_time: stamp, publish_time: stamp };
+            self.writer.write_to_known_channel(&header, &self.buf)?;
+        }
+        for d in &mut self.derived {
+            if t_ns < d.next_ns {
+                continue;
+            }
+            // On a fixed grid of tick time (30 Hz is 30 updates a second, not 29.4).
+            let every = d.channel.interval_ns().max(1);
+            d.next_ns = (d.next_ns + every).max(t_ns.saturating_sub(every) + 1);
+            d.channel.encode(row, stamp, &mut self.buf);
+            let header = mcap::records::MessageHeader { channel_id: d.id, sequence: seq as u32, log_time: stamp, publish_time: stamp };
+            self.writer.write_to_known_channel(&header, &self.buf)?;
         }
         Ok(())
     }
@@ -136,19 +192,6 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
     }
 }
 
-pub fn write_mcap(path: &Path, scenario_id: &str, record: &Record) -> Result<(), RecordError> {
-    let named = |e: RecordError| RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() };
-    let mut w = McapRows::create(path, scenario_id, &record.names)?;
-    let mut row = vec![0.0; record.names.len()];
-    for r in 0..record.rows() {
-        for (v, c) in row.iter_mut().zip(&record.columns) {
-            *v = c[r];
-        }
-        w.write(r as u32, &row).map_err(named)?;
-    }
-    w.finish().map_err(named)
-}
-
 /// Reads a record back from an MCAP file written by [`McapRows`]. A file a run did not
 /// finish (it was killed, or the disk filled) is read up to its last complete chunk; then the
 /// second value says so.
@@ -159,11 +202,19 @@ pub fn read_mcap(path: &Path) -> Result<(Record, Option<String>), RecordError> {
     })
 }
 
+/// A record channel's columns, from its metadata.
+fn channel_columns(c: &mcap::Channel) -> Option<Vec<String>> {
+    c.metadata.get(COLUMNS_KEY).map(|s| s.split(',').map(String::from).collect())
+}
+
 fn read(path: &Path) -> Result<(Record, Option<String>), RecordError> {
     let bytes = std::fs::read(path).map_err(io(path))?;
-    let mut columns: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    let mut time: Vec<f64> = Vec::new();
-    let mut seen_time = std::collections::BTreeSet::new();
+    // Columns in order of their channel, then their place in it; `time` from the first.
+    let mut names: Vec<String> = vec!["time".into()];
+    let mut columns: Vec<Vec<f64>> = vec![Vec::new()];
+    let mut channels: BTreeMap<u16, Vec<usize>> = BTreeMap::new();
+    let mut first: Option<u16> = None;
+    let mut values = Vec::new();
     let mut truncated = None;
     for m in mcap::MessageStream::new(&bytes)? {
         let m = match m {
@@ -173,29 +224,37 @@ fn read(path: &Path) -> Result<(Record, Option<String>), RecordError> {
                 break;
             }
         };
-        let group = m.channel.topic.trim_start_matches('/').to_string();
-        let v: serde_json::Value = serde_json::from_slice(&m.data)?;
-        let obj = v.as_object().ok_or(RecordError::NotAnObject)?;
-        let t = obj.get("time").and_then(|t| t.as_f64()).unwrap_or(f64::NAN);
-        if seen_time.insert(m.sequence) {
-            time.push(t);
-        }
-        for (k, val) in obj {
-            if k == "time" {
-                continue;
+        if let std::collections::btree_map::Entry::Vacant(slot) = channels.entry(m.channel.id) {
+            let Some(cols) = channel_columns(&m.channel) else { continue };
+            let mut at = Vec::new();
+            for name in cols {
+                if name == "time" {
+                    at.push(0);
+                    continue;
+                }
+                names.push(name);
+                columns.push(Vec::new());
+                at.push(columns.len() - 1);
             }
-            let name = if group == "plant" { k.clone() } else { format!("{group}.{k}") };
-            columns.entry(name).or_default().push(val.as_f64().unwrap_or(f64::NAN));
+            first.get_or_insert(m.channel.id);
+            slot.insert(at);
+        }
+        let at = &channels[&m.channel.id];
+        let bad = |message: String| RecordError::Message { topic: m.channel.topic.clone(), message };
+        read_f64s(&m.data, &mut values).map_err(|e| bad(e.to_string()))?;
+        if values.len() != at.len() {
+            return Err(bad(format!("{} values, its schema has {}", values.len(), at.len())));
+        }
+        for (&c, &v) in at.iter().zip(&values) {
+            if c != 0 || first == Some(m.channel.id) {
+                columns[c].push(v);
+            }
         }
     }
-    // Only whole rows: every column as long as the time column.
-    let rows = columns.values().map(Vec::len).chain([time.len()]).min().unwrap_or(0);
-    time.truncate(rows);
-    let mut r = Record { names: vec!["time".into()], columns: vec![time] };
-    for (k, mut v) in columns {
-        v.truncate(rows);
-        r.names.push(k);
-        r.columns.push(v);
+    // Only whole rows: every column as long as the shortest.
+    let rows = columns.iter().map(Vec::len).min().unwrap_or(0);
+    for c in &mut columns {
+        c.truncate(rows);
     }
-    Ok((r, truncated))
+    Ok((Record { names, columns }, truncated))
 }

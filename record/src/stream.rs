@@ -3,7 +3,7 @@
 //! `record.csv`, so memory does not grow with the run and a run that is killed keeps all but
 //! its last chunk. A disk that fails is reported once, with the path; the loop never waits.
 
-use crate::mcap_io::{McapRows, RecordError};
+use crate::mcap_io::{McapRows, RecordError, RecordLayout};
 use crate::ring::{row_ring, RowConsumer, RowProducer};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -71,12 +71,13 @@ pub struct RecordStream {
 }
 
 impl RecordStream {
-    /// Creates `dir/record.mcap` and `dir/record.csv` for columns `names` (errors here name the
-    /// file) and starts the writer thread.
-    pub fn start(dir: &Path, scenario_id: &str, names: Vec<String>, opts: StreamOptions) -> Result<RecordStream, RecordError> {
+    /// Creates `dir/record.mcap` and `dir/record.csv` laid out as `layout` (errors here name
+    /// the file) and starts the writer thread.
+    pub fn start(dir: &Path, layout: RecordLayout, opts: StreamOptions) -> Result<RecordStream, RecordError> {
         let mcap_path = dir.join("record.mcap");
         let csv_path = dir.join("record.csv");
-        let mcap = McapRows::create(&mcap_path, scenario_id, &names)?;
+        let names = layout.names();
+        let mcap = McapRows::create(&mcap_path, layout)?;
         let file = std::fs::File::create(&csv_path).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
         let mut csv = std::io::BufWriter::new(file);
         writeln!(csv, "{}", names.join(",")).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
@@ -202,7 +203,7 @@ impl Writer {
     fn write(&mut self, seq: u64, row: &[f64], line: &mut String) -> Result<(), String> {
         use std::fmt::Write as _;
         if let Some(m) = &mut self.mcap {
-            m.write(seq as u32, row).map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
+            m.write(seq, row).map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
         }
         line.clear();
         for (k, v) in row.iter().enumerate() {
@@ -245,15 +246,16 @@ mod tests {
     use super::*;
     use crate::read_mcap;
 
-    fn names() -> Vec<String> {
-        ["time", "payload.x", "agent0.command[0]"].iter().map(|s| s.to_string()).collect()
+    fn names() -> RecordLayout {
+        let columns = ["time", "payload.x", "agent0.command[0]"].iter().map(|s| crate::Column::new(*s, "")).collect();
+        RecordLayout::new("T", columns)
     }
 
     #[test]
     fn a_streamed_record_reads_back_exactly() {
         let dir = std::env::temp_dir().join(format!("cohort-stream-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut s = RecordStream::start(&dir, "T", names(), StreamOptions { ring_rows: 64, ..StreamOptions::default() }).unwrap();
+        let mut s = RecordStream::start(&dir, names(), StreamOptions { ring_rows: 64, ..StreamOptions::default() }).unwrap();
         let rows: Vec<[f64; 3]> =
             (0..5000).map(|k| [k as f64 * 1e-3, (k as f64).sin(), if k == 7 { f64::NAN } else { 0.1 * k as f64 }]).collect();
         let mut queued = 0;
@@ -285,13 +287,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("cohort-stream-cut-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("r.mcap");
-        let mut w = McapRows::create(&path, "T", &names()).unwrap();
+        let mut w = McapRows::create(&path, names()).unwrap();
         for k in 0..1000u32 {
-            w.write(k, &[f64::from(k), 1.0, 2.0]).unwrap();
+            w.write(u64::from(k), &[f64::from(k), 1.0, 2.0]).unwrap();
         }
         w.flush().unwrap();
         for k in 1000..1500u32 {
-            w.write(k, &[f64::from(k), 1.0, 2.0]).unwrap();
+            w.write(u64::from(k), &[f64::from(k), 1.0, 2.0]).unwrap();
         }
         // Killed here: the second chunk was never written, nor the summary.
         std::mem::forget(w);
@@ -308,14 +310,14 @@ mod tests {
         // Every write to /dev/full fails with ENOSPC, as a full disk does.
         let _ = std::fs::remove_file(dir.join("record.mcap"));
         std::os::unix::fs::symlink("/dev/full", dir.join("record.mcap")).unwrap();
-        let e = RecordStream::start(&dir, "T", names(), StreamOptions::default()).err().unwrap().to_string();
+        let e = RecordStream::start(&dir, names(), StreamOptions::default()).err().unwrap().to_string();
         assert!(e.contains("record.mcap") && e.contains("No space left"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn an_unwritable_directory_is_named_at_start() {
-        let e = RecordStream::start(Path::new("/proc/no-such-dir"), "T", names(), StreamOptions::default()).err().unwrap();
+        let e = RecordStream::start(Path::new("/proc/no-such-dir"), names(), StreamOptions::default()).err().unwrap();
         assert!(e.to_string().contains("/proc/no-such-dir/record.mcap"), "{e}");
     }
 }

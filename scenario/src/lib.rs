@@ -7,6 +7,7 @@ pub mod criteria;
 pub mod degradation;
 pub mod record_schema;
 pub mod recorder;
+pub mod scene;
 mod schema;
 
 pub use schema::*;

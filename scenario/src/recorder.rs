@@ -9,7 +9,7 @@ use cohort_agents::payload::GraspMatrix;
 use cohort_plant::geometry::rotation;
 use cohort_plant::hosted::PlantModel;
 use cohort_plant::wmm::positions;
-pub use cohort_record::Record;
+pub use cohort_record::{Column, Record};
 use nalgebra::Vector2;
 
 /// Where a recorder's rows go: kept in memory ([`Record`]), or streamed to disk by the
@@ -55,16 +55,24 @@ fn refs_of(scenario: &Scenario) -> Vec<References> {
     scenario.spec.agents.iter().map(|a| crate::criteria::references(&a.controller)).collect()
 }
 
-/// The record's column names for `scenario` (what a streaming sink is created with).
-pub fn columns(scenario: &Scenario) -> Vec<String> {
+/// The record's columns for `scenario`, with their units (what a streaming sink is created with).
+pub fn columns(scenario: &Scenario) -> Vec<Column> {
     let grasp = grasp_of(scenario);
     record_schema::columns(&scenario.spec, &refs_of(scenario), grasp.as_ref().map_or(&[][..], |g| g.links()))
+}
+
+/// Everything a streamed record of `scenario` holds: its columns and the 3D scene derived
+/// from them, its log times starting now.
+pub fn layout(scenario: &Scenario) -> cohort_record::RecordLayout {
+    let mut l = cohort_record::RecordLayout::new(&scenario.spec.id, columns(scenario));
+    l.derived = crate::scene::channels(scenario);
+    l
 }
 
 impl Recorder<Record> {
     /// Keeps the record in memory (grows with the run: for in-process runs).
     pub fn new(scenario: &Scenario, every: u64) -> Self {
-        let names = columns(scenario);
+        let names: Vec<String> = columns(scenario).into_iter().map(|c| c.name).collect();
         let record = Record { columns: names.iter().map(|_| Vec::new()).collect(), names };
         Recorder::with_sink(scenario, every, record)
     }

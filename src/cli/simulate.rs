@@ -86,7 +86,7 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     let copy = out.join("scenario.toml");
     std::fs::copy(&args.scenario, &copy).map_err(|e| format!("{} → {}: {e}", args.scenario.display(), copy.display()))?;
     let opts = StreamOptions { lossless: true, ..StreamOptions::default() };
-    let stream = RecordStream::start(&out, &spec.id, cohort_scenario::recorder::columns(scenario), opts).map_err(|e| e.to_string())?;
+    let stream = RecordStream::start(&out, cohort_scenario::recorder::layout(scenario), opts).map_err(|e| e.to_string())?;
     let mut recorder = Recorder::with_sink(scenario, args.record_every, stream);
     println!(
         "{} — {}: {} agents, {} ticks of {} ms (lock-step, in-process)",

@@ -177,12 +177,12 @@ fn internal_panel(d: &Data) -> Panel {
 }
 
 impl Data<'_> {
-    /// `(legend name, column)` of every virtual link `internal.J-K` in the record.
+    /// `(legend name, column)` of every virtual link `internal.linkJ_K` in the record.
     fn link_columns(&self) -> Vec<(String, String)> {
         let mut links = Vec::new();
         for name in self.column_names() {
-            let Some(pair) = name.strip_prefix("internal.") else { continue };
-            let Some((j, k)) = pair.split_once('-') else { continue };
+            let Some(pair) = name.strip_prefix("internal.link") else { continue };
+            let Some((j, k)) = pair.split_once('_') else { continue };
             let (Ok(j), Ok(k)) = (j.parse::<usize>(), k.parse::<usize>()) else { continue };
             links.push((format!("{}–{}", self.name(j), self.name(k)), name.clone()));
         }

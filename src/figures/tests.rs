@@ -91,9 +91,9 @@ fn collective_columns(n: usize, links: bool) -> Vec<Col> {
         col("payload_ref.psi", |_| 0.0),
     ];
     if links {
-        c.push(col("internal.0-1", |t| 1.0 + (-t).exp()));
-        c.push(col("internal.0-2", |t| 1.0 - 0.5 * (-t).exp()));
-        c.push(col("internal.1-2", |t| 1.0 + 0.1 * (3.0 * t).sin()));
+        c.push(col("internal.link0_1", |t| 1.0 + (-t).exp()));
+        c.push(col("internal.link0_2", |t| 1.0 - 0.5 * (-t).exp()));
+        c.push(col("internal.link1_2", |t| 1.0 + 0.1 * (3.0 * t).sin()));
     }
     for i in 0..n {
         let a = i as f64 * std::f64::consts::TAU / n as f64;
@@ -251,7 +251,7 @@ fn missing_and_ragged_columns_draw_less_and_never_panic() {
             col("agent1.command[2]", |_| f64::INFINITY),
         ],
     );
-    partial.names.push("internal.0-1".into());
+    partial.names.push("internal.link0_1".into());
     partial.columns.push(vec![1.0; 7]);
     write_figures(&partial, &spec, &dir).unwrap();
     // Every column of every family dropped one at a time.

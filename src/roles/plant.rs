@@ -42,11 +42,14 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     // The flight recorder streams from here on (files created now: an unwritable record
     // directory fails the start, naming the file).
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
-    let names = cohort_scenario::recorder::columns(scenario);
+    let layout = cohort_scenario::recorder::layout(scenario);
     // Lock-step has no deadline: it waits for the disk rather than lose a row.
-    let opts =
-        StreamOptions { ring_rows: ring_rows(names.len(), scenario.spec.period), lossless: args.lockstep, ..StreamOptions::default() };
-    let stream = RecordStream::start(&args.out, &scenario.spec.id, names, opts).map_err(|e| e.to_string())?;
+    let opts = StreamOptions {
+        ring_rows: ring_rows(layout.columns.len(), scenario.spec.period),
+        lossless: args.lockstep,
+        ..StreamOptions::default()
+    };
+    let stream = RecordStream::start(&args.out, layout, opts).map_err(|e| e.to_string())?;
     let mut recorder = Recorder::with_sink(scenario, 1, stream);
     let mut held: Vec<Option<Command>> = vec![None; n];
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
