@@ -1,15 +1,18 @@
 //! A run's record: the column table every tool reads, and its sinks (CSV, MCAP of typed ROS 2
-//! messages and Foxglove's scene), streamed from a lock-free ring by a writer thread. Knows nothing of controllers,
-//! scenarios or processes.
+//! messages and Foxglove's scene), streamed from a lock-free ring by a writer thread, and served
+//! live over the Foxglove WebSocket protocol. Knows nothing of controllers, scenarios or
+//! processes.
 
 pub mod cdr;
 pub mod foxglove;
+mod live;
 mod mcap_io;
 mod ring;
 mod schema;
 mod stream;
 mod table;
 
+pub use live::{LiveChannel, LiveError, LiveServer, LiveStats};
 pub use mcap_io::{now_ns, read_mcap, DerivedChannel, McapRows, RecordError, RecordLayout};
 pub use ring::{row_ring, RowConsumer, RowProducer};
 pub use schema::{layout, ChannelLayout, Column, SchemaError};
