@@ -164,3 +164,35 @@ fn an_independent_reader_decodes_every_message_bit_for_bit() {
         }
     }
 }
+
+/// The live view as an independent client sees it: Python's `websockets` connects to a
+/// running launch's `--live` address with the Foxglove subprotocol, subscribes to every
+/// channel, and decodes each message with `mcap-ros2-support`'s ROS 2 decoder from the
+/// advertised schemas. Needs python3 with `websockets` and `mcap-ros2-support`.
+#[test]
+#[ignore = "needs python3 with websockets and mcap-ros2-support (pip install websockets mcap-ros2-support); .ci/run installs them and runs it"]
+fn an_independent_client_decodes_the_live_view() {
+    let _serial = SERIAL.lock();
+    let run = tmp("record", "python-live");
+    let mut child = Command::new(bin())
+        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "10", "--record", run.to_str().unwrap(), "--live", "127.0.0.1:0"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The plant leaves the address it bound beside the record.
+    let t0 = Instant::now();
+    let url = loop {
+        if let Ok(u) = std::fs::read_to_string(run.join("live.url")) {
+            break u;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "no live.url");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/live_client.py");
+    let d = Command::new("python3").args([script, &url, "3"]).output().expect("python3");
+    let out = text(&d);
+    let _ = child.wait();
+    assert!(d.status.success(), "{out}");
+    assert!(out.contains("'/agent0'") && out.contains("'/scene'") && out.contains("'/tf'"), "{out}");
+}

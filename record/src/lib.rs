@@ -13,7 +13,7 @@ mod stream;
 mod table;
 
 pub use live::{LiveChannel, LiveError, LiveServer, LiveStats};
-pub use mcap_io::{now_ns, read_mcap, DerivedChannel, McapRows, RecordError, RecordLayout};
+pub use mcap_io::{now_ns, read_mcap, DerivedChannel, LiveSpec, McapRows, RecordError, RecordLayout};
 pub use ring::{row_ring, RowConsumer, RowProducer};
 pub use schema::{layout, ChannelLayout, Column, SchemaError};
 pub use stream::{RecordStream, StreamOptions, StreamReport};

@@ -6,6 +6,7 @@
 //! one; [`read_mcap`] reads a finished file, or what a killed run had flushed.
 
 use crate::cdr::{read_f64s, CdrWriter};
+use crate::live::{LiveChannel, LiveServer, LiveStats};
 use crate::schema::{layout, ChannelLayout, Column, SchemaError};
 use crate::Record;
 use std::collections::BTreeMap;
@@ -27,6 +28,8 @@ pub enum RecordError {
     Schema(#[from] SchemaError),
     #[error("channel {topic}: {message}")]
     Message { topic: String, message: String },
+    #[error("{0}")]
+    Live(#[from] crate::live::LiveError),
 }
 
 /// An MCAP error in words, with the operating system's own for an I/O one ("No space left on
@@ -69,12 +72,23 @@ pub struct RecordLayout {
     pub derived: Vec<Box<dyn DerivedChannel>>,
     /// ns since the UNIX epoch at tick time 0: each message's `log_time` is this plus its time.
     pub start_ns: u64,
+    /// Serve the same channels live over the Foxglove WebSocket protocol.
+    pub live: Option<LiveSpec>,
+}
+
+/// Where and how often the live view serves the record's channels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveSpec {
+    /// `HOST:PORT` to listen on (port 0: any free one).
+    pub addr: String,
+    /// Messages per channel per second of tick time (the 3D scene keeps its own rate if lower).
+    pub rate_hz: f64,
 }
 
 impl RecordLayout {
     /// Columns alone, starting now.
     pub fn new(scenario_id: &str, columns: Vec<Column>) -> Self {
-        RecordLayout { scenario_id: scenario_id.to_string(), columns, derived: Vec::new(), start_ns: now_ns() }
+        RecordLayout { scenario_id: scenario_id.to_string(), columns, derived: Vec::new(), start_ns: now_ns(), live: None }
     }
 
     pub fn names(&self) -> Vec<String> {
@@ -102,6 +116,19 @@ struct Derived {
     next_ns: u64,
 }
 
+/// The live view: its server and when the record channels are next due (tick time, ns).
+struct Live {
+    server: LiveServer,
+    interval_ns: u64,
+    next_ns: u64,
+}
+
+/// The next due time on a fixed grid of `every` ns from `next`, not drifting when rows come
+/// at another spacing (30 Hz is 30 a second).
+fn advance(next: u64, every: u64, now: u64) -> u64 {
+    (next + every.max(1)).max(now.saturating_sub(every) + 1)
+}
+
 /// Encodes rows into an MCAP file, one message per channel per row.
 pub struct McapRows<W: std::io::Write + std::io::Seek> {
     writer: mcap::Writer<W>,
@@ -110,13 +137,17 @@ pub struct McapRows<W: std::io::Write + std::io::Seek> {
     time: usize,
     start_ns: u64,
     buf: Vec<u8>,
+    live: Option<Live>,
 }
 
 impl McapRows<BufWriter<std::fs::File>> {
     /// Creates `path` for a record laid out as `layout`.
     pub fn create(path: &Path, layout: RecordLayout) -> Result<Self, RecordError> {
         let file = std::fs::File::create(path).map_err(io(path))?;
-        McapRows::new(BufWriter::new(file), layout).map_err(|e| RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() })
+        McapRows::new(BufWriter::new(file), layout).map_err(|e| match e {
+            e @ RecordError::Live(_) => e,
+            e => RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() },
+        })
     }
 }
 
@@ -132,23 +163,54 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
         meta.insert("columns".into(), layout.columns.len().to_string());
         writer.write_metadata(&mcap::records::Metadata { name: "cohort".into(), metadata: meta })?;
         let mut data = Vec::new();
+        let mut advertised = Vec::new();
+        let mut advertise = |topic: &str, schema_name: &str, schema: &str| {
+            advertised.push(LiveChannel {
+                topic: topic.into(),
+                encoding: "cdr".into(),
+                schema_name: schema_name.into(),
+                schema_encoding: "ros2msg".into(),
+                schema: schema.into(),
+            })
+        };
         for ChannelLayout { topic, schema_name, schema, columns } in channels {
             let sid = writer.add_schema(&schema_name, "ros2msg", schema.as_bytes())?;
             let names: Vec<&str> = columns.iter().map(|&c| layout.columns[c].name.as_str()).collect();
             let meta = BTreeMap::from([(COLUMNS_KEY.to_string(), names.join(","))]);
             let id = writer.add_channel(sid, &topic, "cdr", &meta)?;
+            advertise(&topic, &schema_name, &schema);
             data.push(Data { id, columns });
         }
         let mut derived = Vec::new();
         for channel in layout.derived {
-            let sid = writer.add_schema(&channel.schema_name(), "ros2msg", channel.schema().as_bytes())?;
-            let id = writer.add_channel(sid, &channel.topic(), "cdr", &BTreeMap::new())?;
+            let (name, schema, topic) = (channel.schema_name(), channel.schema(), channel.topic());
+            let sid = writer.add_schema(&name, "ros2msg", schema.as_bytes())?;
+            let id = writer.add_channel(sid, &topic, "cdr", &BTreeMap::new())?;
+            advertise(&topic, &name, &schema);
             derived.push(Derived { id, channel, next_ns: 0 });
         }
+        let live = match layout.live {
+            Some(spec) => {
+                let server = LiveServer::start(&spec.addr, &format!("Cohort {}", layout.scenario_id), advertised)?;
+                let interval_ns = if spec.rate_hz > 0.0 { (1e9 / spec.rate_hz) as u64 } else { u64::MAX };
+                Some(Live { server, interval_ns, next_ns: 0 })
+            }
+            None => None,
+        };
         // The header, schemas and channels on disk now: a record killed before its first rows
         // still names its columns, and a disk that cannot take them fails the start.
         writer.flush()?;
-        Ok(McapRows { writer, data, derived, time, start_ns: layout.start_ns, buf: Vec::new() })
+        Ok(McapRows { writer, data, derived, time, start_ns: layout.start_ns, buf: Vec::new(), live })
+    }
+
+    /// The live view's `ws://` address, if it serves one.
+    pub fn live_url(&self) -> Option<String> {
+        self.live.as_ref().map(|l| l.server.url())
+    }
+
+    /// What the live view has sent and dropped so far.
+    pub fn live_stats(&self) -> Option<LiveStats> {
+        self.live.as_ref().map(|l| l.server.stats())
     }
 
     /// Writes row number `seq` (values in column order). The sequence wraps at 2³², as MCAP's
@@ -157,24 +219,35 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
         let t = row.get(self.time).copied().unwrap_or(f64::NAN);
         let t_ns = if t.is_finite() { (t * 1e9).round().max(0.0) as u64 } else { 0 };
         let stamp = self.start_ns.saturating_add(t_ns);
-        for d in &self.data {
+        // The live view gets the same bytes, decimated to its rate.
+        let live = self.live.as_mut().filter(|l| t_ns >= l.next_ns);
+        let live = live.map(|l| {
+            l.next_ns = advance(l.next_ns, l.interval_ns, t_ns);
+            &l.server
+        });
+        for (k, d) in self.data.iter().enumerate() {
             let mut w = CdrWriter::new(&mut self.buf);
             for &c in &d.columns {
                 w.f64(row.get(c).copied().unwrap_or(f64::NAN));
             }
             let header = mcap::records::MessageHeader { channel_id: d.id, sequence: seq as u32, log_time: stamp, publish_time: stamp };
             self.writer.write_to_known_channel(&header, &self.buf)?;
+            if let Some(server) = live {
+                server.publish(k, stamp, &self.buf);
+            }
         }
-        for d in &mut self.derived {
+        let first = self.data.len();
+        for (k, d) in self.derived.iter_mut().enumerate() {
             if t_ns < d.next_ns {
                 continue;
             }
-            // On a fixed grid of tick time (30 Hz is 30 updates a second, not 29.4).
-            let every = d.channel.interval_ns().max(1);
-            d.next_ns = (d.next_ns + every).max(t_ns.saturating_sub(every) + 1);
+            d.next_ns = advance(d.next_ns, d.channel.interval_ns(), t_ns);
             d.channel.encode(row, stamp, &mut self.buf);
             let header = mcap::records::MessageHeader { channel_id: d.id, sequence: seq as u32, log_time: stamp, publish_time: stamp };
             self.writer.write_to_known_channel(&header, &self.buf)?;
+            if let Some(l) = &self.live {
+                l.server.publish(first + k, stamp, &self.buf);
+            }
         }
         Ok(())
     }

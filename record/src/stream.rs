@@ -44,6 +44,8 @@ pub struct StreamReport {
     pub flushes: u64,
     /// Lossless streams: pushes that had to wait for the writer (the disk set the pace).
     pub waits: u64,
+    /// The live view's clients at the end, messages sent and dropped (if it served one).
+    pub live: Option<crate::LiveStats>,
 }
 
 impl StreamReport {
@@ -68,6 +70,7 @@ pub struct RecordStream {
     lossless: bool,
     /// Pushes that had to wait for room (lossless), counted instead of dropped.
     waits: u64,
+    live_url: Option<String>,
 }
 
 impl RecordStream {
@@ -78,6 +81,7 @@ impl RecordStream {
         let csv_path = dir.join("record.csv");
         let names = layout.names();
         let mcap = McapRows::create(&mcap_path, layout)?;
+        let live_url = mcap.live_url();
         let file = std::fs::File::create(&csv_path).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
         let mut csv = std::io::BufWriter::new(file);
         writeln!(csv, "{}", names.join(",")).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
@@ -86,7 +90,12 @@ impl RecordStream {
             .name("record-writer".into())
             .spawn(move || Writer { consumer, mcap: Some(mcap), csv: Some(csv), mcap_path, csv_path, opts }.run())
             .map_err(|source| RecordError::Io { path: dir.to_path_buf(), source })?;
-        Ok(RecordStream { producer, writer: Some(writer), lossless: opts.lossless, waits: 0 })
+        Ok(RecordStream { producer, writer: Some(writer), lossless: opts.lossless, waits: 0, live_url })
+    }
+
+    /// The live view's `ws://` address, if the record is served live.
+    pub fn live_url(&self) -> Option<&str> {
+        self.live_url.as_deref()
     }
 
     /// Queues one row without allocating. `false`: dropped (the ring was full). Never blocks,
@@ -189,7 +198,8 @@ impl Writer {
             }
         }
         // Finish both files whatever happened: what was written stays readable.
-        match (report.error.is_none(), self.close()) {
+        let closed = self.close(&mut report);
+        match (report.error.is_none(), closed) {
             (true, Ok(())) => report.rows += pending,
             (true, Err(e)) => {
                 report.error = Some(e);
@@ -230,8 +240,9 @@ impl Writer {
         Ok(())
     }
 
-    fn close(&mut self) -> Result<(), String> {
+    fn close(&mut self, report: &mut StreamReport) -> Result<(), String> {
         if let Some(m) = self.mcap.take() {
+            report.live = m.live_stats();
             m.finish().map_err(|e| format!("{}: {e}", self.mcap_path.display()))?;
         }
         if let Some(mut c) = self.csv.take() {

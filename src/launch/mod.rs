@@ -18,6 +18,7 @@ use cohort_runtime::timeouts::{AGENT_FINISH_WAIT, CORE_FINISH_WAIT, READY_WAIT};
 use cohort_scenario::{FaultKind, IoMode};
 use iceoryx2::port::listener::ListenerWaitError;
 use roles::devices::DevicePlan;
+use roles::plan::{LivePlan, LIVE_URL_FILE};
 use roles::{Placement, RunPlan};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -76,6 +77,13 @@ pub struct LaunchArgs {
     /// process shares the plant's.
     #[arg(long, value_delimiter = ',')]
     pub cpus: Option<Vec<usize>>,
+    /// Serve the run live over the Foxglove WebSocket protocol on HOST:PORT (port 0: any free
+    /// one); the URL to open in Foxglove is printed when the run starts.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub live: Option<String>,
+    /// Live view: messages per channel per second of tick time (the 3D scene at most 30).
+    #[arg(long, default_value_t = 30.0, value_name = "HZ")]
+    pub live_rate: f64,
     /// Serve the robots' devices through the IO process: `hil` (simulated devices over real
     /// sockets) or `hardware` (the devices in the scenario's `[agents.io]`); default: the
     /// scenario's `[io] mode`.
@@ -140,6 +148,9 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
         Some(d) => return Err(format!("--duration must be positive seconds, got {d}")),
         None => scenario.ticks(),
     };
+    if !(args.live_rate > 0.0 && args.live_rate <= 1.0 / spec.period) {
+        return Err(format!("--live-rate must be in (0, {}] Hz (one message a tick), got {}", 1.0 / spec.period, args.live_rate));
+    }
     let out = args.record.clone().unwrap_or_else(|| PathBuf::from("runs").join(spec.id.to_lowercase()));
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
@@ -201,7 +212,9 @@ fn supervise(
         plant: Placement { priority: prio(10), cpu: cpu(1) },
         io_process: Placement { priority: prio(10), cpu: cpu(1) },
         agents: Placement { priority: prio(20), cpu: cpu(2) },
+        live: args.live.as_ref().map(|addr| LivePlan { addr: addr.clone(), rate_hz: args.live_rate }),
     };
+    let _ = std::fs::remove_file(out.join(LIVE_URL_FILE));
     let plan_file = run_plan.write()?;
     // The plant and the IO process: the run cannot go on without them.
     let mut core: Vec<ChildProc> = Vec::new();
@@ -226,6 +239,9 @@ fn supervise(
     // Devices come up one robot after another, each within its start-up timeout.
     let devices: f64 = scenario.io_plan(io).iter().flatten().map(|d| d.startup_timeout).sum();
     await_ready(&ready, &mut ready_count, want, READY_WAIT + Duration::from_secs_f64(devices), &tick_out, &mut core, &mut agents)?;
+    if args.live.is_some() {
+        print_live(out);
+    }
     let rt =
         cohort_runtime::realtime::apply(&cohort_runtime::realtime::RealtimeRequest { lock_memory: true, priority: prio(0), cpu: cpu(0) });
     let mut refusals = rt.refusals();
@@ -315,6 +331,20 @@ fn supervise(
         }
     }
     Ok(ok)
+}
+
+/// The live view's address, as the plant bound it, and the link that opens it in Foxglove.
+fn print_live(out: &std::path::Path) {
+    match std::fs::read_to_string(out.join(LIVE_URL_FILE)) {
+        Ok(url) => {
+            let encoded: String = url
+                .bytes()
+                .map(|b| if b.is_ascii_alphanumeric() || b == b'.' { (b as char).to_string() } else { format!("%{b:02X}") })
+                .collect();
+            println!("live: {url} (Foxglove: open connection, Foxglove WebSocket; or https://app.foxglove.dev/~/view?ds=foxglove-websocket&ds.url={encoded})");
+        }
+        Err(e) => println!("live: the plant did not say where it serves ({e})"),
+    }
 }
 
 fn core_affinity_count() -> usize {

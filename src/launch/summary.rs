@@ -325,6 +325,11 @@ pub fn report(
     if let Some(line) = written.incomplete() {
         println!("{line}");
     }
+    let live = &rec["live"];
+    if live.is_object() {
+        let k = |f: &str| live[f].as_u64().unwrap_or(0);
+        println!("live view: {} messages sent, {} dropped (a full queue or a slow client)", k("sent"), k("dropped"));
+    }
     let completed = !r.interrupted && r.plant_died.is_none() && verdict["fault"].is_null() && r.ticks_done > 0;
     let ok = completed && unexpected.is_empty() && all && diverged.is_none() && ticks_lost == 0;
     if r.interrupted {

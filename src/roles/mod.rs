@@ -35,6 +35,7 @@ pub struct RoleArgs {
     pub poll: std::time::Duration,
     /// The served robots' device endpoints, when an IO process serves any.
     pub devices: Option<devices::DevicePlan>,
+    pub live: Option<plan::LivePlan>,
 }
 
 impl RoleArgs {
@@ -50,6 +51,7 @@ impl RoleArgs {
             lockstep: plan.lockstep,
             ticks: plan.ticks,
             devices: plan.devices,
+            live: plan.live,
         })
     }
 }

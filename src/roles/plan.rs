@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 pub const PLAN_FILE: &str = "plan.json";
+/// Where the plant leaves its live view's `ws://` address for the supervisor to print.
+pub const LIVE_URL_FILE: &str = "live.url";
 
 /// Where one role runs: its `SCHED_FIFO` priority and CPU, if any.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -51,6 +53,16 @@ pub struct RunPlan {
     pub plant: Placement,
     pub io_process: Placement,
     pub agents: Placement,
+    /// Serve the record live (the plant's writer thread) over the Foxglove WebSocket protocol.
+    #[serde(default)]
+    pub live: Option<LivePlan>,
+}
+
+/// `--live HOST:PORT` and `--live-rate HZ`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LivePlan {
+    pub addr: String,
+    pub rate_hz: f64,
 }
 
 impl RunPlan {

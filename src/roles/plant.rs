@@ -2,6 +2,7 @@
 //! agent's sensing, advances the physics one period and records the run. The same observers
 //! as the in-process loop judge and record it, from the same view, so both agree bit for bit.
 
+use super::plan::LIVE_URL_FILE;
 use super::plant_hil::Hil;
 use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
 use cohort_plant::hosted::{Command, PlantModel, Sensing};
@@ -42,7 +43,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     // The flight recorder streams from here on (files created now: an unwritable record
     // directory fails the start, naming the file).
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
-    let layout = cohort_scenario::recorder::layout(scenario);
+    let mut layout = cohort_scenario::recorder::layout(scenario);
+    layout.live = args.live.as_ref().map(|l| cohort_record::LiveSpec { addr: l.addr.clone(), rate_hz: l.rate_hz });
     // Lock-step has no deadline: it waits for the disk rather than lose a row.
     let opts = StreamOptions {
         ring_rows: ring_rows(layout.columns.len(), scenario.spec.period),
@@ -50,6 +52,11 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         ..StreamOptions::default()
     };
     let stream = RecordStream::start(&args.out, layout, opts).map_err(|e| e.to_string())?;
+    if let Some(url) = stream.live_url() {
+        // The supervisor prints it once every process is up.
+        let path = args.out.join(LIVE_URL_FILE);
+        std::fs::write(&path, url).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     let mut recorder = Recorder::with_sink(scenario, 1, stream);
     let mut held: Vec<Option<Command>> = vec![None; n];
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
@@ -239,7 +246,8 @@ fn write_outputs(out: &Path, metrics: &Metrics, record: &StreamReport, ticks: (u
         .iter()
         .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit, "judged": r.not_judged.is_none(), "not_judged": r.not_judged}))
         .collect();
-    let record = serde_json::json!({"rows": record.rows, "dropped": record.dropped, "lost": record.lost, "flushes": record.flushes, "waits": record.waits, "error": record.error, "peak_rss_kib": peak_rss_kib()});
+    let live = record.live.map(|l| serde_json::json!({"clients_at_end": l.clients, "sent": l.sent, "dropped": l.dropped}));
+    let record = serde_json::json!({"rows": record.rows, "dropped": record.dropped, "lost": record.lost, "flushes": record.flushes, "waits": record.waits, "error": record.error, "peak_rss_kib": peak_rss_kib(), "live": live});
     let verdict = serde_json::json!({"ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged(), "record": record});
     std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())
         .map_err(|e| format!("{}: {e}", out.join("criteria.json").display()))?;
