@@ -141,6 +141,7 @@ mod tests {
             plant: Placement { priority: Some(70), cpu: Some(1) },
             io_process: Placement::default(),
             agents: Placement { priority: Some(60), cpu: None },
+            live: Some(LivePlan { addr: "127.0.0.1:0".into(), rate_hz: 30.0 }),
         };
         let back = RunPlan::read(&plan.write().unwrap()).unwrap();
         assert_eq!(back, plan);
