@@ -40,6 +40,9 @@ enum Command {
     Export(cli::run_tools::ExportArgs),
     /// Draw a run's figures from its record.
     Plot(cli::run_tools::PlotArgs),
+    /// Finish a record a run could not finish (killed, power lost, disk full): everything up to
+    /// its last complete chunk, with a summary and indexes.
+    Repair(cli::run_tools::RepairArgs),
     /// Re-run a run's recorded observations through its controllers and report divergence.
     Replay(cli::replay::ReplayArgs),
     /// Benchmarks to run on a target (e.g. `cohort bench jitter`).
@@ -89,6 +92,7 @@ fn main() -> ExitCode {
         Command::Device(cmd) => cli::device::run(cmd),
         Command::Export(args) => cli::run_tools::export(&args),
         Command::Plot(args) => cli::run_tools::plot(&args),
+        Command::Repair(args) => cli::run_tools::repair(&args),
         Command::Replay(args) => cli::replay::replay(&args),
         Command::Bench(BenchCommand::Jitter(args)) => bench::jitter::run(&args),
         Command::Bench(BenchCommand::Chain(args)) => bench::chain::run(&args),

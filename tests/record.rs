@@ -60,6 +60,15 @@ fn killing_the_plant_keeps_the_record_up_to_its_last_second() {
     let csv = std::fs::read_to_string(run.join("record.csv")).unwrap();
     let csv_rows = csv.matches('\n').count() as u64 - 1;
     assert!(csv_rows >= rows, "{csv_rows} CSV rows");
+    // `cohort repair` finishes it: the same rows, now with a summary (no warning on export).
+    let r = cohort(&["repair", run.to_str().unwrap()]);
+    assert!(r.status.success() && text(&r).contains("finished,"), "{}", text(&r));
+    let again = dir.join("y.csv");
+    let e = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", again.to_str().unwrap()]);
+    assert!(e.status.success() && !text(&e).contains("not finished"), "{}", text(&e));
+    assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&out).unwrap(), "repair keeps every row it could read");
+    let r = cohort(&["repair", run.to_str().unwrap()]);
+    assert!(text(&r).contains("already finished"), "{}", text(&r));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -195,4 +204,33 @@ fn an_independent_client_decodes_the_live_view() {
     let _ = child.wait();
     assert!(d.status.success(), "{out}");
     assert!(out.contains("'/agent0'") && out.contains("'/scene'") && out.contains("'/tf'"), "{out}");
+}
+
+/// A tiny tmpfs as the record's directory (mounted in a user and mount namespace of its own):
+/// the disk fills a few seconds into a real-time run; the error is named once, with the path;
+/// every tick still runs; what was flushed before stays readable. Needs `unshare -rm` (root,
+/// or unprivileged user namespaces, which some distributions restrict); .ci/run runs it.
+#[test]
+#[ignore = "needs `unshare -rm` to mount a tmpfs (root or unprivileged user namespaces); .ci/run runs it"]
+fn a_tiny_tmpfs_fills_mid_run_and_is_named_once_while_control_goes_on() {
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "tmpfs");
+    let mnt = dir.join("mnt");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let (m, b) = (mnt.to_str().unwrap(), bin());
+    let sh = format!(
+        "mount -t tmpfs -o size=6m tmpfs {m} && {b} launch {} --duration 6 --record {m}/run; echo launch-exit=$?; {b} export {m}/run --csv --out /dev/null",
+        scenario("s05_two_wmm_bar.toml")
+    );
+    let o = Command::new("unshare").args(["-rm", "sh", "-c", &sh]).output().expect("unshare");
+    let (out, err) = (String::from_utf8_lossy(&o.stdout).to_string(), String::from_utf8_lossy(&o.stderr).to_string());
+    assert!(!err.contains("mount:") && !err.contains("unshare:"), "could not mount the tmpfs: {err}");
+    assert!(out.contains("ran 6000 ticks"), "every tick runs: {out}");
+    let named: Vec<&str> = err.lines().filter(|l| l.contains("record incomplete")).collect();
+    assert_eq!(named.len(), 1, "named once: {err}");
+    assert!(named[0].contains(&format!("{m}/run/record.")) && named[0].contains("No space left on device"), "{}", named[0]);
+    // The supervisor cannot write its own files either: it says which, and exits 2.
+    assert!(out.contains("launch-exit=2"), "{out}");
+    let rows: u64 = out.lines().find_map(|l| l.split(" rows × ").next()?.parse().ok()).expect("export read the record");
+    assert!(rows > 500, "{rows} rows readable after the disk filled");
 }

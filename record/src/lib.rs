@@ -7,6 +7,7 @@ pub mod cdr;
 pub mod foxglove;
 mod live;
 mod mcap_io;
+mod repair;
 mod ring;
 mod schema;
 mod stream;
@@ -14,6 +15,7 @@ mod table;
 
 pub use live::{LiveChannel, LiveError, LiveServer, LiveStats};
 pub use mcap_io::{now_ns, read_mcap, DerivedChannel, LiveSpec, McapRows, RecordError, RecordLayout};
+pub use repair::{repair_mcap, Repair};
 pub use ring::{row_ring, RowConsumer, RowProducer};
 pub use schema::{layout, ChannelLayout, Column, SchemaError};
 pub use stream::{RecordStream, StreamOptions, StreamReport};

@@ -29,7 +29,8 @@ pub const PROGRESS_INTERVAL: Duration = Duration::from_millis(500);
 /// Lock-step: a process killed by the scenario is reaped for at most this long before the
 /// next tick is released, so it cannot answer it.
 pub const KILL_REAP_WAIT: Duration = Duration::from_secs(1);
-/// How long the plant or IO process may take to write its record after the run stops.
+/// How long the plant or IO process may go without writing anything after the run stops
+/// before it is killed (while its record grows, it is waited for).
 pub const CORE_FINISH_WAIT: Duration = Duration::from_secs(10);
 /// How long an agent may take to exit after the run stops.
 pub const AGENT_FINISH_WAIT: Duration = Duration::from_secs(2);

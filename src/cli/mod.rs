@@ -4,5 +4,6 @@ pub mod device;
 pub mod model;
 pub mod replay;
 pub mod role;
+pub mod run_dir;
 pub mod run_tools;
 pub mod simulate;

@@ -11,7 +11,8 @@ use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct ReplayArgs {
-    /// The run's directory (record.mcap, and plan.json or scenario.toml).
+    /// The run's directory (record.mcap, and plan.json or scenario.toml), or runs/<id> for
+    /// its latest run.
     pub run: PathBuf,
 }
 
@@ -27,11 +28,12 @@ pub fn replay(args: &ReplayArgs) -> ExitCode {
 }
 
 fn run(args: &ReplayArgs) -> Result<bool, String> {
-    let (record, unfinished) = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
+    let run = super::run_dir::resolve(&args.run);
+    let (record, unfinished) = cohort_record::read_mcap(&run.join("record.mcap"))?;
     if let Some(u) = unfinished {
         eprintln!("cohort replay: {u}");
     }
-    let scenario = crate::roles::plan::scenario_of_run(&args.run)?;
+    let scenario = crate::roles::plan::scenario_of_run(&run)?;
     let mut setup = scenario.setup().map_err(|e| e.to_string())?;
     let kind = scenario.spec.plant.kind;
     let n = setup.agents.len();

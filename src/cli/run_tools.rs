@@ -1,4 +1,4 @@
-//! Tools on a finished run's directory: `cohort export RUN --csv` and `cohort plot RUN`, both
+//! Tools on a run's directory: `cohort export RUN --csv`, `cohort plot RUN` and `cohort repair RUN`,
 //! reading the MCAP record (not the CSV the plant also wrote), so they work on any copy.
 
 use clap::Args;
@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 #[derive(Args)]
 pub struct ExportArgs {
-    /// The run's directory (holding record.mcap).
+    /// The run's directory (holding record.mcap), or runs/<id> for its latest run.
     pub run: PathBuf,
     /// Write CSV (the only format for now); to --out or to stdout.
     #[arg(long, required = true)]
@@ -18,15 +18,42 @@ pub struct ExportArgs {
 
 #[derive(Args)]
 pub struct PlotArgs {
-    /// The run's directory (holding record.mcap, and plan.json or scenario.toml).
+    /// The run's directory (holding record.mcap, and plan.json or scenario.toml), or
+    /// runs/<id> for its latest run.
     pub run: PathBuf,
     /// Where the figures go (default RUN/figures).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
+#[derive(Args)]
+pub struct RepairArgs {
+    /// The run's directory (holding record.mcap), or runs/<id> for its latest run.
+    pub run: PathBuf,
+}
+
+pub fn repair(args: &RepairArgs) -> ExitCode {
+    let path = super::run_dir::resolve(&args.run).join("record.mcap");
+    match cohort_record::repair_mcap(&path) {
+        Ok(cohort_record::Repair::AlreadyFinished) => {
+            println!("{}: already finished, left as it was", path.display());
+            ExitCode::SUCCESS
+        }
+        Ok(cohort_record::Repair::Finished { messages, channels, cut }) => {
+            let why = cut.map_or(String::new(), |c| format!("; it ended at: {c}"));
+            println!("{}: finished, {messages} messages on {channels} channels kept{why}", path.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("cohort repair: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 pub fn export(args: &ExportArgs) -> ExitCode {
-    let (record, unfinished) = match cohort_record::read_mcap(&args.run.join("record.mcap")) {
+    let run = super::run_dir::resolve(&args.run);
+    let (record, unfinished) = match cohort_record::read_mcap(&run.join("record.mcap")) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("cohort export: {e}");
@@ -73,12 +100,13 @@ fn write_csv(record: &cohort_record::Record, out: &mut impl std::io::Write) -> s
 
 pub fn plot(args: &PlotArgs) -> ExitCode {
     let run = || -> Result<Vec<PathBuf>, String> {
-        let (record, unfinished) = cohort_record::read_mcap(&args.run.join("record.mcap"))?;
+        let run = super::run_dir::resolve(&args.run);
+        let (record, unfinished) = cohort_record::read_mcap(&run.join("record.mcap"))?;
         if let Some(u) = unfinished {
             eprintln!("cohort plot: {u}");
         }
-        let scenario = crate::roles::plan::scenario_of_run(&args.run)?;
-        let out = args.out.clone().unwrap_or_else(|| args.run.join("figures"));
+        let scenario = crate::roles::plan::scenario_of_run(&run)?;
+        let out = args.out.clone().unwrap_or_else(|| run.join("figures"));
         crate::figures::write_figures(&record, &scenario.spec, &out)
     };
     match run() {

@@ -8,7 +8,7 @@ use cohort_scenario::closed_loop::ClosedLoop;
 use cohort_scenario::criteria::Metrics;
 use cohort_scenario::recorder::{Both, Recorder};
 use cohort_scenario::Scenario;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -16,15 +16,36 @@ use std::time::Instant;
 pub struct SimulateArgs {
     /// Scenario file (TOML), e.g. scenarios/s05_two_wmm_bar.toml.
     pub scenario: PathBuf,
-    /// Where the record and figures go (default: runs/<scenario id>).
+    /// Where the record and figures go (default: a new runs/<id>/<start time>, with
+    /// runs/<id>/latest pointing at it). One holding an earlier run is refused.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the earlier run in --out's directory.
+    #[arg(long)]
+    pub force: bool,
     /// Simulated seconds to run instead of the scenario's duration.
     #[arg(long)]
     pub duration: Option<f64>,
     /// Record one tick in this many (the criteria always see every tick).
     #[arg(long, default_value_t = 1)]
     pub record_every: u64,
+}
+
+/// A plain `progress:` line every five seconds of wall time: a long run is never silent, on a
+/// terminal or in a log.
+struct ProgressLines {
+    ticks: u64,
+    period: f64,
+    last: Instant,
+}
+
+impl cohort_scenario::closed_loop::Observer for ProgressLines {
+    fn on_tick(&mut self, v: &cohort_scenario::closed_loop::TickView<'_>) {
+        if v.tick.is_multiple_of(1000) && self.last.elapsed() >= std::time::Duration::from_secs(5) {
+            self.last = Instant::now();
+            println!("progress: t = {:.3} s of {:.3} s", v.time, self.ticks as f64 * self.period);
+        }
+    }
 }
 
 #[derive(Args)]
@@ -77,8 +98,7 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         Some(d) => return Err(format!("--duration must be a positive number of seconds, got {d}")),
         None => scenario.ticks(),
     };
-    let out = args.out.clone().unwrap_or_else(|| Path::new("runs").join(spec.id.to_lowercase()));
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let out = super::run_dir::prepare(args.out.as_deref(), &spec.id, args.force, "--out")?;
     let mut sim = ClosedLoop::new(scenario).map_err(|e| e.to_string())?;
     let mut metrics = Metrics::new(scenario);
     // The same record as a launch's (streamed MCAP and CSV, the scenario beside them), so
@@ -97,7 +117,8 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         spec.period * 1e3
     );
     let started = Instant::now();
-    let fault = sim.run(ticks, &mut Both(&mut metrics, &mut recorder)).err();
+    let mut progress = ProgressLines { ticks, period: spec.period, last: Instant::now() };
+    let fault = sim.run(ticks, &mut Both(&mut metrics, &mut Both(&mut recorder, &mut progress))).err();
     let wall = started.elapsed().as_secs_f64();
     let simulated = sim.tick_count() as f64 * spec.period;
     println!("simulated {simulated:.3} s in {wall:.2} s wall ({:.1}× real time)", simulated / wall.max(1e-9));

@@ -54,9 +54,13 @@ pub struct LaunchArgs {
     /// Control period in seconds instead of the scenario's.
     #[arg(long)]
     pub period: Option<f64>,
-    /// Directory for the record, histograms and summary (default runs/<id>).
+    /// Directory for the record, histograms and summary (default: a new runs/<id>/<start
+    /// time>, with runs/<id>/latest pointing at it). One holding an earlier run is refused.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Replace the earlier run in --record's directory.
+    #[arg(long)]
+    pub force: bool,
     #[arg(long, value_enum, default_value = "blocking")]
     pub wait: WaitArg,
     /// Real time: the longest a late agent's previous command is held, s, instead of the
@@ -148,11 +152,10 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
         Some(d) => return Err(format!("--duration must be positive seconds, got {d}")),
         None => scenario.ticks(),
     };
-    if !(args.live_rate > 0.0 && args.live_rate <= 1.0 / spec.period) {
-        return Err(format!("--live-rate must be in (0, {}] Hz (one message a tick), got {}", 1.0 / spec.period, args.live_rate));
+    if !(args.live_rate > 0.0 && args.live_rate.is_finite()) {
+        return Err(format!("--live-rate must be a positive rate, Hz (at most one message a tick is sent), got {}", args.live_rate));
     }
-    let out = args.record.clone().unwrap_or_else(|| PathBuf::from("runs").join(spec.id.to_lowercase()));
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let out = crate::cli::run_dir::prepare(args.record.as_deref(), &spec.id, args.force, "--record")?;
     // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
     std::fs::copy(&args.scenario, out.join("scenario.toml")).map_err(|e| format!("{}: {e}", out.display()))?;
     let stale = cohort_runtime::cleanup::remove_stale();
@@ -313,7 +316,10 @@ fn supervise(
     let result = scheduler::run(&cfg, &ports, &mut RunProcesses { core: &mut core, agents: &mut agents }, &MonotonicClock, &progress);
     let wall = started.elapsed();
     show.store(false, Ordering::Relaxed);
-    stop_all(&tick_out, &mut core, &mut agents);
+    let killed = stop_all_by_progress(&tick_out, &mut core, &mut agents, out);
+    for role in &killed {
+        println!("{role}: killed after {} s without writing anything once the run had stopped", CORE_FINISH_WAIT.as_secs());
+    }
     let result = result.map_err(|e| e.to_string())?;
     // Processes that died (faults, injected kills) leave nodes iceoryx2 knows are dead.
     let dead = ipc.cleanup_dead_nodes();
@@ -361,6 +367,31 @@ fn stop_all(tick_out: &Outlet<TickMsg>, core: &mut [ChildProc], agents: &mut [Ch
         a.signal(libc::SIGCONT);
         a.finish(AGENT_FINISH_WAIT);
     }
+}
+
+/// Stops every process like [`stop_all`], waiting for the plant and the IO process as long as
+/// the run's files grow (their writers finishing on a slow disk). Returns those it killed.
+fn stop_all_by_progress(
+    tick_out: &Outlet<TickMsg>,
+    core: &mut [ChildProc],
+    agents: &mut [ChildProc],
+    out: &std::path::Path,
+) -> Vec<String> {
+    let _ = tick_out.send_with(|t| t.stop = 1);
+    let written = || -> u64 {
+        ["record.mcap", "record.csv", "criteria.json"].iter().filter_map(|f| std::fs::metadata(out.join(f)).ok()).map(|m| m.len()).sum()
+    };
+    let mut killed = Vec::new();
+    for c in core.iter_mut() {
+        if c.finish_while_progressing(CORE_FINISH_WAIT, &written) {
+            killed.push(c.role.clone());
+        }
+    }
+    for a in agents.iter_mut() {
+        a.signal(libc::SIGCONT);
+        a.finish(AGENT_FINISH_WAIT);
+    }
+    killed
 }
 
 /// Waits until `want` children in all have said their ports exist; one that dies first is

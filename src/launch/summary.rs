@@ -17,20 +17,25 @@ use std::time::Duration;
 
 /// Prints `t = … s, ticks, misses, worst` twice a second; returns the flag that stops it.
 pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicBool> {
-    let on = Arc::new(AtomicBool::new(std::io::stdout().is_terminal()));
+    let on = Arc::new(AtomicBool::new(true));
     let flag = on.clone();
+    let terminal = std::io::stdout().is_terminal();
     std::thread::spawn(move || {
         let mut printed = false;
+        let mut passes = 0u64;
         while flag.load(Ordering::Relaxed) {
             let k = p.tick.load(Ordering::Relaxed);
-            print!(
-                "\r  t = {:8.3} s  tick {k:>8}/{ticks}  misses {:>6}  worst tick {:>8.1} µs ",
-                k as f64 * period,
-                p.misses.load(Ordering::Relaxed),
-                p.worst_ns.load(Ordering::Relaxed) as f64 / 1000.0
-            );
-            let _ = std::io::stdout().flush();
-            printed = true;
+            let (t, misses, worst) =
+                (k as f64 * period, p.misses.load(Ordering::Relaxed), p.worst_ns.load(Ordering::Relaxed) as f64 / 1000.0);
+            if terminal {
+                print!("\r  t = {t:8.3} s  tick {k:>8}/{ticks}  misses {misses:>6}  worst tick {worst:>8.1} µs ");
+                let _ = std::io::stdout().flush();
+                printed = true;
+            } else if passes > 0 && passes.is_multiple_of(PIPED_EVERY) {
+                // Piped (a log, CI): a plain line now and then, never a silent phase.
+                println!("progress: t = {t:.3} s, tick {k}/{ticks}, misses {misses}, worst tick {worst:.1} µs");
+            }
+            passes += 1;
             std::thread::sleep(cohort_runtime::timeouts::PROGRESS_INTERVAL);
         }
         if printed {
@@ -39,6 +44,9 @@ pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicB
     });
     on
 }
+
+/// Piped output: one progress line every this many refreshes (5 s).
+const PIPED_EVERY: u64 = 10;
 
 /// A fault in words: a halt by its reason, anything else as the scheduler put it.
 fn describe(f: &AgentFault) -> String {
@@ -87,7 +95,8 @@ fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
 }
 
 fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
-    std::fs::write(dir.join(file), l.percentile_distribution()).map_err(|e| format!("{file}: {e}"))
+    let path = dir.join(file);
+    std::fs::write(&path, l.percentile_distribution()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 pub fn report(

@@ -211,6 +211,10 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let _ = std::fs::write(args.out.join("devices_sim.json"), serde_json::to_string_pretty(&report).unwrap_or_default());
     }
     let record = recorder.into_sink().finish();
+    if let Some(line) = record.incomplete() {
+        // Also here: on a full disk criteria.json may not be written either.
+        eprintln!("{line}");
+    }
     write_outputs(&args.out, &metrics, &record, (ticks_done, ticks_lost), fault.as_deref())?;
     match fault {
         Some(f) => Err(f),

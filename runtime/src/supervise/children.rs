@@ -85,14 +85,28 @@ impl ChildProc {
 
     /// Waits up to `timeout` for a clean exit, then kills.
     pub fn finish(&mut self, timeout: std::time::Duration) {
-        let start = std::time::Instant::now();
-        while self.alive() && start.elapsed() < timeout {
+        self.finish_while_progressing(timeout, &|| 0);
+    }
+
+    /// Waits for a clean exit as long as `progress` keeps changing (a writer finishing its
+    /// files on a slow disk); kills only after `idle` without any. Whether it was killed is
+    /// returned, for the report.
+    pub fn finish_while_progressing(&mut self, idle: std::time::Duration, progress: &dyn Fn() -> u64) -> bool {
+        let mut last = progress();
+        let mut since = std::time::Instant::now();
+        while self.alive() && since.elapsed() < idle {
             std::thread::sleep(crate::timeouts::FINISH_POLL);
+            let now = progress();
+            if now != last {
+                (last, since) = (now, std::time::Instant::now());
+            }
         }
-        if self.alive() {
+        let killed = self.alive();
+        if killed {
             self.signal(libc::SIGCONT);
             let _ = self.child.kill();
             self.exited = self.child.wait().ok();
         }
+        killed
     }
 }
