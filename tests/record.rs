@@ -29,8 +29,13 @@ fn killing_the_plant_keeps_the_record_up_to_its_last_second() {
         assert!(t0.elapsed() < Duration::from_secs(20), "no plant process");
         std::thread::sleep(Duration::from_millis(20));
     };
-    // Two seconds into the run, what is on disk; a second later, the plant dies without a word.
-    std::thread::sleep(Duration::from_secs(2));
+    // Once rows are on disk (the run has started), a second more, then what is on disk; a
+    // second later, the plant dies without a word.
+    while std::fs::metadata(run.join("record.csv")).map_or(0, |m| m.len()) < 200_000 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no rows on disk");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_secs(1));
     let snapshot = dir.join("before.mcap");
     std::fs::copy(run.join("record.mcap"), &snapshot).unwrap();
     std::thread::sleep(Duration::from_secs(1));
@@ -55,6 +60,14 @@ fn killing_the_plant_keeps_the_record_up_to_its_last_second() {
     // Everything on disk a second before the kill is still there, and more (the writer flushes
     // a chunk every half second); nothing beyond what was released.
     assert!(before > 0 && rows > before && rows <= released, "{before} rows a second before the kill, {rows} after, {released} released");
+    // What the kill lost: at most the last second (1000 ticks).
+    assert!(released - rows <= 1000, "{rows} rows kept of {released} released");
+    // And a verdict up to the plant's last checkpoint (one a second), marked not final.
+    let c = json(&run.join("criteria.json"));
+    assert_eq!(c["final"], false, "{c}");
+    let judged = c["ticks"].as_u64().unwrap();
+    assert!(judged > 0 && judged <= released && released - judged <= 2000, "criteria as of tick {judged}, {released} released");
+    assert!(c["criteria"].as_array().is_some_and(|a| !a.is_empty()), "{c}");
     // The CSV beside it streamed too (flushed before each chunk), and holds at least as much
     // in complete lines.
     let csv = std::fs::read_to_string(run.join("record.csv")).unwrap();
@@ -96,9 +109,11 @@ fn a_long_lockstep_run_streams_in_bounded_memory() {
         assert_eq!((r["dropped"].as_u64(), r["lost"].as_u64(), r["error"].is_null()), (Some(0), Some(0), true), "{r}");
         let csv_rows = std::fs::read_to_string(run.join("record.csv")).unwrap().lines().count() as u64 - 1;
         assert_eq!(csv_rows, secs * 1000);
-        // One chunk per half second of the writer's life, not one per pass.
+        // One chunk per half second of the writer's life or per ~1 MiB of values (about 900
+        // rows of S5), not one per pass.
         let wall = json(&run.join("timing.json"))["wall_s"].as_f64().unwrap();
-        assert!((r["flushes"].as_f64().unwrap()) <= wall / 0.5 + 4.0, "{r} in {wall} s");
+        let most = wall / 0.5 + (secs * 1000) as f64 / 800.0 + 4.0;
+        assert!((r["flushes"].as_f64().unwrap()) <= most, "{r} in {wall} s");
         peak.push(r["peak_rss_kib"].as_i64().unwrap());
     }
     eprintln!("plant peak RSS: {} KiB for 20 s, {} KiB for 200 s of S5", peak[0], peak[1]);
@@ -107,14 +122,14 @@ fn a_long_lockstep_run_streams_in_bounded_memory() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn a_disk_that_fills_mid_run_is_named_once_and_control_goes_on() {
+/// A lock-step S5 of 10 s whose files may grow to 8 MiB only: past that, writes fail (EFBIG)
+/// as on a full disk. `extra`: more launch flags.
+fn launch_with_a_small_disk(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
     use std::os::unix::process::CommandExt;
-    let _serial = SERIAL.lock();
-    let dir = tmp("record", "full");
     let run = dir.join("run");
     let mut cmd = Command::new(bin());
     cmd.args(["launch", &scenario("s05_two_wmm_bar.toml"), "--mode", "lockstep", "--duration", "10", "--record", run.to_str().unwrap()]);
+    cmd.args(extra);
     // SAFETY: only async-signal-safe calls between fork and exec. Files of this run may grow to
     // 8 MiB: past that, writes fail (EFBIG) as on a full disk; the signal that would kill the
     // writer is ignored, as a daemon's would be.
@@ -126,7 +141,15 @@ fn a_disk_that_fills_mid_run_is_named_once_and_control_goes_on() {
             Ok(())
         });
     }
-    let o = cmd.output().unwrap();
+    cmd.output().unwrap()
+}
+
+#[test]
+fn a_disk_that_fills_mid_run_is_named_once_and_control_goes_on() {
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "full");
+    let run = dir.join("run");
+    let o = launch_with_a_small_disk(&dir, &[]);
     let out = text(&o);
     assert_eq!(o.status.code(), Some(0), "control does not depend on recording: {out}");
     let r = json(&run.join("criteria.json"))["record"].clone();
@@ -140,6 +163,22 @@ fn a_disk_that_fills_mid_run_is_named_once_and_control_goes_on() {
     let ex = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", x.to_str().unwrap()]);
     assert!(ex.status.success(), "{}", text(&ex));
     assert!(std::fs::read_to_string(&x).unwrap().lines().count() > 1000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_disk_that_fills_stops_the_run_when_told_to() {
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "full-stop");
+    let run = dir.join("run");
+    let o = launch_with_a_small_disk(&dir, &["--on-record-failure", "stop"]);
+    let out = text(&o);
+    assert_ne!(o.status.code(), Some(0), "{out}");
+    let c = json(&run.join("criteria.json"));
+    let fault = c["fault"].as_str().unwrap_or_else(|| panic!("no fault: {c}"));
+    assert!(fault.contains("record could not be written") && fault.contains("--on-record-failure stop"), "{fault}");
+    assert!(c["ticks"].as_u64().unwrap() < 10_000, "stopped early: {c}");
+    assert!(c["record"]["error"].as_str().is_some_and(|e| e.contains("File too large")), "{c}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

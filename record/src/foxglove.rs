@@ -147,7 +147,9 @@ pub struct Transform {
 }
 
 fn time(w: &mut CdrWriter<'_>, stamp_ns: u64) {
-    w.i32((stamp_ns / 1_000_000_000) as i32).u32((stamp_ns % 1_000_000_000) as u32);
+    // builtin_interfaces/Time's seconds are an int32: saturate past 2038 rather than wrap.
+    let sec = i32::try_from(stamp_ns / 1_000_000_000).unwrap_or(i32::MAX);
+    w.i32(sec).u32((stamp_ns % 1_000_000_000) as u32);
 }
 
 fn quaternion(w: &mut CdrWriter<'_>, yaw: f64) {

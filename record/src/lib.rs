@@ -9,12 +9,13 @@ mod live;
 mod mcap_io;
 mod repair;
 mod ring;
+mod scan;
 mod schema;
 mod stream;
 mod table;
 
 pub use live::{LiveChannel, LiveError, LiveServer, LiveStats};
-pub use mcap_io::{now_ns, read_mcap, DerivedChannel, LiveSpec, McapRows, RecordError, RecordLayout};
+pub use mcap_io::{now_ns, read_mcap, stream_rows, DerivedChannel, LiveSpec, McapRows, RecordError, RecordLayout, RowVisitor};
 pub use repair::{repair_mcap, Repair};
 pub use ring::{row_ring, RowConsumer, RowProducer};
 pub use schema::{layout, ChannelLayout, Column, SchemaError};

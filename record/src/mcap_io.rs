@@ -30,6 +30,9 @@ pub enum RecordError {
     Message { topic: String, message: String },
     #[error("{0}")]
     Live(#[from] crate::live::LiveError),
+    /// Where the rows went could not take them (a closed pipe, a full disk).
+    #[error("{0}")]
+    Output(std::io::Error),
 }
 
 /// An MCAP error in words, with the operating system's own for an I/O one ("No space left on
@@ -114,6 +117,8 @@ struct Derived {
     id: u16,
     channel: Box<dyn DerivedChannel>,
     next_ns: u64,
+    /// When the live view is next due a message of it (at the slower of its rates).
+    live_next_ns: u64,
 }
 
 /// The live view: its server and when the record channels are next due (tick time, ns).
@@ -126,7 +131,14 @@ struct Live {
 /// The next due time on a fixed grid of `every` ns from `next`, not drifting when rows come
 /// at another spacing (30 Hz is 30 a second).
 fn advance(next: u64, every: u64, now: u64) -> u64 {
-    (next + every.max(1)).max(now.saturating_sub(every) + 1)
+    let every = every.max(1);
+    let next = next.saturating_add(every);
+    // After a gap (rows recorded one in N), from now on, without a burst to catch up.
+    if next <= now {
+        now.saturating_add(every)
+    } else {
+        next
+    }
 }
 
 /// Encodes rows into an MCAP file, one message per channel per row.
@@ -144,6 +156,9 @@ impl McapRows<BufWriter<std::fs::File>> {
     /// Creates `path` for a record laid out as `layout`.
     pub fn create(path: &Path, layout: RecordLayout) -> Result<Self, RecordError> {
         let file = std::fs::File::create(path).map_err(io(path))?;
+        // Held while the run writes it: `cohort repair` refuses a record that is still growing.
+        file.try_lock()
+            .map_err(|e| RecordError::McapFile { path: path.to_path_buf(), message: format!("another process is writing it ({e})") })?;
         McapRows::new(BufWriter::new(file), layout).map_err(|e| match e {
             e @ RecordError::Live(_) => e,
             e => RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() },
@@ -156,11 +171,18 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
         let channels = self::layout(&layout.columns)?;
         let time = layout.columns.iter().position(|c| c.name == "time").ok_or(SchemaError::NoTime)?;
         // Compressed chunks, compressed on this thread (no threads of the crate's own).
-        let mut writer =
-            mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).profile("ros2").create(w)?;
+        // Chunks end only when the stream flushes (after the CSV): never behind the CSV, and
+        // every row counted as written is in a chunk on disk.
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(None)
+            .profile("ros2")
+            .create(w)?;
         let mut meta = BTreeMap::from([("scenario".to_string(), layout.scenario_id.clone())]);
         meta.insert("start_time_ns".into(), layout.start_ns.to_string());
-        meta.insert("columns".into(), layout.columns.len().to_string());
+        // The columns in row order (the CSV's), so readers give rows in it.
+        meta.insert("columns".into(), layout.names().join(","));
         writer.write_metadata(&mcap::records::Metadata { name: "cohort".into(), metadata: meta })?;
         let mut data = Vec::new();
         let mut advertised = Vec::new();
@@ -187,7 +209,7 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
             let sid = writer.add_schema(&name, "ros2msg", schema.as_bytes())?;
             let id = writer.add_channel(sid, &topic, "cdr", &BTreeMap::new())?;
             advertise(&topic, &name, &schema);
-            derived.push(Derived { id, channel, next_ns: 0 });
+            derived.push(Derived { id, channel, next_ns: 0, live_next_ns: 0 });
         }
         let live = match layout.live {
             Some(spec) => {
@@ -246,7 +268,10 @@ impl<W: std::io::Write + std::io::Seek> McapRows<W> {
             let header = mcap::records::MessageHeader { channel_id: d.id, sequence: seq as u32, log_time: stamp, publish_time: stamp };
             self.writer.write_to_known_channel(&header, &self.buf)?;
             if let Some(l) = &self.live {
-                l.server.publish(first + k, stamp, &self.buf);
+                if t_ns >= d.live_next_ns {
+                    d.live_next_ns = advance(d.live_next_ns, l.interval_ns.max(d.channel.interval_ns()), t_ns);
+                    l.server.publish(first + k, stamp, &self.buf);
+                }
             }
         }
         Ok(())
@@ -275,59 +300,146 @@ pub fn read_mcap(path: &Path) -> Result<(Record, Option<String>), RecordError> {
     })
 }
 
-/// A record channel's columns, from its metadata.
-fn channel_columns(c: &mcap::Channel) -> Option<Vec<String>> {
-    c.metadata.get(COLUMNS_KEY).map(|s| s.split(',').map(String::from).collect())
+/// What [`stream_rows`] hands its rows to.
+pub trait RowVisitor {
+    /// The columns, once, before the first row.
+    fn names(&mut self, names: &[String]) -> std::io::Result<()>;
+    fn row(&mut self, row: &[f64]) -> std::io::Result<()>;
+}
+
+/// Collects every row into a [`Record`].
+struct Collect(Record);
+
+impl RowVisitor for Collect {
+    fn names(&mut self, names: &[String]) -> std::io::Result<()> {
+        self.0 = Record { names: names.to_vec(), columns: vec![Vec::new(); names.len()] };
+        Ok(())
+    }
+
+    fn row(&mut self, row: &[f64]) -> std::io::Result<()> {
+        for (c, v) in self.0.columns.iter_mut().zip(row) {
+            c.push(*v);
+        }
+        Ok(())
+    }
 }
 
 fn read(path: &Path) -> Result<(Record, Option<String>), RecordError> {
-    let bytes = std::fs::read(path).map_err(io(path))?;
-    // Columns in order of their channel, then their place in it; `time` from the first.
-    let mut names: Vec<String> = vec!["time".into()];
-    let mut columns: Vec<Vec<f64>> = vec![Vec::new()];
-    let mut channels: BTreeMap<u16, Vec<usize>> = BTreeMap::new();
-    let mut first: Option<u16> = None;
-    let mut values = Vec::new();
-    let mut truncated = None;
-    for m in mcap::MessageStream::new(&bytes)? {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => {
-                truncated = Some(format!("{}: not finished ({e}); read up to its last complete chunk", path.display()));
-                break;
-            }
-        };
-        if let std::collections::btree_map::Entry::Vacant(slot) = channels.entry(m.channel.id) {
-            let Some(cols) = channel_columns(&m.channel) else { continue };
-            let mut at = Vec::new();
-            for name in cols {
-                if name == "time" {
-                    at.push(0);
-                    continue;
+    let mut c = Collect(Record::default());
+    let cut = stream_rows(path, &mut c)?;
+    Ok((c.0, cut))
+}
+
+/// Reads a record row by row without holding it (read from the file in pieces; one row at a
+/// time is assembled), in the order the run wrote its columns (the `cohort` metadata record;
+/// without one, `time` and then each channel's columns). Only whole rows are handed on. A file
+/// a run did not finish is read up to its last complete chunk; then the value returned says
+/// so. Damage (a bad chunk CRC, an impossible length) is an error. A visitor's error stops it
+/// ([`RecordError::Output`]).
+pub fn stream_rows(path: &Path, visitor: &mut dyn RowVisitor) -> Result<Option<String>, RecordError> {
+    let mut rows = Rows {
+        visitor,
+        names: vec!["time".into()],
+        place: None,
+        channels: Vec::new(),
+        row: vec![f64::NAN],
+        filled: Vec::new(),
+        named: false,
+        values: Vec::new(),
+    };
+    let cut = crate::scan::scan(path, &mut |item| rows.item(item))?;
+    rows.finish_row()?;
+    Ok(cut)
+}
+
+/// Assembles rows from messages: each row is one message per record channel, in file order.
+struct Rows<'v> {
+    visitor: &'v mut dyn RowVisitor,
+    names: Vec<String>,
+    /// Column name → place in the row, from the run's column list.
+    place: Option<std::collections::HashMap<String, usize>>,
+    /// Per record channel: its id and where each of its values goes in the row (`time`: 0).
+    channels: Vec<(u16, Vec<usize>)>,
+    row: Vec<f64>,
+    filled: Vec<bool>,
+    named: bool,
+    values: Vec<f64>,
+}
+
+impl Rows<'_> {
+    fn item(&mut self, item: crate::scan::Item<'_>) -> Result<(), RecordError> {
+        use crate::scan::Item;
+        match item {
+            Item::Metadata(m) if m.name == "cohort" && self.channels.is_empty() => {
+                let Some(names) = m.metadata.get("columns") else { return Ok(()) };
+                let names: Vec<String> = names.split(',').map(String::from).collect();
+                let place: std::collections::HashMap<String, usize> = names.iter().cloned().enumerate().map(|(i, n)| (n, i)).collect();
+                if names.first().is_some_and(|n| n == "time") && place.len() == names.len() {
+                    self.row = vec![f64::NAN; names.len()];
+                    self.names = names;
+                    self.place = Some(place);
                 }
-                names.push(name);
-                columns.push(Vec::new());
-                at.push(columns.len() - 1);
             }
-            first.get_or_insert(m.channel.id);
-            slot.insert(at);
-        }
-        let at = &channels[&m.channel.id];
-        let bad = |message: String| RecordError::Message { topic: m.channel.topic.clone(), message };
-        read_f64s(&m.data, &mut values).map_err(|e| bad(e.to_string()))?;
-        if values.len() != at.len() {
-            return Err(bad(format!("{} values, its schema has {}", values.len(), at.len())));
-        }
-        for (&c, &v) in at.iter().zip(&values) {
-            if c != 0 || first == Some(m.channel.id) {
-                columns[c].push(v);
+            Item::Channel(c) => {
+                let Some(cols) = c.metadata.get(COLUMNS_KEY) else { return Ok(()) };
+                if self.channels.iter().any(|(id, _)| *id == c.id) {
+                    return Ok(());
+                }
+                let bad = |message: String| RecordError::Message { topic: c.topic.clone(), message };
+                if self.named {
+                    return Err(bad("a record channel that first appears after the first row".into()));
+                }
+                let mut at = Vec::new();
+                for name in cols.split(',') {
+                    if name == "time" {
+                        at.push(0);
+                    } else if let Some(place) = &self.place {
+                        at.push(*place.get(name).ok_or_else(|| bad(format!("column {name} is not in the record's column list")))?);
+                    } else {
+                        self.names.push(name.to_string());
+                        self.row.push(f64::NAN);
+                        at.push(self.names.len() - 1);
+                    }
+                }
+                self.channels.push((c.id, at));
+                self.filled.push(false);
             }
+            Item::Message { header, data } => {
+                let Some(k) = self.channels.iter().position(|(id, _)| *id == header.channel_id) else { return Ok(()) };
+                if k == 0 && self.filled[0] {
+                    self.finish_row()?;
+                }
+                let topic = || format!("channel {}", header.channel_id);
+                read_f64s(data, &mut self.values).map_err(|e| RecordError::Message { topic: topic(), message: e.to_string() })?;
+                let at = &self.channels[k].1;
+                if self.values.len() != at.len() {
+                    return Err(RecordError::Message {
+                        topic: topic(),
+                        message: format!("{} values, its schema has {}", self.values.len(), at.len()),
+                    });
+                }
+                for (&c, &v) in at.iter().zip(&self.values) {
+                    if c != 0 || k == 0 {
+                        self.row[c] = v;
+                    }
+                }
+                self.filled[k] = true;
+            }
+            _ => {}
         }
+        Ok(())
     }
-    // Only whole rows: every column as long as the shortest.
-    let rows = columns.iter().map(Vec::len).min().unwrap_or(0);
-    for c in &mut columns {
-        c.truncate(rows);
+
+    /// Hands on the row being assembled if every channel gave its part (the names first, once).
+    fn finish_row(&mut self) -> Result<(), RecordError> {
+        if !self.named {
+            self.visitor.names(&self.names).map_err(RecordError::Output)?;
+            self.named = true;
+        }
+        if !self.filled.is_empty() && self.filled.iter().all(|f| *f) {
+            self.visitor.row(&self.row).map_err(RecordError::Output)?;
+        }
+        self.filled.iter_mut().for_each(|f| *f = false);
+        Ok(())
     }
-    Ok((Record { names, columns }, truncated))
 }

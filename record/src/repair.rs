@@ -4,8 +4,8 @@
 //! unfinished one. What was past the last complete chunk is gone either way.
 
 use crate::mcap_io::RecordError;
-use mcap::read::{LinearReader, Options};
-use mcap::records::Record;
+use crate::scan::Item;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// What [`repair_mcap`] did.
@@ -17,25 +17,26 @@ pub enum Repair {
     Finished { messages: u64, channels: usize, cut: Option<String> },
 }
 
-/// Finishes `path` in place (through a temporary file beside it, renamed over it).
+/// Finishes `path` in place (through a temporary file beside it, synced, then renamed over
+/// it). A damaged file (a bad chunk CRC, an impossible length) and one a run is still writing
+/// are refused and left as they were.
 pub fn repair_mcap(path: &Path) -> Result<Repair, RecordError> {
-    let named = |e: RecordError| match e {
-        e @ (RecordError::Io { .. } | RecordError::McapFile { .. }) => e,
-        e => RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() },
-    };
     let io = |source| RecordError::Io { path: path.to_path_buf(), source };
-    let bytes = std::fs::read(path).map_err(io)?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(RecordError::McapFile {
-            path: path.to_path_buf(),
-            message: "not an MCAP file (no MCAP magic at its start); left as it was".into(),
-        });
+    let refuse = |message: String| RecordError::McapFile { path: path.to_path_buf(), message };
+    let original = std::fs::File::open(path).map_err(io)?;
+    // The run's writer holds this lock until it has finished the file.
+    match original.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(refuse("a run is still writing it; repair it once that run has ended".into()))
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
     }
-    if matches!(mcap::Summary::read(&bytes), Ok(Some(_))) {
+    if finished(path) {
         return Ok(Repair::AlreadyFinished);
     }
     let tmp = path.with_extension("mcap.repairing");
-    let result = rewrite(&bytes, &tmp).map_err(named);
+    let result = rewrite(path, &tmp);
     match result {
         Ok(r) => {
             std::fs::rename(&tmp, path).map_err(io)?;
@@ -48,43 +49,80 @@ pub fn repair_mcap(path: &Path) -> Result<Repair, RecordError> {
     }
 }
 
-fn rewrite(bytes: &[u8], tmp: &Path) -> Result<Repair, RecordError> {
-    // The header's profile and the run's metadata: outside the chunks, read record by record.
-    let mut profile = String::new();
-    let mut metadata = Vec::new();
-    for r in LinearReader::new_with_options(bytes, Options::IgnoreEndMagic.into())? {
-        match r {
-            Ok(Record::Header(h)) => profile = h.profile,
-            Ok(Record::Metadata(m)) => metadata.push(m),
-            Ok(_) => {}
-            Err(_) => break,
+/// Whether the file ends with a summary and its footer (read from its end only).
+fn finished(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut tail = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| {
+            f.seek(SeekFrom::End(-8))?;
+            f.read_exact(&mut tail)
+        })
+        .is_ok_and(|()| tail == mcap::MAGIC)
+}
+
+fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
+    let tmp_io = |source| RecordError::Io { path: tmp.to_path_buf(), source };
+    let file = std::fs::File::create(tmp).map_err(tmp_io)?;
+    let mut w: Option<mcap::Writer<std::io::BufWriter<std::fs::File>>> = None;
+    let writer = |profile: &str| {
+        mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .profile(profile)
+            .create(std::io::BufWriter::new(file.try_clone()?))
+    };
+    let mut seen = crate::scan::Channels::default();
+    // Old channel id → new.
+    let mut ids: BTreeMap<u16, u16> = BTreeMap::new();
+    let mut messages = 0u64;
+    let cut = crate::scan::scan(path, &mut |item| {
+        if let Item::Header { profile } = item {
+            w = Some(writer(profile)?);
+            return Ok(());
         }
-    }
-    let file = std::fs::File::create(tmp).map_err(|source| RecordError::Io { path: tmp.to_path_buf(), source })?;
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .profile(profile)
-        .create(std::io::BufWriter::new(file))?;
-    for m in &metadata {
-        w.write_metadata(m)?;
-    }
-    let (mut messages, mut channels, mut cut) = (0u64, std::collections::BTreeSet::new(), None);
-    for m in mcap::MessageStream::new(bytes)? {
-        match m {
-            Ok(m) => {
-                channels.insert(m.channel.id);
-                w.write(&m)?;
+        let w = match &mut w {
+            Some(w) => w,
+            None => {
+                w = Some(writer("")?);
+                w.as_mut().expect("just set")
+            }
+        };
+        if seen.keep(&item) {
+            return Ok(());
+        }
+        match item {
+            Item::Metadata(m) => w.write_metadata(m)?,
+            Item::Message { header, data } => {
+                let id = match ids.get(&header.channel_id) {
+                    Some(id) => *id,
+                    None => {
+                        let c = seen.channels.get(&header.channel_id).ok_or_else(|| RecordError::Message {
+                            topic: format!("channel {}", header.channel_id),
+                            message: "a message before its channel".into(),
+                        })?;
+                        let sid = match seen.schemas.get(&c.schema_id) {
+                            Some((name, encoding, data)) => w.add_schema(name, encoding, data)?,
+                            None => 0,
+                        };
+                        let id = w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)?;
+                        ids.insert(header.channel_id, id);
+                        id
+                    }
+                };
+                let h = mcap::records::MessageHeader { channel_id: id, ..*header };
+                w.write_to_known_channel(&h, data)?;
                 messages += 1;
             }
-            Err(e) => {
-                cut = Some(e.to_string());
-                break;
-            }
+            _ => {}
         }
+        Ok(())
+    })?;
+    if let Some(mut w) = w {
+        w.finish()?;
     }
-    w.finish()?;
-    Ok(Repair::Finished { messages, channels: channels.len(), cut })
+    file.sync_all().map_err(tmp_io)?;
+    Ok(Repair::Finished { messages, channels: ids.len(), cut })
 }
 
 #[cfg(test)]
@@ -106,7 +144,13 @@ mod tests {
         for k in 1000..1200u32 {
             w.write(u64::from(k), &[f64::from(k) * 1e-3, 1.0, f64::from(k)]).unwrap();
         }
-        std::mem::forget(w); // killed: no summary, the last chunk never written
+        // Killed: no summary, the last chunk never written (and the writer's lock gone with
+        // its process: a copy of the file stands for that).
+        std::mem::forget(w);
+        let killed = dir.join("killed.mcap");
+        std::fs::copy(&path, &killed).unwrap();
+        assert!(repair_mcap(&path).unwrap_err().to_string().contains("still writing"), "a record being written is refused");
+        let path = killed;
         let (before, unfinished) = read_mcap(&path).unwrap();
         assert!(unfinished.is_some() && !matches!(mcap::Summary::read(&std::fs::read(&path).unwrap()), Ok(Some(_))));
         let r = repair_mcap(&path).unwrap();

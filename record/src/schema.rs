@@ -31,6 +31,8 @@ pub enum SchemaError {
     Clash(String),
     #[error("column `{0}`: array elements must be numbered 0, 1, … with none missing")]
     Gap(String),
+    #[error("two groups of columns would both be message type `{0}`: rename one")]
+    TypeClash(String),
 }
 
 /// One channel: its topic, its ROS 2 message definition, and which row values its CDR body
@@ -134,7 +136,13 @@ fn define(
                 let mut full = path.to_vec();
                 full.push(name);
                 define(inner, &full, &mut body, nested, columns)?;
-                nested.push(format!("MSG: {ty}\n{body}"));
+                // `a.foo_bar` and `a.foo.bar` would both be `FooBar`: one name, one definition.
+                let section = format!("MSG: {ty}\n{body}");
+                match nested.iter().find(|n| n.starts_with(&format!("MSG: {ty}\n"))) {
+                    Some(n) if *n == section => {}
+                    Some(_) => return Err(SchemaError::TypeClash(ty)),
+                    None => nested.push(section),
+                }
             }
         }
     }
@@ -232,5 +240,9 @@ mod tests {
         assert!(matches!(layout(&cols(&["time", "a.x", "a.x.y"])), Err(SchemaError::Clash(_))));
         assert!(matches!(layout(&cols(&["time", "a.c[0]", "a.c[2]"])), Err(SchemaError::Gap(_))));
         assert!(matches!(layout(&cols(&["time", "a.c[x]"])), Err(SchemaError::BadName(_))));
+        assert!(matches!(layout(&cols(&["time", "a.foo_bar.x", "a.foo.bar.y"])), Err(SchemaError::TypeClash(_))));
+        // The same shape under one name is defined once.
+        let l = layout(&cols(&["time", "a.p.q.x", "a.r.q.x"])).unwrap();
+        assert_eq!(l[0].schema.matches("MSG: cohort_msgs/PQ\n").count(), 1, "{}", l[0].schema);
     }
 }

@@ -7,6 +7,8 @@ use crate::mcap_io::{McapRows, RecordError, RecordLayout};
 use crate::ring::{row_ring, RowConsumer, RowProducer};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// How the writer runs.
@@ -21,11 +23,20 @@ pub struct StreamOptions {
     /// A full ring makes [`RecordStream::push`] wait for room instead of dropping the row
     /// (lock-step runs, which have no deadline and must lose nothing).
     pub lossless: bool,
+    /// A chunk also ends once its rows hold this many bytes of values (before compression): the
+    /// writer's memory is bounded by the row's size, not the run's speed.
+    pub chunk_bytes: usize,
 }
 
 impl Default for StreamOptions {
     fn default() -> Self {
-        StreamOptions { ring_rows: 8192, flush_every: Duration::from_millis(500), idle: Duration::from_millis(2), lossless: false }
+        StreamOptions {
+            ring_rows: 8192,
+            flush_every: Duration::from_millis(500),
+            idle: Duration::from_millis(2),
+            lossless: false,
+            chunk_bytes: 1 << 20,
+        }
     }
 }
 
@@ -71,6 +82,7 @@ pub struct RecordStream {
     /// Pushes that had to wait for room (lossless), counted instead of dropped.
     waits: u64,
     live_url: Option<String>,
+    failed: Arc<AtomicBool>,
 }
 
 impl RecordStream {
@@ -86,11 +98,20 @@ impl RecordStream {
         let mut csv = std::io::BufWriter::new(file);
         writeln!(csv, "{}", names.join(",")).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
         let (producer, consumer) = row_ring(names.len(), opts.ring_rows);
+        let failed = Arc::new(AtomicBool::new(false));
         let writer = std::thread::Builder::new()
             .name("record-writer".into())
-            .spawn(move || Writer { consumer, mcap: Some(mcap), csv: Some(csv), mcap_path, csv_path, opts }.run())
+            .spawn({
+                let failed = failed.clone();
+                move || Writer { consumer, failed, mcap: Some(mcap), csv: Some(csv), mcap_path, csv_path, opts }.run()
+            })
             .map_err(|source| RecordError::Io { path: dir.to_path_buf(), source })?;
-        Ok(RecordStream { producer, writer: Some(writer), lossless: opts.lossless, waits: 0, live_url })
+        Ok(RecordStream { producer, writer: Some(writer), lossless: opts.lossless, waits: 0, live_url, failed })
+    }
+
+    /// Whether the writer has met a write error (one atomic load: the loop may ask each tick).
+    pub fn failed(&self) -> bool {
+        self.failed.load(Ordering::Relaxed)
     }
 
     /// The live view's `ws://` address, if the record is served live.
@@ -135,6 +156,8 @@ impl RecordStream {
 
 struct Writer {
     consumer: RowConsumer,
+    /// Set at the first write error, for a loop that stops the run on it.
+    failed: Arc<AtomicBool>,
     mcap: Option<McapRows<std::io::BufWriter<std::fs::File>>>,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     mcap_path: PathBuf,
@@ -152,6 +175,10 @@ impl Writer {
         // once a flush succeeds (a failed one loses them, and says so).
         let mut pending = 0u64;
         let mut seq = 0u64;
+        // Rows per chunk from the row's size (its values and a message header per channel).
+        let chunk_rows = (self.opts.chunk_bytes / (8 * self.consumer.width() + 256)).max(16) as u64;
+        let every = self.opts.flush_every;
+        let due = move |last: Instant, pending: u64| last.elapsed() >= every || pending >= chunk_rows;
         loop {
             let mut got = false;
             while self.consumer.pop(&mut row) {
@@ -165,16 +192,18 @@ impl Writer {
                     Ok(()) => pending += 1,
                     Err(e) => {
                         report.error = Some(e);
+                        self.failed.store(true, Ordering::Relaxed);
                         report.lost += pending + 1;
                         pending = 0;
                     }
                 }
-                if last_flush.elapsed() >= self.opts.flush_every {
+                if due(last_flush, pending) {
                     break;
                 }
             }
-            // One chunk per `flush_every`, busy or idle: never a chunk per pass.
-            if last_flush.elapsed() >= self.opts.flush_every {
+            // One chunk per `flush_every` or per `chunk_bytes`, busy or idle: never a chunk per
+            // pass.
+            if due(last_flush, pending) {
                 if pending > 0 && report.error.is_none() {
                     match self.flush() {
                         Ok(()) => {
@@ -183,6 +212,7 @@ impl Writer {
                         }
                         Err(e) => {
                             report.error = Some(e);
+                            self.failed.store(true, Ordering::Relaxed);
                             report.lost += pending;
                         }
                     }
@@ -203,6 +233,7 @@ impl Writer {
             (true, Ok(())) => report.rows += pending,
             (true, Err(e)) => {
                 report.error = Some(e);
+                self.failed.store(true, Ordering::Relaxed);
                 report.lost += pending;
             }
             (false, _) => {}

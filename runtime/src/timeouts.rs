@@ -32,6 +32,8 @@ pub const KILL_REAP_WAIT: Duration = Duration::from_secs(1);
 /// How long the plant or IO process may go without writing anything after the run stops
 /// before it is killed (while its record grows, it is waited for).
 pub const CORE_FINISH_WAIT: Duration = Duration::from_secs(10);
+/// The longest the plant or IO process is waited for after the run stops, progress or not.
+pub const CORE_FINISH_LIMIT: Duration = Duration::from_secs(600);
 /// How long an agent may take to exit after the run stops.
 pub const AGENT_FINISH_WAIT: Duration = Duration::from_secs(2);
 /// How long a role may take to start and say it is ready (plus the devices' start-up time).

@@ -153,6 +153,24 @@ impl Metrics {
         }
     }
 
+    /// Takes `other`'s measurements so far (metrics of the same scenario) without allocating:
+    /// a copy the plant's checkpoint thread can judge while the loop goes on.
+    pub fn copy_state_from(&mut self, o: &Metrics) {
+        self.degradation.copy_state_from(&o.degradation);
+        self.internal.copy_from_slice(&o.internal);
+        self.applied.copy_from_slice(&o.applied);
+        self.detection.copy_from_slice(&o.detection);
+        self.last_pose.copy_from_slice(&o.last_pose);
+        (self.payload_error, self.base_error, self.ee_error, self.internal_dev) =
+            (o.payload_error, o.base_error, o.ee_error, o.internal_dev);
+        (self.tracking_error, self.formation_error, self.obstacle_distance) = (o.tracking_error, o.formation_error, o.obstacle_distance);
+        (self.robot_distance, self.speed_excess) = (o.robot_distance, o.speed_excess);
+        (self.inside_since_exit, self.exit_time, self.recovery_error, self.exits) =
+            (o.inside_since_exit, o.exit_time, o.recovery_error, o.exits);
+        (self.touched_at, self.contact_lost, self.force_error, self.overshoot) = (o.touched_at, o.contact_lost, o.force_error, o.overshoot);
+        (self.error_throughout, self.error_after_recovery, self.last_t) = (o.error_throughout, o.error_after_recovery, o.last_t);
+    }
+
     fn first_fault_time(&self) -> Option<f64> {
         self.kills.first().map(|&(k, _)| k as f64 * self.period)
     }
@@ -467,5 +485,34 @@ pub fn references(spec: &ControllerSpec) -> References {
             ee: s.ee_reference.point("ee_reference").ok(),
             ..References::default()
         },
+    }
+}
+
+#[cfg(test)]
+mod copy_tests {
+    use super::*;
+
+    /// A copy judges as the original does, for cases that use every kind of measurement.
+    #[test]
+    fn a_copy_of_the_metrics_gives_the_same_verdict() {
+        for case in [
+            "s05_two_wmm_bar.toml",
+            "s07a_wmm_obstacle_line.toml",
+            "s09_force_control.toml",
+            "s11_agent_failure.toml",
+            "s03_unicycles_head_on.toml",
+        ] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(case);
+            let scenario = Scenario::load(&path).unwrap();
+            let mut sim = crate::closed_loop::ClosedLoop::new(&scenario).unwrap();
+            let mut metrics = Metrics::new(&scenario);
+            let mut copy = Metrics::new(&scenario);
+            for _ in 0..4 {
+                let _ = sim.run(1500, &mut metrics);
+                copy.copy_state_from(&metrics);
+                assert_eq!(format!("{:?}", copy.results()), format!("{:?}", metrics.results()), "{case}");
+                assert_eq!(copy.degradation(), metrics.degradation(), "{case}");
+            }
+        }
     }
 }

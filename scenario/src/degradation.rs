@@ -84,6 +84,14 @@ impl DegradationLog {
         }
     }
 
+    /// Takes `other`'s counts (a log of the same scenario) without allocating.
+    pub fn copy_state_from(&mut self, other: &DegradationLog) {
+        self.agents.copy_from_slice(&other.agents);
+        self.last_lost.copy_from_slice(&other.last_lost);
+        // Set once, when the state leaves the floor: the one copy that may allocate.
+        self.diverged.clone_from(&other.diverged);
+    }
+
     pub fn agents(&self) -> &[Degradation] {
         &self.agents
     }

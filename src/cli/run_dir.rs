@@ -6,8 +6,19 @@
 use std::path::{Path, PathBuf};
 
 /// Files and folders a run writes: `--force` removes these, and only these.
-const RUN_FILES: [&str; 8] =
-    ["record.mcap", "record.csv", "criteria.json", "timing.json", "plan.json", "scenario.toml", "live.url", "figures"];
+const RUN_FILES: [&str; 11] = [
+    "record.mcap",
+    "record.csv",
+    "criteria.json",
+    "timing.json",
+    "plan.json",
+    "scenario.toml",
+    "live.url",
+    "io.json",
+    "devices_sim.json",
+    "record.mcap.repairing",
+    "figures",
+];
 
 /// Whether `dir` holds a run (its record).
 fn holds_run(dir: &Path) -> bool {
@@ -23,7 +34,7 @@ pub fn prepare(explicit: Option<&Path>, id: &str, force: bool, flag: &str) -> Re
                     return Err(format!(
                         "{flag} {}: holds an earlier run (record.mcap); give a new directory, leave {flag} out for runs/{}/<start time>, or add --force to replace it",
                         dir.display(),
-                        id.to_lowercase()
+                        folder_name(id).unwrap_or_else(|_| "<id>".into())
                     ));
                 }
                 clear(dir)?;
@@ -31,7 +42,17 @@ pub fn prepare(explicit: Option<&Path>, id: &str, force: bool, flag: &str) -> Re
             std::fs::create_dir_all(dir).map_err(|e| format!("{flag} {}: {e}", dir.display()))?;
             Ok(dir.to_path_buf())
         }
-        None => fresh(&Path::new("runs").join(id.to_lowercase())),
+        None => fresh(&Path::new("runs").join(folder_name(id)?)),
+    }
+}
+
+/// The scenario id as a folder name: letters, digits, `-` and `_` only.
+fn folder_name(id: &str) -> Result<String, String> {
+    let ok = !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if ok {
+        Ok(id.to_lowercase())
+    } else {
+        Err(format!("scenario id {id:?} cannot name a folder under runs/ (letters, digits, - and _, at most 64): give --record/--out"))
     }
 }
 
@@ -63,7 +84,10 @@ fn clear(dir: &Path) -> Result<(), String> {
     let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
-        let ours = RUN_FILES.contains(&name.as_str()) || name.ends_with(".hgrm") || (name.starts_with("alloc_") && name.ends_with(".json"));
+        let ours = RUN_FILES.contains(&name.as_str())
+            || name.ends_with(".hgrm")
+            || (name.starts_with("alloc_") && name.ends_with(".json"))
+            || (name.starts_with("io_agent") && name.ends_with(".csv"));
         if !ours {
             continue;
         }
@@ -74,15 +98,23 @@ fn clear(dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// The run a tool is pointed at: `RUN` itself, or `RUN/latest` when `RUN` is a scenario's
-/// folder of runs.
+/// The run a tool is pointed at: `RUN` itself, or — when `RUN` is a scenario's folder of runs
+/// (it has `latest`) — its latest run with a record (a launch that failed before its plant
+/// started leaves none, and is passed over).
 pub fn resolve(run: &Path) -> PathBuf {
     let latest = run.join("latest");
-    if !run.join("record.mcap").exists() && latest.join("record.mcap").exists() {
-        latest
-    } else {
-        run.to_path_buf()
+    if std::fs::symlink_metadata(&latest).is_err() {
+        return run.to_path_buf();
     }
+    if latest.join("record.mcap").exists() {
+        return latest;
+    }
+    let mut runs: Vec<PathBuf> = std::fs::read_dir(run)
+        .map(|d| d.flatten().map(|e| e.path()).filter(|p| p.is_dir() && p.join("record.mcap").exists() && !p.ends_with("latest")).collect())
+        .unwrap_or_default();
+    // Named by their UTC start time: the greatest is the newest.
+    runs.sort();
+    runs.pop().unwrap_or(latest)
 }
 
 /// `20261218T170405Z`: sorts by time, no characters a shell or Windows minds.

@@ -52,30 +52,26 @@ pub fn repair(args: &RepairArgs) -> ExitCode {
 }
 
 pub fn export(args: &ExportArgs) -> ExitCode {
-    let run = super::run_dir::resolve(&args.run);
-    let (record, unfinished) = match cohort_record::read_mcap(&run.join("record.mcap")) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("cohort export: {e}");
-            return ExitCode::from(2);
+    let path = super::run_dir::resolve(&args.run).join("record.mcap");
+    let result = match &args.out {
+        Some(p) => std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display())).and_then(|f| {
+            let mut csv = Csv { out: std::io::BufWriter::new(f), rows: 0, columns: 0 };
+            let cut = stream(&path, &mut csv, &p.display().to_string())?;
+            println!("{} rows × {} columns → {}", csv.rows, csv.columns, p.display());
+            Ok(cut)
+        }),
+        None => {
+            let mut csv = Csv { out: std::io::BufWriter::new(std::io::stdout().lock()), rows: 0, columns: 0 };
+            stream(&path, &mut csv, "stdout")
         }
     };
-    if let Some(u) = &unfinished {
-        eprintln!("cohort export: {u}");
-    }
-    let written = match &args.out {
-        Some(p) => std::fs::File::create(p)
-            .and_then(|f| write_csv(&record, &mut std::io::BufWriter::new(f)))
-            .map(|()| println!("{} rows × {} columns → {}", record.rows(), record.names.len(), p.display()))
-            .map_err(|e| format!("{}: {e}", p.display())),
-        None => match write_csv(&record, &mut std::io::BufWriter::new(std::io::stdout().lock())) {
-            // A reader that stops early (`| head`) is not an error.
-            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-            r => r.map_err(|e| format!("stdout: {e}")),
-        },
-    };
-    match written {
-        Ok(()) => ExitCode::SUCCESS,
+    match result {
+        Ok(cut) => {
+            if let Some(u) = cut {
+                eprintln!("cohort export: {u}");
+            }
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("cohort export: {e}");
             ExitCode::from(2)
@@ -83,19 +79,42 @@ pub fn export(args: &ExportArgs) -> ExitCode {
     }
 }
 
-/// The record as CSV, row by row (full `f64` precision), never as one string in memory.
-fn write_csv(record: &cohort_record::Record, out: &mut impl std::io::Write) -> std::io::Result<()> {
-    writeln!(out, "{}", record.names.join(","))?;
-    for r in 0..record.rows() {
-        for (k, c) in record.columns.iter().enumerate() {
-            if k > 0 {
-                out.write_all(b",")?;
-            }
-            write!(out, "{:?}", c[r])?;
-        }
-        out.write_all(b"\n")?;
+/// Streams the record at `path` into `csv`, row by row; a reader that stops early (`| head`)
+/// is not an error. `to`: where the CSV goes, for messages.
+fn stream<W: std::io::Write>(path: &std::path::Path, csv: &mut Csv<W>, to: &str) -> Result<Option<String>, String> {
+    let read =
+        cohort_record::stream_rows(path, csv).and_then(|cut| csv.out.flush().map(|()| cut).map_err(cohort_record::RecordError::Output));
+    match read {
+        Ok(cut) => Ok(cut),
+        Err(cohort_record::RecordError::Output(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(None),
+        Err(cohort_record::RecordError::Output(e)) => Err(format!("{to}: {e}")),
+        Err(e) => Err(e.to_string()),
     }
-    out.flush()
+}
+
+/// The record as CSV, row by row (full `f64` precision), never held in memory.
+struct Csv<W: std::io::Write> {
+    out: W,
+    rows: u64,
+    columns: usize,
+}
+
+impl<W: std::io::Write> cohort_record::RowVisitor for Csv<W> {
+    fn names(&mut self, names: &[String]) -> std::io::Result<()> {
+        self.columns = names.len();
+        writeln!(self.out, "{}", names.join(","))
+    }
+
+    fn row(&mut self, row: &[f64]) -> std::io::Result<()> {
+        for (k, v) in row.iter().enumerate() {
+            if k > 0 {
+                self.out.write_all(b",")?;
+            }
+            write!(self.out, "{v:?}")?;
+        }
+        self.rows += 1;
+        self.out.write_all(b"\n")
+    }
 }
 
 pub fn plot(args: &PlotArgs) -> ExitCode {

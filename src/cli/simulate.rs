@@ -103,8 +103,9 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     let mut metrics = Metrics::new(scenario);
     // The same record as a launch's (streamed MCAP and CSV, the scenario beside them), so
     // `plot`, `replay` and `export` work on it; in-process, nothing may be dropped.
+    // The text as loaded (never a copy of the file: it may be this very file).
     let copy = out.join("scenario.toml");
-    std::fs::copy(&args.scenario, &copy).map_err(|e| format!("{} → {}: {e}", args.scenario.display(), copy.display()))?;
+    std::fs::write(&copy, scenario.text()).map_err(|e| format!("{}: {e}", copy.display()))?;
     let opts = StreamOptions { lossless: true, ..StreamOptions::default() };
     let stream = RecordStream::start(&out, cohort_scenario::recorder::layout(scenario), opts).map_err(|e| e.to_string())?;
     let mut recorder = Recorder::with_sink(scenario, args.record_every, stream);
@@ -153,7 +154,7 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     }
     match cohort_record::read_mcap(&out.join("record.mcap"))
         .map_err(String::from)
-        .and_then(|(r, _)| crate::figures::write_figures(&r, spec, &out))
+        .and_then(|(r, _)| crate::figures::write_figures(&r, spec, &out.join("figures")))
     {
         Ok(paths) => paths.iter().for_each(|p| println!("figure: {}", p.display())),
         Err(e) => eprintln!("figures: {e}"),

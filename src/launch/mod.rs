@@ -61,6 +61,10 @@ pub struct LaunchArgs {
     /// Replace the earlier run in --record's directory.
     #[arg(long)]
     pub force: bool,
+    /// When the record cannot be written (disk full, unwritable): `continue` the run (control
+    /// never depends on recording) or `stop` it at once, as a fault. Either way it is named.
+    #[arg(long, value_enum, default_value = "continue")]
+    pub on_record_failure: RecordFailureArg,
     #[arg(long, value_enum, default_value = "blocking")]
     pub wait: WaitArg,
     /// Real time: the longest a late agent's previous command is held, s, instead of the
@@ -93,6 +97,12 @@ pub struct LaunchArgs {
     /// scenario's `[io] mode`.
     #[arg(long, value_enum)]
     pub io: Option<IoArg>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
+pub enum RecordFailureArg {
+    Continue,
+    Stop,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -155,9 +165,20 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     if !(args.live_rate > 0.0 && args.live_rate.is_finite()) {
         return Err(format!("--live-rate must be a positive rate, Hz (at most one message a tick is sent), got {}", args.live_rate));
     }
+    // Everything that can refuse the launch is checked before its directory is made (or an
+    // earlier run in it replaced).
+    let io = io_mode(args, &scenario);
+    if io != IoMode::Off && DevicePlan::make(&scenario, io)?.is_none() {
+        return Err(format!("--io {}: no agent has devices (only arm robots can be served)", io_name(io)));
+    }
+    if let Some(addr) = &args.live {
+        use std::net::ToSocketAddrs;
+        addr.to_socket_addrs().map_err(|e| format!("--live {addr}: not an address to listen on (HOST:PORT): {e}"))?;
+    }
     let out = crate::cli::run_dir::prepare(args.record.as_deref(), &spec.id, args.force, "--record")?;
     // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
-    std::fs::copy(&args.scenario, out.join("scenario.toml")).map_err(|e| format!("{}: {e}", out.display()))?;
+    let copy = out.join("scenario.toml");
+    std::fs::write(&copy, scenario.text()).map_err(|e| format!("{}: {e}", copy.display()))?;
     let stale = cohort_runtime::cleanup::remove_stale();
     if !stale.is_empty() {
         log::warn!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
@@ -195,9 +216,6 @@ fn supervise(
     let cpu = |k: usize| args.cpus.as_ref().and_then(|c| c.get(k).copied());
     let io = io_mode(args, scenario);
     let devices = DevicePlan::make(scenario, io)?;
-    if io != IoMode::Off && devices.is_none() {
-        return Err(format!("--io {}: no agent has devices (only arm robots can be served)", io_name(io)));
-    }
     let has_devices = devices.is_some();
     // Resolved once, here; every child reads it and builds only what it runs.
     let run_plan = RunPlan {
@@ -216,6 +234,7 @@ fn supervise(
         io_process: Placement { priority: prio(10), cpu: cpu(1) },
         agents: Placement { priority: prio(20), cpu: cpu(2) },
         live: args.live.as_ref().map(|addr| LivePlan { addr: addr.clone(), rate_hz: args.live_rate }),
+        stop_on_record_failure: args.on_record_failure == RecordFailureArg::Stop,
     };
     let _ = std::fs::remove_file(out.join(LIVE_URL_FILE));
     let plan_file = run_plan.write()?;
@@ -318,7 +337,11 @@ fn supervise(
     show.store(false, Ordering::Relaxed);
     let killed = stop_all_by_progress(&tick_out, &mut core, &mut agents, out);
     for role in &killed {
-        println!("{role}: killed after {} s without writing anything once the run had stopped", CORE_FINISH_WAIT.as_secs());
+        println!(
+            "{role}: killed after the run had stopped ({} s without writing anything, or {} s in all)",
+            CORE_FINISH_WAIT.as_secs(),
+            cohort_runtime::timeouts::CORE_FINISH_LIMIT.as_secs()
+        );
     }
     let result = result.map_err(|e| e.to_string())?;
     // Processes that died (faults, injected kills) leave nodes iceoryx2 knows are dead.
@@ -383,6 +406,12 @@ fn stop_all_by_progress(
     };
     let mut killed = Vec::new();
     for c in core.iter_mut() {
+        if c.alive() {
+            std::thread::sleep(Duration::from_millis(200));
+            if c.alive() {
+                println!("waiting for the {} to finish writing the record…", c.role);
+            }
+        }
         if c.finish_while_progressing(CORE_FINISH_WAIT, &written) {
             killed.push(c.role.clone());
         }

@@ -300,6 +300,12 @@ pub fn report(
         return Ok(ok);
     }
     let verdict = verdict.ok_or("the plant wrote no criteria.json")?;
+    if verdict["final"] == false {
+        println!(
+            "\ncriteria as of tick {}, the plant's last checkpoint (it did not finish: what follows judges the run up to there)",
+            verdict["ticks"]
+        );
+    }
     println!("\ncriterion                        measured    bound");
     let mut all = true;
     let mut partial = 0;

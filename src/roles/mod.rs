@@ -2,6 +2,7 @@
 //! the record) and one agent per robot. `cohort launch` starts them as `cohort role …`.
 
 pub mod agent;
+mod checkpoint;
 pub mod devices;
 pub mod io;
 pub mod plan;
@@ -36,6 +37,7 @@ pub struct RoleArgs {
     /// The served robots' device endpoints, when an IO process serves any.
     pub devices: Option<devices::DevicePlan>,
     pub live: Option<plan::LivePlan>,
+    pub stop_on_record_failure: bool,
 }
 
 impl RoleArgs {
@@ -52,6 +54,7 @@ impl RoleArgs {
             ticks: plan.ticks,
             devices: plan.devices,
             live: plan.live,
+            stop_on_record_failure: plan.stop_on_record_failure,
         })
     }
 }

@@ -56,6 +56,9 @@ pub struct RunPlan {
     /// Serve the record live (the plant's writer thread) over the Foxglove WebSocket protocol.
     #[serde(default)]
     pub live: Option<LivePlan>,
+    /// Stop the run when the record cannot be written (`--on-record-failure stop`).
+    #[serde(default)]
+    pub stop_on_record_failure: bool,
 }
 
 /// `--live HOST:PORT` and `--live-rate HZ`.
@@ -142,6 +145,7 @@ mod tests {
             io_process: Placement::default(),
             agents: Placement { priority: Some(60), cpu: None },
             live: Some(LivePlan { addr: "127.0.0.1:0".into(), rate_hz: 30.0 }),
+            stop_on_record_failure: true,
         };
         let back = RunPlan::read(&plan.write().unwrap()).unwrap();
         assert_eq!(back, plan);

@@ -54,10 +54,12 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let stream = RecordStream::start(&args.out, layout, opts).map_err(|e| e.to_string())?;
     if let Some(url) = stream.live_url() {
         // The supervisor prints it once every process is up.
-        let path = args.out.join(LIVE_URL_FILE);
-        std::fs::write(&path, url).map_err(|e| format!("{}: {e}", path.display()))?;
+        // Written whole, then renamed: a reader never sees half of it.
+        let (path, tmp) = (args.out.join(LIVE_URL_FILE), args.out.join(format!("{LIVE_URL_FILE}.tmp")));
+        std::fs::write(&tmp, url).and_then(|()| std::fs::rename(&tmp, &path)).map_err(|e| format!("{}: {e}", path.display()))?;
     }
     let mut recorder = Recorder::with_sink(scenario, 1, stream);
+    let mut checkpoint = super::checkpoint::Checkpoint::start(args.out.clone(), scenario)?;
     let mut held: Vec<Option<Command>> = vec![None; n];
     let mut fresh: Vec<Option<CommandMsg>> = vec![None; n];
     let mut safe = vec![false; n];
@@ -190,6 +192,11 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 saturated: &saturated,
             };
             Both(&mut metrics, &mut recorder).on_tick(&view);
+            checkpoint.offer(k, &metrics);
+            if args.stop_on_record_failure && recorder.sink.failed() {
+                fault = Some(format!("the record could not be written (tick {k}); --on-record-failure stop ends the run"));
+                break 'run;
+            }
             if let Err(e) = plant.step(&held) {
                 fault = Some(format!("plant fault at tick {k}: {e}"));
                 break 'run;
@@ -210,12 +217,16 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let report = serde_json::json!({"late_readings": late, "robots": devices});
         let _ = std::fs::write(args.out.join("devices_sim.json"), serde_json::to_string_pretty(&report).unwrap_or_default());
     }
+    checkpoint.stop();
     let record = recorder.into_sink().finish();
-    if let Some(line) = record.incomplete() {
-        // Also here: on a full disk criteria.json may not be written either.
-        eprintln!("{line}");
+    let verdict = verdict(&metrics, Some(&record), (ticks_done, ticks_lost), fault.as_deref());
+    if let Err(e) = write_verdict(&args.out, &verdict) {
+        // A full disk takes criteria.json too: say here what became of the record.
+        if let Some(line) = record.incomplete() {
+            eprintln!("{line}");
+        }
+        return Err(e);
     }
-    write_outputs(&args.out, &metrics, &record, (ticks_done, ticks_lost), fault.as_deref())?;
     match fault {
         Some(f) => Err(f),
         None => Ok(()),
@@ -241,19 +252,29 @@ fn ring_rows(width: usize, period: f64) -> usize {
     two_seconds.min(fits).max(64)
 }
 
-/// The criteria verdict (the record streamed during the run; what its writer did is in it).
-/// `ticks`: the ticks done, and those lost on the way (never seen by the plant).
-fn write_outputs(out: &Path, metrics: &Metrics, record: &StreamReport, ticks: (u64, u64), fault: Option<&str>) -> Result<(), String> {
+/// The criteria verdict, with what the record's writer did: final once the run is over
+/// (`record` given), a checkpoint before. `ticks`: the ticks done, and those lost on the way
+/// (never seen by the plant).
+pub(super) fn verdict(metrics: &Metrics, record: Option<&StreamReport>, ticks: (u64, u64), fault: Option<&str>) -> serde_json::Value {
     let (ticks, ticks_lost) = ticks;
     let results: Vec<serde_json::Value> = metrics
         .results()
         .iter()
         .map(|r| serde_json::json!({"name": r.name, "measured": r.measured, "bound": r.bound, "upper": r.upper, "passed": r.passed, "unit": r.unit, "judged": r.not_judged.is_none(), "not_judged": r.not_judged}))
         .collect();
-    let live = record.live.map(|l| serde_json::json!({"clients_at_end": l.clients, "sent": l.sent, "dropped": l.dropped}));
-    let record = serde_json::json!({"rows": record.rows, "dropped": record.dropped, "lost": record.lost, "flushes": record.flushes, "waits": record.waits, "error": record.error, "peak_rss_kib": peak_rss_kib(), "live": live});
-    let verdict = serde_json::json!({"ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged(), "record": record});
-    std::fs::write(out.join("criteria.json"), serde_json::to_string_pretty(&verdict).unwrap_or_default())
-        .map_err(|e| format!("{}: {e}", out.join("criteria.json").display()))?;
-    Ok(())
+    let record = record.map(|record| {
+        let live = record.live.map(|l| serde_json::json!({"clients_at_end": l.clients, "sent": l.sent, "dropped": l.dropped}));
+        serde_json::json!({"rows": record.rows, "dropped": record.dropped, "lost": record.lost, "flushes": record.flushes, "waits": record.waits, "error": record.error, "peak_rss_kib": peak_rss_kib(), "live": live})
+    });
+    let is_final = record.is_some();
+    serde_json::json!({"final": is_final, "ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged(), "record": record})
+}
+
+/// Writes `criteria.json` whole (a temporary file renamed over it): a kill mid-write leaves
+/// the previous checkpoint, never half a file.
+pub(super) fn write_verdict(out: &Path, verdict: &serde_json::Value) -> Result<(), String> {
+    let (path, tmp) = (out.join("criteria.json"), out.join("criteria.json.tmp"));
+    std::fs::write(&tmp, serde_json::to_string_pretty(verdict).unwrap_or_default())
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .map_err(|e| format!("{}: {e}", path.display()))
 }

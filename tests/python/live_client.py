@@ -36,7 +36,8 @@ def main(url, seconds):
         ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
         by_sub = {s["id"]: s["channelId"] for s in subs}
         got, times, stamps = {}, [], []
-        end = time.monotonic() + seconds
+        # The run may still be starting: up to a minute for the first message, then `seconds`.
+        end = time.monotonic() + 60
         while time.monotonic() < end:
             try:
                 frame = ws.recv(timeout=1)
@@ -47,6 +48,8 @@ def main(url, seconds):
             if frame[0] != 1:
                 print(f"binary opcode {frame[0]}")
                 return 1
+            if not got:
+                end = time.monotonic() + seconds
             sub, stamp = struct.unpack_from("<IQ", frame, 1)
             cid = by_sub[sub]
             msg = decoders[cid](frame[13:])

@@ -93,8 +93,10 @@ impl ChildProc {
     /// returned, for the report.
     pub fn finish_while_progressing(&mut self, idle: std::time::Duration, progress: &dyn Fn() -> u64) -> bool {
         let mut last = progress();
-        let mut since = std::time::Instant::now();
-        while self.alive() && since.elapsed() < idle {
+        let start = std::time::Instant::now();
+        let mut since = start;
+        // However much it writes, not for ever.
+        while self.alive() && since.elapsed() < idle && start.elapsed() < crate::timeouts::CORE_FINISH_LIMIT {
             std::thread::sleep(crate::timeouts::FINISH_POLL);
             let now = progress();
             if now != last {
