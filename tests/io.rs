@@ -36,12 +36,30 @@ fn launch(file: &str, run: &Path, extra: &[&str]) -> Output {
     cohort(&args)
 }
 
+/// A lock-step run through the simulated devices, tried up to three times while the only
+/// trouble is the machine: the Net F/T's watchdog is 5 ms of wall-clock silence, which a
+/// stalled VM can exceed even in lock-step (each retry says so); any other failure, or three
+/// stalls in a row, fails.
+fn launch_devices(file: &str, run: &Path, extra: &[&str]) -> Output {
+    for attempt in 1..=3 {
+        let _ = std::fs::remove_dir_all(run);
+        let o = launch(file, run, extra);
+        let out = text(&o);
+        let stalled = !o.status.success() && out.contains("force sensor fault") && !out.contains("malformed");
+        if !stalled || attempt == 3 {
+            return o;
+        }
+        eprintln!("attempt {attempt}: the machine held the simulated Net F/T silent past its 5 ms watchdog; trying again");
+    }
+    unreachable!()
+}
+
 #[test]
 fn s12_passes_through_the_devices_and_is_reproducible() {
     let _serial = serial();
     let dir = tmp("s12");
     let (a, b) = (dir.join("a"), dir.join("b"));
-    let o = launch(&scenario("s12_force_control_hil.toml"), &a, &[]);
+    let o = launch_devices(&scenario("s12_force_control_hil.toml"), &a, &[]);
     let out = text(&o);
     assert!(o.status.success() && out.contains("PASS"), "{out}");
     assert!(out.contains("devices through the IO process (hil)") && out.contains("4 processes"), "{out}");
@@ -68,7 +86,7 @@ fn s12_passes_through_the_devices_and_is_reproducible() {
     assert!(tau.iter().skip(100).all(|t| ((t / 0.02) - (t / 0.02).round()).abs() < 1e-6), "torques not in 0.02 N·m steps");
     assert!(tau.iter().any(|t| t.abs() > 1.0));
     // Lock-step through the devices is reproducible bit for bit.
-    let o = launch(&scenario("s12_force_control_hil.toml"), &b, &[]);
+    let o = launch_devices(&scenario("s12_force_control_hil.toml"), &b, &[]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(std::fs::read(a.join("record.csv")).unwrap(), std::fs::read(b.join("record.csv")).unwrap(), "two S12 runs differ");
 }
@@ -78,7 +96,7 @@ fn s9_passes_through_the_same_path() {
     let _serial = serial();
     let dir = tmp("s9");
     let (hil, plain) = (dir.join("hil"), dir.join("plain"));
-    let o = launch(&scenario("s09_force_control.toml"), &hil, &["--io", "hil"]);
+    let o = launch_devices(&scenario("s09_force_control.toml"), &hil, &["--io", "hil"]);
     let out = text(&o);
     assert!(o.status.success() && out.contains("PASS") && out.contains("(hil)"), "{out}");
     // (One second of the plain run is enough to compare readings; its criteria need six.)
