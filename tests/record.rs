@@ -273,3 +273,48 @@ fn a_tiny_tmpfs_fills_mid_run_and_is_named_once_while_control_goes_on() {
     let rows: u64 = out.lines().find_map(|l| l.split(" rows × ").next()?.parse().ok()).expect("export read the record");
     assert!(rows > 500, "{rows} rows readable after the disk filled");
 }
+
+/// SIGKILL of the supervisor itself: its children die with it (the kernel kills them), and
+/// what every process had flushed stays: the record up to its last chunk (repairable), the
+/// criteria as of the plant's last checkpoint, the latency histograms as of the last copy.
+#[test]
+fn killing_the_supervisor_keeps_the_record_criteria_and_histograms_so_far() {
+    let _serial = SERIAL.lock();
+    let dir = tmp("record", "kill-supervisor");
+    let run = dir.join("run");
+    let mut child = Command::new(bin())
+        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "20", "--record", run.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Until the histograms and a checkpoint are on disk (written every 1-2 s).
+    let t0 = Instant::now();
+    while !(run.join("end_to_end.hgrm").exists() && run.join("criteria.json").exists()) {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no histograms or checkpoint on disk");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    child.kill().unwrap();
+    let _ = child.wait();
+    // The plant dies with its supervisor; give the kernel a moment to reap it.
+    let t1 = Instant::now();
+    // SAFETY: signal 0 only asks whether the process exists.
+    while role_pid(&run, &["plant"]).is_some_and(|p| unsafe { libc::kill(p, 0) } == 0) {
+        assert!(t1.elapsed() < Duration::from_secs(10), "the plant outlived its supervisor");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let c = json(&run.join("criteria.json"));
+    assert_eq!(c["final"], false, "{c}");
+    assert!(c["ticks"].as_u64().unwrap() >= 1000, "{c}");
+    let hgrm = std::fs::read_to_string(run.join("end_to_end.hgrm")).unwrap();
+    let footers = hgrm.lines().filter(|l| l.contains("#[Max")).count();
+    assert!(footers == 1 && hgrm.lines().count() > 10, "a whole histogram file: {hgrm}");
+    assert!(!run.join("timing.json").exists(), "the supervisor never got to its summary");
+    let r = cohort(&["repair", run.to_str().unwrap()]);
+    assert!(r.status.success() && text(&r).contains("finished,"), "{}", text(&r));
+    let e = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", dir.join("x.csv").to_str().unwrap()]);
+    let rows: u64 = text(&e).split(" rows").next().and_then(|n| n.trim().parse().ok()).unwrap_or(0);
+    assert!(rows >= 1000, "{}", text(&e));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -155,10 +155,21 @@ pub struct McapRows<W: std::io::Write + std::io::Seek> {
 impl McapRows<BufWriter<std::fs::File>> {
     /// Creates `path` for a record laid out as `layout`.
     pub fn create(path: &Path, layout: RecordLayout) -> Result<Self, RecordError> {
-        let file = std::fs::File::create(path).map_err(io(path))?;
-        // Held while the run writes it: `cohort repair` refuses a record that is still growing.
-        file.try_lock()
-            .map_err(|e| RecordError::McapFile { path: path.to_path_buf(), message: format!("another process is writing it ({e})") })?;
+        // Opened without truncating, then locked, then emptied: a record another run is still
+        // writing is refused, not cut. The lock is held while this run writes: `cohort repair`
+        // refuses a record that is still growing.
+        let file = std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(path).map_err(io(path))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(RecordError::McapFile { path: path.to_path_buf(), message: "another process is writing it".into() })
+            }
+            // A file system without locks: the record is written all the same.
+            Err(std::fs::TryLockError::Error(e)) => log::warn!("{}: not locked ({e})", path.display()),
+        }
+        if file.metadata().is_ok_and(|m| m.is_file()) {
+            file.set_len(0).map_err(io(path))?;
+        }
         McapRows::new(BufWriter::new(file), layout).map_err(|e| match e {
             e @ RecordError::Live(_) => e,
             e => RecordError::McapFile { path: path.to_path_buf(), message: e.to_string() },

@@ -52,13 +52,17 @@ pub fn repair_mcap(path: &Path) -> Result<Repair, RecordError> {
 /// Whether the file ends with a summary and its footer (read from its end only).
 fn finished(path: &Path) -> bool {
     use std::io::{Read, Seek, SeekFrom};
-    let mut tail = [0u8; 8];
+    // A footer record (opcode 0x02, 8-byte length, 20 bytes of fields) and the magic.
+    let mut tail = [0u8; 37];
     std::fs::File::open(path)
         .and_then(|mut f| {
-            f.seek(SeekFrom::End(-8))?;
+            if f.metadata()?.len() < 8 + 37 {
+                return Err(std::io::ErrorKind::UnexpectedEof.into());
+            }
+            f.seek(SeekFrom::End(-37))?;
             f.read_exact(&mut tail)
         })
-        .is_ok_and(|()| tail == mcap::MAGIC)
+        .is_ok_and(|()| tail[0] == 0x02 && tail[29..] == *mcap::MAGIC)
 }
 
 fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
@@ -89,27 +93,26 @@ fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
             }
         };
         if seen.keep(&item) {
+            // Every channel in file order, with its schema, messages kept or not: a record
+            // killed before its first rows still names its columns.
+            if let Item::Channel(c) = item {
+                if let std::collections::btree_map::Entry::Vacant(slot) = ids.entry(c.id) {
+                    let sid = match seen.schemas.get(&c.schema_id) {
+                        Some((name, encoding, data)) => w.add_schema(name, encoding, data)?,
+                        None => 0,
+                    };
+                    slot.insert(w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)?);
+                }
+            }
             return Ok(());
         }
         match item {
             Item::Metadata(m) => w.write_metadata(m)?,
             Item::Message { header, data } => {
-                let id = match ids.get(&header.channel_id) {
-                    Some(id) => *id,
-                    None => {
-                        let c = seen.channels.get(&header.channel_id).ok_or_else(|| RecordError::Message {
-                            topic: format!("channel {}", header.channel_id),
-                            message: "a message before its channel".into(),
-                        })?;
-                        let sid = match seen.schemas.get(&c.schema_id) {
-                            Some((name, encoding, data)) => w.add_schema(name, encoding, data)?,
-                            None => 0,
-                        };
-                        let id = w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)?;
-                        ids.insert(header.channel_id, id);
-                        id
-                    }
-                };
+                let id = *ids.get(&header.channel_id).ok_or_else(|| RecordError::Message {
+                    topic: format!("channel {}", header.channel_id),
+                    message: "a message before its channel".into(),
+                })?;
                 let h = mcap::records::MessageHeader { channel_id: id, ..*header };
                 w.write_to_known_channel(&h, data)?;
                 messages += 1;
@@ -118,9 +121,14 @@ fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
         }
         Ok(())
     })?;
-    if let Some(mut w) = w {
-        w.finish()?;
-    }
+    // Not even a header: nothing to keep, and the original is left as it was.
+    let Some(mut w) = w else {
+        return Err(RecordError::McapFile {
+            path: path.to_path_buf(),
+            message: "holds no MCAP header: nothing to repair, left as it was".into(),
+        });
+    };
+    w.finish()?;
     file.sync_all().map_err(tmp_io)?;
     Ok(Repair::Finished { messages, channels: ids.len(), cut })
 }

@@ -70,6 +70,14 @@ impl Latency {
         }
     }
 
+    /// Becomes a copy of `other` (same bounds): no allocation, so a real-time loop can hand a
+    /// snapshot to another thread.
+    pub fn copy_from(&mut self, other: &Latency) {
+        self.hist.reset();
+        let _ = self.hist.add(&other.hist);
+        self.max = other.max;
+    }
+
     /// Adds another histogram's counts (e.g. the same measure from several agents).
     pub fn merge(&mut self, other: &Latency) {
         let _ = self.hist.add(&other.hist);

@@ -88,8 +88,10 @@ impl DegradationLog {
     pub fn copy_state_from(&mut self, other: &DegradationLog) {
         self.agents.copy_from_slice(&other.agents);
         self.last_lost.copy_from_slice(&other.last_lost);
-        // Set once, when the state leaves the floor: the one copy that may allocate.
-        self.diverged.clone_from(&other.diverged);
+        // Set once, when the state leaves the floor: copied that once (the one allocation).
+        if self.diverged.is_none() && other.diverged.is_some() {
+            self.diverged.clone_from(&other.diverged);
+        }
     }
 
     pub fn agents(&self) -> &[Degradation] {

@@ -86,6 +86,9 @@ fn clear(dir: &Path) -> Result<(), String> {
         let name = e.file_name().to_string_lossy().to_string();
         let ours = RUN_FILES.contains(&name.as_str())
             || name.ends_with(".hgrm")
+            || name.ends_with(".hgrm.tmp")
+            || name == "criteria.json.tmp"
+            || name == "live.url.tmp"
             || (name.starts_with("alloc_") && name.ends_with(".json"))
             || (name.starts_with("io_agent") && name.ends_with(".csv"));
         if !ours {

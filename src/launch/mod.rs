@@ -298,7 +298,7 @@ fn supervise(
         poll: Duration::from_micros(args.poll_us),
     };
     let progress = Arc::new(Progress::default());
-    let show = summary::progress_thread(progress.clone(), ticks, spec.period);
+    let (show, shower) = summary::progress_thread(progress.clone(), ticks, spec.period, out.to_path_buf(), mode);
     let io_note = if has_devices { format!(", devices through the IO process ({})", io_name(io)) } else { String::new() };
     println!(
         "{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes{io_note}",
@@ -335,6 +335,8 @@ fn supervise(
     let result = scheduler::run(&cfg, &ports, &mut RunProcesses { core: &mut core, agents: &mut agents }, &MonotonicClock, &progress);
     let wall = started.elapsed();
     show.store(false, Ordering::Relaxed);
+    // Its last snapshot written before the final histograms are.
+    let _ = shower.join();
     let killed = stop_all_by_progress(&tick_out, &mut core, &mut agents, out);
     for role in &killed {
         println!(

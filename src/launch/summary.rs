@@ -16,11 +16,17 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// Prints `t = … s, ticks, misses, worst` twice a second; returns the flag that stops it.
-pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicBool> {
+pub fn progress_thread(
+    p: Arc<Progress>,
+    ticks: u64,
+    period: f64,
+    out: std::path::PathBuf,
+    mode: Mode,
+) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
     let on = Arc::new(AtomicBool::new(true));
     let flag = on.clone();
     let terminal = std::io::stdout().is_terminal();
-    std::thread::spawn(move || {
+    let handle = std::thread::spawn(move || {
         let mut printed = false;
         let mut passes = 0u64;
         while flag.load(Ordering::Relaxed) {
@@ -35,6 +41,9 @@ pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicB
                 // Piped (a log, CI): a plain line now and then, never a silent phase.
                 println!("progress: t = {t:.3} s, tick {k}/{ticks}, misses {misses}, worst tick {worst:.1} µs");
             }
+            if passes > 0 && passes.is_multiple_of(HISTOGRAMS_EVERY) {
+                write_snapshot(&p, &out, mode);
+            }
             passes += 1;
             std::thread::sleep(cohort_runtime::timeouts::PROGRESS_INTERVAL);
         }
@@ -42,8 +51,37 @@ pub fn progress_thread(p: Arc<Progress>, ticks: u64, period: f64) -> Arc<AtomicB
             println!();
         }
     });
-    on
+    (on, handle)
 }
+
+/// The histograms so far (the loop's last copy, taken with `try_lock`: the loop never waits
+/// for this thread), written where the final ones go: a killed supervisor leaves them.
+fn write_snapshot(p: &Progress, out: &Path, mode: Mode) {
+    let snapshot = match p.histograms.try_lock() {
+        Ok(mut h) => match h.as_mut().filter(|h| h.fresh) {
+            Some(h) => {
+                h.fresh = false;
+                h.clone()
+            }
+            None => return,
+        },
+        Err(_) => return,
+    };
+    let mut r = write_histogram(out, "end_to_end.hgrm", &snapshot.end_to_end);
+    if mode == Mode::Realtime {
+        r = r.and(write_histogram(out, "wake_up.hgrm", &snapshot.wake));
+    }
+    for (i, (c, s)) in snapshot.compute.iter().zip(&snapshot.state_to_command).enumerate() {
+        r = r.and(write_histogram(out, &format!("agent{i}_compute.hgrm"), c));
+        r = r.and(write_histogram(out, &format!("agent{i}_state_to_command.hgrm"), s));
+    }
+    if let Err(e) = r {
+        log::warn!("histograms so far: {e}");
+    }
+}
+
+/// Histograms reach the disk every this many refreshes (2 s).
+const HISTOGRAMS_EVERY: u64 = 4;
 
 /// Piped output: one progress line every this many refreshes (5 s).
 const PIPED_EVERY: u64 = 10;
@@ -95,8 +133,11 @@ fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
 }
 
 fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
-    let path = dir.join(file);
-    std::fs::write(&path, l.percentile_distribution()).map_err(|e| format!("{}: {e}", path.display()))
+    // Whole or not at all (a kill mid-write leaves the previous copy).
+    let (path, tmp) = (dir.join(file), dir.join(format!("{file}.tmp")));
+    std::fs::write(&tmp, l.percentile_distribution())
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 pub fn report(
@@ -302,8 +343,9 @@ pub fn report(
     let verdict = verdict.ok_or("the plant wrote no criteria.json")?;
     if verdict["final"] == false {
         println!(
-            "\ncriteria as of tick {}, the plant's last checkpoint (it did not finish: what follows judges the run up to there)",
-            verdict["ticks"]
+            "\ncriteria as of tick {}, the plant's last checkpoint (it did not finish: what follows judges the run up to there); its record is unfinished: `cohort repair {}` finishes it",
+            verdict["ticks"],
+            out.display()
         );
     }
     println!("\ncriterion                        measured    bound");

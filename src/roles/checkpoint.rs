@@ -74,19 +74,13 @@ impl Checkpoint {
 }
 
 fn write_loop(shared: &Shared, out: &std::path::Path) {
-    let slice = Duration::from_millis(50);
-    let mut waited = Duration::ZERO;
+    // The loop offers a copy once a second; this writes each one within a poll of it.
     while !shared.stop.load(Ordering::Relaxed) {
-        std::thread::sleep(slice);
-        waited += slice;
-        if waited < EVERY {
-            continue;
-        }
+        std::thread::sleep(Duration::from_millis(50));
         // `try_lock` here too: the loop never finds a waiter to wake when it lets go.
         let verdict = match shared.slot.try_lock() {
             Ok(mut slot) if slot.fresh => {
                 slot.fresh = false;
-                waited = Duration::ZERO;
                 super::plant::verdict(&slot.metrics, None, (slot.ticks, 0), None)
             }
             _ => continue,

@@ -40,12 +40,54 @@ pub struct LoopConfig {
     pub poll: Duration,
 }
 
-/// Live figures for the progress line.
+/// Live figures for the progress line, and the latency histograms so far.
 #[derive(Debug, Default)]
 pub struct Progress {
     pub tick: AtomicU64,
     pub misses: AtomicU64,
     pub worst_ns: AtomicU64,
+    /// Once a second of ticks the loop copies its histograms here (`try_lock` only, no
+    /// allocation), for a thread that writes them to disk: a supervisor that is killed leaves
+    /// them as of its last copy.
+    pub histograms: std::sync::Mutex<Option<Histograms>>,
+}
+
+/// A copy of the loop's latency histograms, as of `ticks`.
+#[derive(Debug, Clone)]
+pub struct Histograms {
+    pub ticks: u64,
+    /// Newer than what was last taken.
+    pub fresh: bool,
+    pub wake: Latency,
+    pub end_to_end: Latency,
+    pub compute: Vec<Latency>,
+    pub state_to_command: Vec<Latency>,
+}
+
+impl Histograms {
+    fn like(r: &LoopResult) -> Self {
+        Histograms {
+            ticks: 0,
+            fresh: false,
+            wake: r.wake.clone(),
+            end_to_end: r.end_to_end.clone(),
+            compute: r.compute.clone(),
+            state_to_command: r.state_to_command.clone(),
+        }
+    }
+
+    fn copy_from(&mut self, r: &LoopResult) {
+        self.wake.copy_from(&r.wake);
+        self.end_to_end.copy_from(&r.end_to_end);
+        for (a, b) in self.compute.iter_mut().zip(&r.compute) {
+            a.copy_from(b);
+        }
+        for (a, b) in self.state_to_command.iter_mut().zip(&r.state_to_command) {
+            a.copy_from(b);
+        }
+        self.ticks = r.ticks_done;
+        self.fresh = true;
+    }
 }
 
 /// Everything the loop measured.
@@ -110,6 +152,9 @@ struct Run<'a, P: TickPorts, S: Processes, C: Clock> {
     ledger: TickLedger,
     res: LoopResult,
     last_look: u64,
+    /// Ticks between two copies of the histograms for [`Progress::histograms`], and the next.
+    snapshot_every: u64,
+    next_snapshot: u64,
 }
 
 /// Runs the whole loop; returns what it measured (the run's processes are the caller's).
@@ -140,7 +185,12 @@ where
         first_over: None,
         worst_tick: None,
     };
-    let mut run = Run { cfg, ports, procs, clock, progress, ledger, res, last_look: 0 };
+    // The snapshot's storage, allocated here, before the loop.
+    if let Ok(mut h) = progress.histograms.lock() {
+        *h = Some(Histograms::like(&res));
+    }
+    let every = ((1.0 / cfg.period.as_secs_f64().max(1e-9)).round() as u64).max(1);
+    let mut run = Run { cfg, ports, procs, clock, progress, ledger, res, last_look: 0, snapshot_every: every, next_snapshot: every };
     run.ticks().map_err(LoopError::Port)?;
     Ok(run.finish())
 }
@@ -210,6 +260,15 @@ impl<P: TickPorts, S: Processes, C: Clock> Run<'_, P, S, C> {
             release_prev = release;
             self.res.ticks_done = k + 1;
             self.progress.tick.store(k + 1, Ordering::Relaxed);
+            if k + 1 >= self.next_snapshot {
+                // Skipped (tried next tick) while the writer holds it: never a wait.
+                if let Ok(mut h) = self.progress.histograms.try_lock() {
+                    if let Some(h) = h.as_mut() {
+                        h.copy_from(&self.res);
+                    }
+                    self.next_snapshot = k + 1 + self.snapshot_every;
+                }
+            }
         }
         Ok(())
     }
