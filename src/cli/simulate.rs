@@ -94,8 +94,13 @@ pub fn simulate(args: &SimulateArgs) -> ExitCode {
 fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
     let spec = &scenario.spec;
     let ticks = match args.duration {
-        Some(d) if d.is_finite() && d > 0.0 => (d / spec.period).round() as u64,
-        Some(d) => return Err(format!("--duration must be a positive number of seconds, got {d}")),
+        Some(d) if d.is_finite() && d > 0.0 && d <= cohort_scenario::Scenario::MAX_DURATION => (d / spec.period).round() as u64,
+        Some(d) => {
+            return Err(format!(
+                "--duration must be a positive number of seconds, at most {}, got {d}",
+                cohort_scenario::Scenario::MAX_DURATION
+            ))
+        }
         None => scenario.ticks(),
     };
     let out = super::run_dir::prepare(args.out.as_deref(), &spec.id, args.force, "--out")?;

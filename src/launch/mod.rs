@@ -158,8 +158,10 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
         runtime.validate().map_err(|e| format!("--hold-limit: {}", e.message))?;
     }
     let ticks = match args.duration {
-        Some(d) if d.is_finite() && d > 0.0 => (d / spec.period).round() as u64,
-        Some(d) => return Err(format!("--duration must be positive seconds, got {d}")),
+        Some(d) if d.is_finite() && d > 0.0 && d <= cohort_scenario::Scenario::MAX_DURATION => (d / spec.period).round() as u64,
+        Some(d) => {
+            return Err(format!("--duration must be positive seconds, at most {}, got {d}", cohort_scenario::Scenario::MAX_DURATION))
+        }
         None => scenario.ticks(),
     };
     if !(args.live_rate > 0.0 && args.live_rate.is_finite()) {

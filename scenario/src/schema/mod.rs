@@ -161,6 +161,9 @@ impl Scenario {
         ScenarioError { file: self.file.clone(), line: locate(&self.text, &e.field), field: Some(e.field), message: e.message }
     }
 
+    /// The longest run a scenario may ask for, s (about 116 days).
+    pub const MAX_DURATION: f64 = 1e7;
+
     /// Builds a fresh plant and fresh agents (every run starts from the file's initial state).
     pub fn setup(&self) -> Result<Setup, ScenarioError> {
         self.build().map_err(|e| self.error(e))
@@ -170,6 +173,7 @@ impl Scenario {
         let s = &self.spec;
         check_positive("duration", s.duration)?;
         check_positive("period", s.period)?;
+        check_run_length(s.period, s.duration)?;
         s.runtime.validate()?;
         if let Some(c) = s.criteria.control_lost {
             if !(c.is_finite() && c >= 0.0) {
@@ -256,4 +260,42 @@ fn limits(given: Option<&[f64]>, len: usize, field: &str) -> Result<[f64; 4], Pa
         }
     }
     Ok(out)
+}
+
+/// Control periods from 10 µs to 1 s, and runs of at most [`Scenario::MAX_DURATION`]: nothing
+/// outside is a control run, and the bound keeps tick counts and records finite.
+fn check_run_length(period: f64, duration: f64) -> Result<(), ParamError> {
+    if !(1e-5..=1.0).contains(&period) {
+        return Err(ParamError {
+            field: "period".into(),
+            message: format!("{period} s: a control period lies between 1e-5 s (10 µs) and 1 s"),
+        });
+    }
+    if duration > Scenario::MAX_DURATION {
+        return Err(ParamError {
+            field: "duration".into(),
+            message: format!("{duration} s: a run lasts at most {} s", Scenario::MAX_DURATION),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod run_length_tests {
+    use super::*;
+
+    #[test]
+    fn absurd_periods_and_durations_are_refused_naming_the_field() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/s05_two_wmm_bar.toml")).unwrap();
+        for (key, value, field) in [("period", "1e-9", "period"), ("period", "5.0", "period"), ("duration", "1e9", "duration")] {
+            let bad: String = text
+                .lines()
+                .map(|l| if l.starts_with(&format!("{key} =")) { format!("{key} = {value}") } else { l.to_string() })
+                .collect::<Vec<_>>()
+                .join("\n");
+            let e = Scenario::parse(&bad, "s5.toml").unwrap_err();
+            assert_eq!(e.field.as_deref(), Some(field), "{e}");
+            assert!(e.line.is_some(), "{e}");
+        }
+    }
 }
