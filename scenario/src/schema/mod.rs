@@ -64,15 +64,30 @@ pub struct Setup {
 }
 
 impl Scenario {
-    /// Reads and validates a scenario file.
+    /// The largest scenario file read, bytes (the case studies are a few KiB).
+    pub const MAX_FILE_BYTES: u64 = 1 << 20;
+
+    /// Reads and validates a scenario file: a regular file of at most [`Self::MAX_FILE_BYTES`]
+    /// (a FIFO would block the read for ever, a device or a huge file exhaust memory).
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            line: None,
-            field: None,
-            message: e.to_string(),
-        })?;
+        let refuse = |message: String| ScenarioError { file: file.clone(), line: None, field: None, message };
+        let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
+        if !meta.is_file() {
+            return Err(refuse("not a regular file (a scenario is a TOML file)".into()));
+        }
+        if meta.len() > Self::MAX_FILE_BYTES {
+            return Err(refuse(format!("{} bytes: a scenario file has at most {}", meta.len(), Self::MAX_FILE_BYTES)));
+        }
+        let mut text = String::new();
+        use std::io::Read as _;
+        // Read no more than the cap, even if the file grows after the check.
+        std::fs::File::open(path)
+            .and_then(|f| f.take(Self::MAX_FILE_BYTES + 1).read_to_string(&mut text))
+            .map_err(|e| refuse(e.to_string()))?;
+        if text.len() as u64 > Self::MAX_FILE_BYTES {
+            return Err(refuse(format!("more than {} bytes: a scenario file has at most that", Self::MAX_FILE_BYTES)));
+        }
         Self::parse(&text, &file)
     }
 
@@ -277,6 +292,12 @@ fn check_run_length(period: f64, duration: f64) -> Result<(), ParamError> {
             message: format!("{duration} s: a run lasts at most {} s", Scenario::MAX_DURATION),
         });
     }
+    if (duration / period).round() < 1.0 {
+        return Err(ParamError {
+            field: "duration".into(),
+            message: format!("{duration} s is not one period of {period} s: the run would have no tick"),
+        });
+    }
     Ok(())
 }
 
@@ -287,7 +308,9 @@ mod run_length_tests {
     #[test]
     fn absurd_periods_and_durations_are_refused_naming_the_field() {
         let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/s05_two_wmm_bar.toml")).unwrap();
-        for (key, value, field) in [("period", "1e-9", "period"), ("period", "5.0", "period"), ("duration", "1e9", "duration")] {
+        for (key, value, field) in
+            [("period", "1e-9", "period"), ("period", "5.0", "period"), ("duration", "1e9", "duration"), ("duration", "1e-4", "duration")]
+        {
             let bad: String = text
                 .lines()
                 .map(|l| if l.starts_with(&format!("{key} =")) { format!("{key} = {value}") } else { l.to_string() })
@@ -297,5 +320,31 @@ mod run_length_tests {
             assert_eq!(e.field.as_deref(), Some(field), "{e}");
             assert!(e.line.is_some(), "{e}");
         }
+    }
+}
+
+#[cfg(test)]
+mod file_tests {
+    use super::*;
+
+    #[test]
+    fn only_regular_files_of_bounded_size_are_read() {
+        let dir = std::env::temp_dir().join(format!("cohort-scenario-files-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A FIFO: opening it to read would block until a writer came; it is refused at once.
+        let fifo = dir.join("fifo.toml");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+        assert!(made.success());
+        let e = Scenario::load(&fifo).unwrap_err();
+        assert!(e.to_string().contains("fifo.toml") && e.message.contains("not a regular file"), "{e}");
+        for special in ["/dev/zero", "/tmp"] {
+            let e = Scenario::load(Path::new(special)).unwrap_err();
+            assert!(e.message.contains("not a regular file"), "{special}: {e}");
+        }
+        let big = dir.join("big.toml");
+        std::fs::write(&big, vec![b'#'; (Scenario::MAX_FILE_BYTES + 1) as usize]).unwrap();
+        let e = Scenario::load(&big).unwrap_err();
+        assert!(e.message.contains("at most"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
