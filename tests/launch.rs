@@ -414,3 +414,24 @@ fn saturated_commands_still_apply_and_both_runners_agree() {
     let s = cohort(&["simulate", file.to_str().unwrap(), "--out", dir.join("sim").to_str().unwrap()]);
     assert_eq!(s.status.code(), o.status.code(), "simulate and launch agree: {}", text(&s));
 }
+
+/// A bad flag gets its own one-line refusal, naming the flag and its bound, and exit 2 — a
+/// negative number included (not clap's "use '-- -1'"), and in `simulate` too.
+#[test]
+fn bad_flags_are_refused_naming_the_flag_and_its_bound() {
+    let s5 = scenario("s05_two_wmm_bar.toml");
+    for (args, flag, bound) in [
+        (vec!["launch", &s5, "--duration", "-1"], "--duration", "positive"),
+        (vec!["launch", &s5, "--period", "0"], "--period", "1e-5"),
+        (vec!["launch", &s5, "--priority", "200"], "--priority", "1 to 99"),
+        (vec!["launch", &s5, "--hold-limit", "-0.5"], "--hold-limit", ""),
+        (vec!["launch", &s5, "--live", "127.0.0.1:0", "--live-rate", "-3"], "--live-rate", "positive"),
+        (vec!["launch", &s5, "--live", "127.0.0.1"], "--live", "HOST:PORT"),
+        (vec!["simulate", &s5, "--duration=-1"], "--duration", "positive"),
+    ] {
+        let o = cohort(&args);
+        let out = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {out}");
+        assert!(out.contains(flag) && out.contains(bound) && out.trim().lines().count() == 1, "{args:?}: {out}");
+    }
+}

@@ -24,7 +24,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub force: bool,
     /// Simulated seconds to run instead of the scenario's duration.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Record one tick in this many (the criteria always see every tick).
     #[arg(long, default_value_t = 1)]
@@ -84,9 +84,10 @@ pub fn simulate(args: &SimulateArgs) -> ExitCode {
     match run(&scenario, args) {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
+        // A refusal (a flag, a file, the run's directory) is not a failed criterion: exit 2.
         Err(e) => {
             eprintln!("cohort simulate: {e}");
-            ExitCode::from(1)
+            ExitCode::from(2)
         }
     }
 }

@@ -49,10 +49,10 @@ pub struct LaunchArgs {
     #[arg(long, value_enum, default_value = "realtime")]
     pub mode: ModeArg,
     /// Simulated seconds to run instead of the scenario's duration.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Control period in seconds instead of the scenario's.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub period: Option<f64>,
     /// Directory for the record, histograms and summary (default: a new runs/<id>/<start
     /// time>, with runs/<id>/latest pointing at it). One holding an earlier run is refused.
@@ -69,13 +69,13 @@ pub struct LaunchArgs {
     pub wait: WaitArg,
     /// Real time: the longest a late agent's previous command is held, s, instead of the
     /// scenario's `[runtime] hold_limit` (default 0.05); past it the robot is made safe.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub hold_limit: Option<f64>,
     /// SCHED_FIFO priority of the scheduler (plant and IO 10 below, agents 20 below); 0 leaves
     /// normal scheduling. Default: 80 in real time; 0 in lock-step, which has no deadlines to
     /// meet, and where a polling process at a fixed priority would starve the others on a
     /// machine with fewer cores than processes.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub priority: Option<i32>,
     /// Lock-step: how long each process polls for its next message before it sleeps, µs
     /// (an answer usually comes within one hop; sleeping costs a context switch and a wake-up).
@@ -90,7 +90,7 @@ pub struct LaunchArgs {
     #[arg(long, value_name = "HOST:PORT")]
     pub live: Option<String>,
     /// Live view: messages per channel per second of tick time (the 3D scene at most 30).
-    #[arg(long, default_value_t = 30.0, value_name = "HZ")]
+    #[arg(long, default_value_t = 30.0, value_name = "HZ", allow_negative_numbers = true)]
     pub live_rate: f64,
     /// Serve the robots' devices through the IO process: `hil` (simulated devices over real
     /// sockets) or `hardware` (the devices in the scenario's `[agents.io]`); default: the
@@ -149,6 +149,17 @@ pub fn launch(args: &LaunchArgs) -> ExitCode {
 }
 
 fn run(args: &LaunchArgs) -> Result<bool, String> {
+    // Flags first, each named with its bound (the scenario's own values are checked at load).
+    if let Some(p) = args.period {
+        if !(1e-5..=1.0).contains(&p) {
+            return Err(format!("--period must be from 1e-5 s (10 µs) to 1 s, got {p}"));
+        }
+    }
+    if let Some(p) = args.priority {
+        if !(0..=99).contains(&p) {
+            return Err(format!("--priority must be 0 (normal scheduling) or 1 to 99 (SCHED_FIFO), got {p}"));
+        }
+    }
     let scenario = roles::load(&args.scenario, args.period).map_err(|e| e.to_string())?;
     scenario.setup().map_err(|e| e.to_string())?;
     let spec = &scenario.spec;

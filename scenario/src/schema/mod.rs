@@ -189,6 +189,7 @@ impl Scenario {
         check_positive("duration", s.duration)?;
         check_positive("period", s.period)?;
         check_run_length(s.period, s.duration)?;
+        check_names(s)?;
         s.runtime.validate()?;
         if let Some(c) = s.criteria.control_lost {
             if !(c.is_finite() && c >= 0.0) {
@@ -278,6 +279,31 @@ fn limits(given: Option<&[f64]>, len: usize, field: &str) -> Result<[f64; 4], Pa
 }
 
 /// Control periods from 10 µs to 1 s, and runs of at most [`Scenario::MAX_DURATION`]: nothing
+/// The id names the run's folder, and names tell robots apart: letters, digits, `-` and `_`
+/// (names may have spaces too), at most 64, no two agents named alike.
+fn check_names(s: &ScenarioSpec) -> Result<(), ParamError> {
+    let ok = |v: &str, spaces: bool| {
+        !v.is_empty() && v.len() <= 64 && v.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || (spaces && c == ' '))
+    };
+    if !ok(&s.id, false) {
+        return Err(ParamError { field: "id".into(), message: format!("{:?}: an id is 1 to 64 letters, digits, - or _", s.id) });
+    }
+    let mut seen = std::collections::HashSet::new();
+    for (i, a) in s.agents.iter().enumerate() {
+        let Some(name) = &a.name else { continue };
+        if !ok(name, true) {
+            return Err(ParamError {
+                field: format!("agents[{i}].name"),
+                message: format!("{name:?}: a name is 1 to 64 letters, digits, spaces, - or _"),
+            });
+        }
+        if !seen.insert(name.as_str()) {
+            return Err(ParamError { field: format!("agents[{i}].name"), message: format!("{name:?} names two agents") });
+        }
+    }
+    Ok(())
+}
+
 /// outside is a control run, and the bound keeps tick counts and records finite.
 fn check_run_length(period: f64, duration: f64) -> Result<(), ParamError> {
     if !(1e-5..=1.0).contains(&period) {
@@ -346,5 +372,25 @@ mod file_tests {
         let e = Scenario::load(&big).unwrap_err();
         assert!(e.message.contains("at most"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod name_tests {
+    use super::*;
+
+    #[test]
+    fn ids_and_agent_names_are_checked() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/s03_unicycles_head_on.toml")).unwrap();
+        for (from, to, field) in [
+            ("id = \"S3\"", "id = \"../../x\"", "id"),
+            ("id = \"S3\"", "id = \"\"", "id"),
+            ("name = \"east\"", "name = \"west\"", "agents[1].name"),
+            ("name = \"east\"", "name = \"a/b\"", "agents[1].name"),
+        ] {
+            assert!(text.contains(from), "{from}");
+            let e = Scenario::parse(&text.replace(from, to), "s3.toml").unwrap_err();
+            assert_eq!(e.field.as_deref(), Some(field), "{to}: {e}");
+        }
     }
 }
