@@ -54,6 +54,10 @@ pub enum Elbow {
     Negative,
 }
 
+/// The most integration steps a control period may take: beyond it a period's physics would
+/// outlast any real-time budget (and a huge count would hang the plant).
+pub const MAX_SUBSTEPS: usize = 1000;
+
 /// `[plant]`: the shared physical world.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -210,8 +214,11 @@ impl PlantSpec {
         if self.kind != PlantKind::Arm && self.wall.is_some() {
             return Err(ParamError { field: "plant.wall".into(), message: "only the arm plant has a wall".into() });
         }
-        if self.substeps == Some(0) {
-            return Err(ParamError { field: "plant.substeps".into(), message: "must be >= 1, got 0".into() });
+        if let Some(n) = self.substeps.filter(|n| !(1..=MAX_SUBSTEPS).contains(n)) {
+            return Err(ParamError {
+                field: "plant.substeps".into(),
+                message: format!("must be from 1 to {MAX_SUBSTEPS} integration steps a period, got {n}"),
+            });
         }
         match self.kind {
             PlantKind::Collective => self.build_collective(robots, period, at),

@@ -334,9 +334,13 @@ mod run_length_tests {
     #[test]
     fn absurd_periods_and_durations_are_refused_naming_the_field() {
         let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/s05_two_wmm_bar.toml")).unwrap();
-        for (key, value, field) in
-            [("period", "1e-9", "period"), ("period", "5.0", "period"), ("duration", "1e9", "duration"), ("duration", "1e-4", "duration")]
-        {
+        for (key, value, field) in [
+            ("period", "1e-9", "period"),
+            ("period", "5.0", "period"),
+            ("duration", "1e9", "duration"),
+            ("duration", "1e-4", "duration"),
+            ("substeps", "1000000000", "plant.substeps"),
+        ] {
             let bad: String = text
                 .lines()
                 .map(|l| if l.starts_with(&format!("{key} =")) { format!("{key} = {value}") } else { l.to_string() })
