@@ -76,8 +76,8 @@ fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
             .profile(profile)
             .create(std::io::BufWriter::new(file.try_clone()?))
     };
-    let mut seen = crate::scan::Channels::default();
-    // Old channel id → new.
+    // Schemas as met (id → name, encoding, text), and old channel id → new.
+    let mut schemas: BTreeMap<u16, (String, String, Vec<u8>)> = BTreeMap::new();
     let mut ids: BTreeMap<u16, u16> = BTreeMap::new();
     let mut messages = 0u64;
     let cut = crate::scan::scan(path, &mut |item| {
@@ -92,21 +92,21 @@ fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
                 w.as_mut().expect("just set")
             }
         };
-        if seen.keep(&item) {
+        match item {
+            Item::Schema { id, name, encoding, data } => {
+                schemas.insert(id, (name.to_string(), encoding.to_string(), data.to_vec()));
+            }
             // Every channel in file order, with its schema, messages kept or not: a record
             // killed before its first rows still names its columns.
-            if let Item::Channel(c) = item {
+            Item::Channel(c) => {
                 if let std::collections::btree_map::Entry::Vacant(slot) = ids.entry(c.id) {
-                    let sid = match seen.schemas.get(&c.schema_id) {
+                    let sid = match schemas.get(&c.schema_id) {
                         Some((name, encoding, data)) => w.add_schema(name, encoding, data)?,
                         None => 0,
                     };
                     slot.insert(w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)?);
                 }
             }
-            return Ok(());
-        }
-        match item {
             Item::Metadata(m) => w.write_metadata(m)?,
             Item::Message { header, data } => {
                 let id = *ids.get(&header.channel_id).ok_or_else(|| RecordError::Message {
@@ -117,7 +117,7 @@ fn rewrite(path: &Path, tmp: &Path) -> Result<Repair, RecordError> {
                 w.write_to_known_channel(&h, data)?;
                 messages += 1;
             }
-            _ => {}
+            Item::Header { .. } => {}
         }
         Ok(())
     })?;

@@ -7,7 +7,6 @@
 use crate::mcap_io::RecordError;
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use std::collections::BTreeMap;
 use std::io::{Read, Seek};
 use std::path::Path;
 
@@ -125,29 +124,5 @@ fn tail_is_cut(path: &Path) -> std::io::Result<bool> {
             }
         }
         pos = end;
-    }
-}
-
-/// Channels and their schemas as met, for readers that need both with each message.
-#[derive(Default)]
-pub struct Channels {
-    pub schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
-    pub channels: BTreeMap<u16, mcap::records::Channel>,
-}
-
-impl Channels {
-    /// Keeps a schema or channel item; `false` for any other.
-    pub fn keep(&mut self, item: &Item<'_>) -> bool {
-        match item {
-            Item::Schema { id, name, encoding, data } => {
-                self.schemas.insert(*id, (name.to_string(), encoding.to_string(), data.to_vec()));
-                true
-            }
-            Item::Channel(c) => {
-                self.channels.insert(c.id, (*c).clone());
-                true
-            }
-            _ => false,
-        }
     }
 }

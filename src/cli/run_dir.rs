@@ -34,7 +34,7 @@ pub fn prepare(explicit: Option<&Path>, id: &str, force: bool, flag: &str) -> Re
                     return Err(format!(
                         "{flag} {}: holds an earlier run (record.mcap); give a new directory, leave {flag} out for runs/{}/<start time>, or add --force to replace it",
                         dir.display(),
-                        folder_name(id).unwrap_or_else(|_| "<id>".into())
+                        id.to_lowercase()
                     ));
                 }
                 clear(dir)?;
@@ -42,18 +42,16 @@ pub fn prepare(explicit: Option<&Path>, id: &str, force: bool, flag: &str) -> Re
             std::fs::create_dir_all(dir).map_err(|e| format!("{flag} {}: {e}", dir.display()))?;
             Ok(dir.to_path_buf())
         }
-        None => fresh(&Path::new("runs").join(folder_name(id)?)),
+        // The id names a folder: the scenario's load allows only letters, digits, `-` and `_`.
+        None => fresh(&Path::new("runs").join(id.to_lowercase())),
     }
 }
 
-/// The scenario id as a folder name: letters, digits, `-` and `_` only.
-fn folder_name(id: &str) -> Result<String, String> {
-    let ok = !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-    if ok {
-        Ok(id.to_lowercase())
-    } else {
-        Err(format!("scenario id {id:?} cannot name a folder under runs/ (letters, digits, - and _, at most 64): give --record/--out"))
-    }
+/// Writes `dir/file` whole: a temporary file beside it, renamed over it, so a reader (or a
+/// kill mid-write) sees the previous copy or the new one, never half of one.
+pub fn write_whole(dir: &Path, file: &str, bytes: impl AsRef<[u8]>) -> Result<(), String> {
+    let (path, tmp) = (dir.join(file), dir.join(format!("{file}.tmp")));
+    std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, &path)).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// A new `base/<UTC start time>` (with `-2`, `-3`… for runs in the same second) and

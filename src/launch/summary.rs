@@ -134,10 +134,7 @@ fn injected(scenario: &Scenario, i: usize, f: &AgentFault) -> bool {
 
 fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
     // Whole or not at all (a kill mid-write leaves the previous copy).
-    let (path, tmp) = (dir.join(file), dir.join(format!("{file}.tmp")));
-    std::fs::write(&tmp, l.percentile_distribution())
-        .and_then(|()| std::fs::rename(&tmp, &path))
-        .map_err(|e| format!("{}: {e}", path.display()))
+    crate::cli::run_dir::write_whole(dir, file, l.percentile_distribution())
 }
 
 pub fn report(

@@ -54,9 +54,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let stream = RecordStream::start(&args.out, layout, opts).map_err(|e| e.to_string())?;
     if let Some(url) = stream.live_url() {
         // The supervisor prints it once every process is up.
-        // Written whole, then renamed: a reader never sees half of it.
-        let (path, tmp) = (args.out.join(LIVE_URL_FILE), args.out.join(format!("{LIVE_URL_FILE}.tmp")));
-        std::fs::write(&tmp, url).and_then(|()| std::fs::rename(&tmp, &path)).map_err(|e| format!("{}: {e}", path.display()))?;
+        crate::cli::run_dir::write_whole(&args.out, LIVE_URL_FILE, url)?;
     }
     let mut recorder = Recorder::with_sink(scenario, 1, stream);
     let mut checkpoint = super::checkpoint::Checkpoint::start(args.out.clone(), scenario)?;
@@ -270,11 +268,7 @@ pub(super) fn verdict(metrics: &Metrics, record: Option<&StreamReport>, ticks: (
     serde_json::json!({"final": is_final, "ticks": ticks, "ticks_lost": ticks_lost, "fault": fault, "criteria": results, "agents": metrics.degradation(), "diverged": metrics.diverged(), "record": record})
 }
 
-/// Writes `criteria.json` whole (a temporary file renamed over it): a kill mid-write leaves
-/// the previous checkpoint, never half a file.
+/// Writes `criteria.json` whole: a kill mid-write leaves the previous checkpoint.
 pub(super) fn write_verdict(out: &Path, verdict: &serde_json::Value) -> Result<(), String> {
-    let (path, tmp) = (out.join("criteria.json"), out.join("criteria.json.tmp"));
-    std::fs::write(&tmp, serde_json::to_string_pretty(verdict).unwrap_or_default())
-        .and_then(|()| std::fs::rename(&tmp, &path))
-        .map_err(|e| format!("{}: {e}", path.display()))
+    crate::cli::run_dir::write_whole(out, "criteria.json", serde_json::to_string_pretty(verdict).unwrap_or_default())
 }
