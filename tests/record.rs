@@ -10,17 +10,23 @@ use std::time::{Duration, Instant};
 
 static SERIAL: Serial = Serial::new();
 
+/// A real-time S5 launch of `secs` seconds recording into `run`, left running (quiet).
+fn spawn_s5(run: &std::path::Path, secs: &str, extra: &[&str]) -> std::process::Child {
+    Command::new(bin())
+        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", secs, "--record", run.to_str().unwrap()])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 #[test]
 fn killing_the_plant_keeps_the_record_up_to_its_last_second() {
     let _serial = SERIAL.lock();
     let dir = tmp("record", "kill");
     let run = dir.join("run");
-    let mut child = Command::new(bin())
-        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "20", "--record", run.to_str().unwrap()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_s5(&run, "20", &[]);
     let t0 = Instant::now();
     let pid = loop {
         if let Some(p) = role_pid(&run, &["plant"]).filter(|_| run.join("plan.json").exists()) {
@@ -222,12 +228,7 @@ fn an_independent_reader_decodes_every_message_bit_for_bit() {
 fn an_independent_client_decodes_the_live_view() {
     let _serial = SERIAL.lock();
     let run = tmp("record", "python-live");
-    let mut child = Command::new(bin())
-        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "10", "--record", run.to_str().unwrap(), "--live", "127.0.0.1:0"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_s5(&run, "10", &["--live", "127.0.0.1:0"]);
     // The plant leaves the address it bound beside the record.
     let t0 = Instant::now();
     let url = loop {
@@ -282,12 +283,7 @@ fn killing_the_supervisor_keeps_the_record_criteria_and_histograms_so_far() {
     let _serial = SERIAL.lock();
     let dir = tmp("record", "kill-supervisor");
     let run = dir.join("run");
-    let mut child = Command::new(bin())
-        .args(["launch", &scenario("s05_two_wmm_bar.toml"), "--duration", "20", "--record", run.to_str().unwrap()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_s5(&run, "20", &[]);
     // Until the histograms and a checkpoint are on disk (written every 1-2 s).
     let t0 = Instant::now();
     while !(run.join("end_to_end.hgrm").exists() && run.join("criteria.json").exists()) {
@@ -311,7 +307,15 @@ fn killing_the_supervisor_keeps_the_record_criteria_and_histograms_so_far() {
     let footers = hgrm.lines().filter(|l| l.contains("#[Max")).count();
     assert!(footers == 1 && hgrm.lines().count() > 10, "a whole histogram file: {hgrm}");
     assert!(!run.join("timing.json").exists(), "the supervisor never got to its summary");
-    let r = cohort(&["repair", run.to_str().unwrap()]);
+    // A dying process drops its command line before its files: the record's lock can outlast
+    // it by a moment, and repair refuses until it is gone.
+    let r = loop {
+        let r = cohort(&["repair", run.to_str().unwrap()]);
+        if !text(&r).contains("still writing") || t1.elapsed() > Duration::from_secs(10) {
+            break r;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
     assert!(r.status.success() && text(&r).contains("finished,"), "{}", text(&r));
     let e = cohort(&["export", run.to_str().unwrap(), "--csv", "--out", dir.join("x.csv").to_str().unwrap()]);
     let rows: u64 = text(&e).split(" rows").next().and_then(|n| n.trim().parse().ok()).unwrap_or(0);
