@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Bounded fuzzing of the io crate's parsers: every target for SECONDS_PER_TARGET (default 60),
+# Bounded fuzzing of the io crate's parsers and the scenario loader: every target for SECONDS_PER_TARGET (default 60),
 # then a markdown summary in fuzz/REPORT.md. Not part of CI. Exits non-zero if any target
 # crashed (or hung, ran out of memory, or failed to run).
 #
@@ -16,7 +16,7 @@ if ! [[ $secs =~ ^[1-9][0-9]*$ ]]; then
     exit 2
 fi
 sanitizer=${FUZZ_SANITIZER:-none}
-targets=(netft_rdt cannelloni cia402_sdo cia402_pdo)
+targets=(netft_rdt cannelloni cia402_sdo cia402_pdo scenario_load)
 
 cd "$(dirname "$0")/.." # cargo fuzz works from the directory holding fuzz/
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
@@ -74,8 +74,8 @@ for t in "${targets[@]}"; do
 done
 
 changed=""
-if [[ -n $(git status --porcelain -- io fuzz ':(exclude)fuzz/REPORT.md' 2>/dev/null) ]]; then
-    changed=" with uncommitted changes in io/ or fuzz/"
+if [[ -n $(git status --porcelain -- io scenario plant agents fuzz ':(exclude)fuzz/REPORT.md' 2>/dev/null) ]]; then
+    changed=" with uncommitted changes in io/, scenario/, plant/, agents/ or fuzz/"
 fi
 cpu=$(grep -m1 '^model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')
 {

@@ -139,10 +139,13 @@ fn after_sigkill_of_everything_the_next_launch_works_and_cleans_up() {
     ]);
     let pid = child.id();
     wait_running(pid);
+    // Everything, the reaper first (as a power cut would): nothing is left to clean up.
+    let reaper = common::pid_with_args(&["reaper", "--supervisor", &pid.to_string()]).expect("the run's reaper");
+    unsafe { libc::kill(reaper, libc::SIGKILL) };
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     child.wait().unwrap();
     std::thread::sleep(Duration::from_millis(300)); // the children die of PR_SET_PDEATHSIG
-    assert!(!leftovers(pid).is_empty(), "a SIGKILLed run leaves its files (nothing could remove them)");
+    assert!(!leftovers(pid).is_empty(), "a SIGKILLed run and reaper leave their files (nothing could remove them)");
     let o = cohort(&[
         "launch",
         &scenario("s03_unicycles_head_on.toml"),
@@ -243,6 +246,10 @@ fn realtime_run_accounts_for_every_command() {
     }
     assert!(t["end_to_end_ns"]["count"].as_u64().unwrap() > 0);
     assert!(dir.join("end_to_end.hgrm").exists() && dir.join("wake_up.hgrm").exists());
+    // The run plan's shared memory covers what the run really held once it was up.
+    let (planned, used) = (t["resources"]["planned"]["shm_bytes"].as_u64().unwrap(), t["resources"]["shm_bytes_used"].as_u64().unwrap());
+    assert!(used > 1_000_000 && used <= planned, "used {used} of {planned} planned");
+    assert_eq!(t["resources"]["planned"]["processes"].as_u64(), Some(5), "{}", t["resources"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -416,7 +423,7 @@ fn saturated_commands_still_apply_and_both_runners_agree() {
 }
 
 /// A bad flag gets its own one-line refusal, naming the flag and its bound, and exit 2 — a
-/// negative number included (not clap's "use '-- -1'"), and in `simulate` too.
+/// negative number included (not clap's "use '-- -1'"), and in `simulate` and `bench` too.
 #[test]
 fn bad_flags_are_refused_naming_the_flag_and_its_bound() {
     let s5 = scenario("s05_two_wmm_bar.toml");
@@ -428,6 +435,11 @@ fn bad_flags_are_refused_naming_the_flag_and_its_bound() {
         (vec!["launch", &s5, "--live", "127.0.0.1:0", "--live-rate", "-3"], "--live-rate", "positive"),
         (vec!["launch", &s5, "--live", "127.0.0.1"], "--live", "HOST:PORT"),
         (vec!["simulate", &s5, "--duration=-1"], "--duration", "positive"),
+        (vec!["bench", "chain", "--agents", "65"], "--agents", "1 to 64"),
+        (vec!["bench", "chain", "--seconds", "-1"], "--seconds", "3600"),
+        (vec!["bench", "jitter", "--priority", "200"], "--priority", "1 to 99"),
+        (vec!["bench", "hold", &s5, "--priority", "0"], "--priority", "1 to 99"),
+        (vec!["bench", "hold", &s5, "--duration", "-1"], "--duration", "3600"),
     ] {
         let o = cohort(&args);
         let out = text(&o);

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{bin, cohort, json, role_pid, scenario, text, tmp, Serial};
+use common::{bin, cohort, json, leftovers, role_pid, scenario, text, tmp, Serial};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -275,7 +275,8 @@ fn a_tiny_tmpfs_fills_mid_run_and_is_named_once_while_control_goes_on() {
     assert!(rows > 500, "{rows} rows readable after the disk filled");
 }
 
-/// SIGKILL of the supervisor itself: its children die with it (the kernel kills them), and
+/// SIGKILL of the supervisor itself: its children die with it (the kernel kills them), its
+/// reaper removes the run's shared memory at once, and
 /// what every process had flushed stays: the record up to its last chunk (repairable), the
 /// criteria as of the plant's last checkpoint, the latency histograms as of the last copy.
 #[test]
@@ -298,6 +299,18 @@ fn killing_the_supervisor_keeps_the_record_criteria_and_histograms_so_far() {
     // SAFETY: signal 0 only asks whether the process exists.
     while role_pid(&run, &["plant"]).is_some_and(|p| unsafe { libc::kill(p, 0) } == 0) {
         assert!(t1.elapsed() < Duration::from_secs(10), "the plant outlived its supervisor");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Nothing is left behind, without waiting for a next launch: no agent, and the reaper has
+    // removed the run's shared memory (and then gone itself).
+    let supervisor = child.id();
+    let alive = |pid: Option<i32>| pid.is_some_and(|p| unsafe { libc::kill(p, 0) } == 0);
+    let reaper = || common::pid_with_args(&["reaper", "--supervisor", &supervisor.to_string()]);
+    while !leftovers(supervisor).is_empty()
+        || (0..2).any(|i| alive(role_pid(&run, &["agent", "--index", &i.to_string()])))
+        || reaper().is_some()
+    {
+        assert!(t1.elapsed() < Duration::from_secs(10), "left behind: {:?}, reaper {:?}", leftovers(supervisor), reaper());
         std::thread::sleep(Duration::from_millis(50));
     }
     let c = json(&run.join("criteria.json"));

@@ -32,21 +32,69 @@ impl ParamError {
     }
 }
 
+/// The largest magnitude any parameter may have, in SI units: no gain, stiffness, rate or
+/// length of a mobile manipulator comes near it, and beyond it products of two overflow the
+/// dynamics' conditioning long before they overflow a float.
+pub const MAX_MAGNITUDE: f64 = 1e9;
+/// The smallest value a strictly positive parameter may have (a radius of 1e-300 m is a zero).
+pub const MIN_POSITIVE: f64 = 1e-9;
+/// Masses of bodies, kg: below a gram the 1 ms plant step is unstable, above 100 t no WMM lifts it.
+pub const MASS: (f64, f64) = (1e-3, 1e5);
+/// Inertias about a CM, kg·m² (the wheels' 1e-4 of Table 1 lies well inside).
+pub const INERTIA: (f64, f64) = (1e-7, 1e5);
+/// Lengths of links, wheels and axles, m.
+pub const LENGTH: (f64, f64) = (1e-3, 1e2);
+
+/// A number as an error shows it: plain where that is short, else in exponent form (`1e300`,
+/// not three hundred digits).
+#[derive(Clone, Copy, Debug)]
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 /// What a parameter may be; each check names the field on failure.
 #[derive(Clone, Copy)]
 enum Bound {
     Positive,
     NonNegative,
+    /// Strictly inside `[lo, hi]`, in `unit`; zero allowed when `zero` (a massless wheel).
+    Range {
+        lo: f64,
+        hi: f64,
+        unit: &'static str,
+        zero: bool,
+    },
+}
+
+const fn range((lo, hi): (f64, f64), unit: &'static str, zero: bool) -> Bound {
+    Bound::Range { lo, hi, unit, zero }
 }
 
 fn check(field: &str, value: f64, bound: Bound) -> Result<(), ParamError> {
     let bad = |message: String| ParamError { field: field.to_string(), message };
     if !value.is_finite() {
-        return Err(bad(format!("must be a finite number, got {value}")));
+        return Err(bad(format!("must be a finite number, got {}", Num(value))));
     }
     match bound {
-        Bound::Positive if value <= 0.0 => Err(bad(format!("must be > 0, got {value}"))),
-        Bound::NonNegative if value < 0.0 => Err(bad(format!("must be >= 0, got {value}"))),
+        Bound::Positive if !(MIN_POSITIVE..=MAX_MAGNITUDE).contains(&value) => {
+            Err(bad(format!("must be from {MIN_POSITIVE:e} to {MAX_MAGNITUDE:e} (> 0), got {}", Num(value))))
+        }
+        Bound::NonNegative if !(0.0..=MAX_MAGNITUDE).contains(&value) => {
+            Err(bad(format!("must be from 0 to {MAX_MAGNITUDE:e}, got {}", Num(value))))
+        }
+        Bound::Range { lo, hi, unit, zero } if !((lo..=hi).contains(&value) || (zero && value == 0.0)) => {
+            let or_zero = if zero { " (or 0)" } else { "" };
+            Err(bad(format!("must be from {lo:e} to {hi:e} {unit}{or_zero}, got {}", Num(value))))
+        }
         _ => Ok(()),
     }
 }
@@ -76,14 +124,14 @@ impl Default for LinkParams {
 
 impl LinkParams {
     fn validate(&self) -> Result<(), ParamError> {
-        check("m_1", self.m_1, Bound::Positive)?;
-        check("m_2", self.m_2, Bound::Positive)?;
-        check("i_1", self.i_1, Bound::NonNegative)?;
-        check("i_2", self.i_2, Bound::NonNegative)?;
-        check("l_1", self.l_1, Bound::Positive)?;
-        check("l_2", self.l_2, Bound::Positive)?;
-        check("l_c1", self.l_c1, Bound::NonNegative)?;
-        check("l_c2", self.l_c2, Bound::NonNegative)
+        check("m_1", self.m_1, range(MASS, "kg", false))?;
+        check("m_2", self.m_2, range(MASS, "kg", false))?;
+        check("i_1", self.i_1, range(INERTIA, "kg·m²", true))?;
+        check("i_2", self.i_2, range(INERTIA, "kg·m²", true))?;
+        check("l_1", self.l_1, range(LENGTH, "m", false))?;
+        check("l_2", self.l_2, range(LENGTH, "m", false))?;
+        check("l_c1", self.l_c1, range(LENGTH, "m", true))?;
+        check("l_c2", self.l_c2, range(LENGTH, "m", true))
     }
 }
 
@@ -135,15 +183,15 @@ impl Default for WmmParams {
 impl WmmParams {
     /// Checks every field; the first bad one is returned with its name.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check("m_w", self.m_w, Bound::NonNegative)?;
-        check("i_w", self.i_w, Bound::NonNegative)?;
-        check("i_wd", self.i_wd, Bound::NonNegative)?;
-        check("m_b", self.m_b, Bound::Positive)?;
-        check("i_b", self.i_b, Bound::NonNegative)?;
-        check("r", self.r, Bound::Positive)?;
-        check("b", self.b, Bound::Positive)?;
-        check("d", self.d, Bound::NonNegative)?;
-        check("l_a", self.l_a, Bound::NonNegative)?;
+        check("m_w", self.m_w, range(MASS, "kg", true))?;
+        check("i_w", self.i_w, range(INERTIA, "kg·m²", true))?;
+        check("i_wd", self.i_wd, range(INERTIA, "kg·m²", true))?;
+        check("m_b", self.m_b, range(MASS, "kg", false))?;
+        check("i_b", self.i_b, range(INERTIA, "kg·m²", true))?;
+        check("r", self.r, range(LENGTH, "m", false))?;
+        check("b", self.b, range(LENGTH, "m", false))?;
+        check("d", self.d, range(LENGTH, "m", true))?;
+        check("l_a", self.l_a, range(LENGTH, "m", true))?;
         self.links.validate()?;
         for (k, &f) in self.friction.iter().enumerate() {
             check(&format!("friction[{k}]"), f, Bound::NonNegative)?;
@@ -304,11 +352,29 @@ pub fn check_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
     check(field, value, Bound::NonNegative)
 }
 
-/// Checks that a value is a finite number (positions, angles).
+/// Checks that a value is a finite number of at most [`MAX_MAGNITUDE`] (positions, angles).
 pub fn check_finite(field: &str, value: f64) -> Result<(), ParamError> {
-    if value.is_finite() {
+    if value.is_finite() && value.abs() <= MAX_MAGNITUDE {
         Ok(())
     } else {
-        Err(ParamError { field: field.to_string(), message: format!("must be a finite number, got {value}") })
+        Err(ParamError {
+            field: field.to_string(),
+            message: format!("must be a finite number from -{MAX_MAGNITUDE:e} to {MAX_MAGNITUDE:e}, got {}", Num(value)),
+        })
     }
+}
+
+/// Checks a mass, kg ([`MASS`]).
+pub fn check_mass(field: &str, value: f64) -> Result<(), ParamError> {
+    check(field, value, range(MASS, "kg", false))
+}
+
+/// Checks an inertia about a CM, kg·m² ([`INERTIA`]).
+pub fn check_inertia(field: &str, value: f64) -> Result<(), ParamError> {
+    check(field, value, range(INERTIA, "kg·m²", false))
+}
+
+/// Checks a length, m ([`LENGTH`]).
+pub fn check_length(field: &str, value: f64) -> Result<(), ParamError> {
+    check(field, value, range(LENGTH, "m", false))
 }

@@ -5,8 +5,8 @@
 use std::path::Path;
 
 /// Where iceoryx2 0.10 puts files: shared memory and its runtime directory.
-const SHM: &str = "/dev/shm";
-const IOX_DIR: &str = "/tmp/iceoryx2";
+pub const SHM: &str = "/dev/shm";
+pub const IOX_DIR: &str = "/tmp/iceoryx2";
 
 /// A fresh prefix for this supervisor process.
 pub fn new_prefix() -> String {

@@ -5,6 +5,7 @@ pub mod cleanup;
 pub mod clock;
 pub mod ipc;
 pub mod realtime;
+pub mod resources;
 pub mod scheduler;
 pub mod stats;
 pub mod supervise;

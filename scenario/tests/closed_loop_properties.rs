@@ -46,7 +46,7 @@ fn commands_act_one_period_late() {
     // first computed command shows up in the state only from tick 2 on.
     let plain = text("s05_two_wmm_bar.toml");
     let r = record(&plain, 0.003);
-    let zero_torque = plain.replace("limits = [40.0, 40.0, 40.0, 40.0]", "limits = [1e-12, 1e-12, 1e-12, 1e-12]");
+    let zero_torque = plain.replace("limits = [40.0, 40.0, 40.0, 40.0]", "limits = [1e-9, 1e-9, 1e-9, 1e-9]");
     let s = Scenario::parse(&zero_torque, "zero.toml").unwrap();
     let mut sim = ClosedLoop::new(&s).unwrap();
     let mut z = Recorder::new(&s, 1);

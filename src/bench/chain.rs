@@ -12,7 +12,7 @@ pub struct ChainArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16,32")]
     pub agents: Vec<usize>,
     /// Simulated seconds per run.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub seconds: f64,
     /// Directory for `chain.json` and each N's real-time end-to-end histogram (`.hgrm`).
     #[arg(long)]
@@ -38,6 +38,15 @@ fn timing(dir: &std::path::Path) -> Option<serde_json::Value> {
 }
 
 pub fn run(args: &ChainArgs) -> ExitCode {
+    let max = cohort_scenario::MAX_AGENTS;
+    if let Some(n) = args.agents.iter().find(|&&n| n == 0 || n > max) {
+        eprintln!("cohort bench chain: --agents must be counts from 1 to {max} (one bit each in the tick), got {n}");
+        return ExitCode::from(2);
+    }
+    if !(args.seconds > 0.0 && args.seconds <= 3600.0) {
+        eprintln!("cohort bench chain: --seconds must be within (0, 3600], got {}", args.seconds);
+        return ExitCode::from(2);
+    }
     let exe = match std::env::current_exe() {
         Ok(e) => e,
         Err(e) => {

@@ -14,10 +14,10 @@ pub struct HoldArgs {
     /// Scenario to launch in real time.
     pub scenario: PathBuf,
     /// Simulated (and wall) seconds.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
     pub duration: f64,
     /// SCHED_FIFO priority of cyclictest (the scheduler's is 80 by default).
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = 80, allow_negative_numbers = true)]
     pub priority: i32,
     /// Directory for the run, `hold.json` and cyclictest's histogram (default: a temporary one).
     #[arg(long)]
@@ -38,6 +38,11 @@ fn per_10k(n: u64, of: u64) -> f64 {
 }
 
 pub fn run(args: &HoldArgs) -> ExitCode {
+    // A flag or file refused is a usage error (2); a measurement that failed is 1.
+    if let Err(e) = usage(args) {
+        eprintln!("cohort bench hold: {e}");
+        return ExitCode::from(2);
+    }
     match measure(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -47,10 +52,17 @@ pub fn run(args: &HoldArgs) -> ExitCode {
     }
 }
 
-fn measure(args: &HoldArgs) -> Result<(), String> {
+fn usage(args: &HoldArgs) -> Result<(), String> {
     if !(args.duration > 0.0 && args.duration <= 3600.0) {
         return Err(format!("--duration must be within (0, 3600] s, got {}", args.duration));
     }
+    if !(1..=99).contains(&args.priority) {
+        return Err(format!("--priority must be 1 to 99 (cyclictest's SCHED_FIFO priority), got {}", args.priority));
+    }
+    cohort_scenario::Scenario::load(&args.scenario).map(|_| ()).map_err(|e| e.to_string())
+}
+
+fn measure(args: &HoldArgs) -> Result<(), String> {
     let scenario = cohort_scenario::Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
     let period = scenario.spec.period;
     let hold = scenario.spec.runtime.ticks(period).hold;

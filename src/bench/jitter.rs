@@ -15,13 +15,13 @@ pub struct JitterArgs {
     #[arg(long, default_value_t = 1000)]
     pub period_us: u64,
     /// Total measured seconds per side.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub seconds: f64,
     /// Alternating blocks per side.
     #[arg(long, default_value_t = 10)]
     pub blocks: u32,
     /// SCHED_FIFO priority (0: normal scheduling).
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = 80, allow_negative_numbers = true)]
     pub priority: i32,
     /// Pin both sides to this CPU.
     #[arg(long)]
@@ -120,8 +120,15 @@ fn ratio(a: u64, b: u64) -> String {
 }
 
 pub fn run(args: &JitterArgs) -> ExitCode {
-    if args.period_us == 0 || args.blocks == 0 || !(args.seconds > 0.0) {
-        eprintln!("cohort bench jitter: period, blocks and seconds must be positive");
+    if args.period_us == 0 || args.period_us > 1_000_000 || args.blocks == 0 || !(args.seconds > 0.0 && args.seconds <= 3600.0) {
+        eprintln!(
+            "cohort bench jitter: --period-us must be 1 to 1000000, --blocks positive and --seconds within (0, 3600], got {}, {} and {}",
+            args.period_us, args.blocks, args.seconds
+        );
+        return ExitCode::from(2);
+    }
+    if !(0..=99).contains(&args.priority) {
+        eprintln!("cohort bench jitter: --priority must be 0 (normal scheduling) or 1 to 99 (SCHED_FIFO), got {}", args.priority);
         return ExitCode::from(2);
     }
     // Same machine set-up as cyclictest (which holds this itself while it runs).

@@ -26,6 +26,13 @@ pub enum RoleCommand {
         #[command(flatten)]
         plan: PlanArg,
     },
+    /// Removes the run's shared memory once its supervisor has ended, however it ended.
+    Reaper {
+        #[arg(long)]
+        supervisor: u32,
+        #[arg(long)]
+        prefix: String,
+    },
 }
 
 fn role_args(plan: &PlanArg, role: Role) -> Result<RoleArgs, String> {
@@ -33,16 +40,41 @@ fn role_args(plan: &PlanArg, role: Role) -> Result<RoleArgs, String> {
 }
 
 pub fn run(cmd: RoleCommand) -> ExitCode {
+    if let RoleCommand::Reaper { supervisor, prefix } = &cmd {
+        // Not `child_setup`: the reaper must outlive the supervisor, not die with it.
+        return reap(*supervisor, prefix);
+    }
     crate::roles::child_setup();
     let result = match cmd {
         RoleCommand::Plant(p) => role_args(&p, Role::Plant).and_then(|a| crate::roles::plant::run(&a)),
         RoleCommand::Io(p) => role_args(&p, Role::Io).and_then(|a| crate::roles::io::run(&a)),
         RoleCommand::Agent { index, plan } => role_args(&plan, Role::Agent(index)).and_then(|a| crate::roles::agent::run(&a, index)),
+        RoleCommand::Reaper { .. } => unreachable!("handled above"),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{e}");
+            ExitCode::from(3)
+        }
+    }
+}
+
+fn reap(supervisor: u32, prefix: &str) -> ExitCode {
+    if !prefix.starts_with("cohort_") {
+        eprintln!("cohort role reaper: --prefix {prefix:?} is not a run's prefix (cohort_<pid>_<nonce>_)");
+        return ExitCode::from(2);
+    }
+    match cohort_runtime::supervise::reaper::reap(supervisor, prefix) {
+        Ok(0) => ExitCode::SUCCESS,
+        Ok(n) => {
+            eprintln!(
+                "cohort: the supervisor of run {prefix} (pid {supervisor}) ended without cleaning up: removed its {n} shared-memory files"
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("cohort role reaper: waiting for pid {supervisor}: {e}");
             ExitCode::from(3)
         }
     }

@@ -58,8 +58,24 @@ pub struct CheckArgs {
 pub fn check(args: &CheckArgs) -> ExitCode {
     let mut ok = true;
     for path in &args.scenarios {
+        // What `launch` would refuse is refused here too: the file, then the machine's room.
         match Scenario::load(path) {
-            Ok(s) => println!("{}: ok ({}, {} agents, {} s)", path.display(), s.spec.id, s.spec.agents.len(), s.spec.duration),
+            Ok(s) => match crate::launch::machine_fit(&s, s.spec.io.mode, false) {
+                Ok(needs) => println!(
+                    "{}: ok ({}, {} agents, {} s; a launch takes {})",
+                    path.display(),
+                    s.spec.id,
+                    s.spec.agents.len(),
+                    s.spec.duration,
+                    needs.describe()
+                ),
+                Err(e) => {
+                    for line in e.lines() {
+                        eprintln!("{}: this machine cannot launch it: {line}", path.display());
+                    }
+                    ok = false;
+                }
+            },
             Err(e) => {
                 eprintln!("{e}");
                 ok = false;

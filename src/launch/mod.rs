@@ -10,8 +10,10 @@ use clap::{Args, ValueEnum};
 use cohort_msgs::{CommandMsg, PlantMsg, TickMsg};
 use cohort_runtime::clock::WaitStrategy;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
+use cohort_runtime::resources::{bytes, Machine, Needs, RunShape};
 use cohort_runtime::scheduler::ports::MonotonicClock;
 use cohort_runtime::scheduler::{self, LoopConfig, Mode, Progress};
+use cohort_runtime::supervise::reaper::Reaper;
 use cohort_runtime::supervise::{signals, ChildProc, RunProcesses, SchedulerPorts};
 use cohort_runtime::tick::{HoldPolicy, Readmit};
 use cohort_runtime::timeouts::{AGENT_FINISH_WAIT, CORE_FINISH_WAIT, READY_WAIT};
@@ -142,7 +144,9 @@ pub fn launch(args: &LaunchArgs) -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
         Err(e) => {
-            eprintln!("cohort launch: {e}");
+            for line in e.lines() {
+                eprintln!("cohort launch: {line}");
+            }
             ExitCode::from(2)
         }
     }
@@ -181,13 +185,11 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
     // Everything that can refuse the launch is checked before its directory is made (or an
     // earlier run in it replaced).
     let io = io_mode(args, &scenario);
-    if io != IoMode::Off && DevicePlan::make(&scenario, io)?.is_none() {
-        return Err(format!("--io {}: no agent has devices (only arm robots can be served)", io_name(io)));
-    }
     if let Some(addr) = &args.live {
         use std::net::ToSocketAddrs;
         addr.to_socket_addrs().map_err(|e| format!("--live {addr}: not an address to listen on (HOST:PORT): {e}"))?;
     }
+    let needs = machine_fit(&scenario, io, args.live.is_some())?;
     let out = crate::cli::run_dir::prepare(args.record.as_deref(), &spec.id, args.force, "--record")?;
     // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
     let copy = out.join("scenario.toml");
@@ -197,14 +199,19 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
         log::warn!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
     }
     let prefix = cohort_runtime::cleanup::new_prefix();
+    // Whatever ends this process (SIGKILL, a panic, the OOM killer), the reaper removes the
+    // run's shared memory; on a clean end we do, and dismiss it.
+    let reaper_args: Vec<String> =
+        ["role", "reaper", "--supervisor", &std::process::id().to_string(), "--prefix", &prefix].map(String::from).to_vec();
+    let reaper = Reaper::start(&reaper_args).map_err(|e| format!("could not start the shared-memory reaper: {e}"))?;
     signals::install();
-    let result = supervise(args, &scenario, &prefix, &out, ticks, runtime);
-    let removed = cohort_runtime::cleanup::remove_prefix(&prefix);
+    let result = supervise(args, &scenario, &prefix, &out, ticks, runtime, needs);
+    cohort_runtime::cleanup::remove_prefix(&prefix);
     let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
     if !left.is_empty() {
         log::warn!("could not remove {} shared-memory files: {left:?}", left.len());
     }
-    let _ = removed;
+    reaper.dismiss();
     result
 }
 
@@ -215,6 +222,7 @@ fn supervise(
     out: &std::path::Path,
     ticks: u64,
     runtime: cohort_scenario::RuntimeSpec,
+    needs: Needs,
 ) -> Result<bool, String> {
     let spec = &scenario.spec;
     let hold_ticks = runtime.ticks(spec.period);
@@ -248,6 +256,7 @@ fn supervise(
         agents: Placement { priority: prio(20), cpu: cpu(2) },
         live: args.live.as_ref().map(|addr| LivePlan { addr: addr.clone(), rate_hz: args.live_rate }),
         stop_on_record_failure: args.on_record_failure == RecordFailureArg::Stop,
+        resources: needs,
     };
     let _ = std::fs::remove_file(out.join(LIVE_URL_FILE));
     let plan_file = run_plan.write()?;
@@ -274,6 +283,7 @@ fn supervise(
     // Devices come up one robot after another, each within its start-up timeout.
     let devices: f64 = scenario.io_plan(io).iter().flatten().map(|d| d.startup_timeout).sum();
     await_ready(&ready, &mut ready_count, want, READY_WAIT + Duration::from_secs_f64(devices), &tick_out, &mut core, &mut agents)?;
+    let shm_used = cohort_runtime::resources::shm_used(prefix);
     if args.live.is_some() {
         print_live(out);
     }
@@ -323,6 +333,7 @@ fn supervise(
         mode,
         core.len() + n + 1
     );
+    println!("resources: {} planned; {} of shared memory in use once every process was up", needs.describe(), bytes(shm_used));
     if mode == Mode::Realtime {
         println!(
             "hold budget {} ms ({} periods): a late agent's command holds that long, then its robot is made safe; {}",
@@ -364,7 +375,8 @@ fn supervise(
     if dead > 0 {
         println!("iceoryx2: cleaned up {dead} dead node(s)");
     }
-    let ok = summary::report(scenario, out, &result, wall, mode, cfg.hold, io != IoMode::Hardware)?;
+    let facts = summary::RunFacts { mode, hold: cfg.hold, with_model: io != IoMode::Hardware, planned: needs, shm_used };
+    let ok = summary::report(scenario, out, &result, wall, &facts)?;
     if io != IoMode::Hardware {
         match cohort_record::read_mcap(&out.join("record.mcap"))
             .map_err(String::from)
@@ -375,6 +387,24 @@ fn supervise(
         }
     }
     Ok(ok)
+}
+
+/// What a run of `scenario` with IO `io` needs of the machine, refused (one line per short
+/// resource) when the machine has less, or when IO is asked of a run with no devices: the
+/// same checks for `launch` and `check`.
+pub fn machine_fit(scenario: &cohort_scenario::Scenario, io: IoMode, live: bool) -> Result<Needs, String> {
+    let devices = io != IoMode::Off && DevicePlan::make(scenario, io)?.is_some();
+    if io != IoMode::Off && !devices {
+        return Err(format!("--io {}: no agent has devices (only arm robots can be served)", io_name(io)));
+    }
+    let shape = RunShape { agents: scenario.spec.agents.len(), plant: io != IoMode::Hardware, io_process: devices, live };
+    let needs = Needs::of(&shape);
+    let short = cohort_runtime::resources::shortages(&needs, &Machine::probe());
+    if short.is_empty() {
+        Ok(needs)
+    } else {
+        Err(short.iter().map(|s| s.to_string()).collect::<Vec<_>>().join("\n"))
+    }
 }
 
 /// The live view's address, as the plant bound it, and the link that opens it in Foxglove.

@@ -137,15 +137,21 @@ fn write_histogram(dir: &Path, file: &str, l: &Latency) -> Result<(), String> {
     crate::cli::run_dir::write_whole(dir, file, l.percentile_distribution())
 }
 
-pub fn report(
-    scenario: &Scenario,
-    out: &Path,
-    r: &LoopResult,
-    wall: Duration,
-    mode: Mode,
-    hold: HoldPolicy,
-    with_model: bool,
-) -> Result<bool, String> {
+/// How the run was set up, for its report: what `timing.json` says beside the loop's counts.
+#[derive(Clone, Copy)]
+pub struct RunFacts {
+    pub mode: Mode,
+    pub hold: HoldPolicy,
+    /// A plant process judged the criteria (not a hardware-only run).
+    pub with_model: bool,
+    /// What the run plan said it would take of the machine.
+    pub planned: cohort_runtime::resources::Needs,
+    /// Shared memory the run's files held once every process was up, bytes.
+    pub shm_used: u64,
+}
+
+pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, run: &RunFacts) -> Result<bool, String> {
+    let RunFacts { mode, hold, with_model, .. } = *run;
     let spec = &scenario.spec;
     let simulated = r.ticks_done as f64 * spec.period;
     println!(
@@ -317,6 +323,7 @@ pub fn report(
         "shifted_ns": r.shifted_ns,
         "plant_stalls": r.plant_stalls,
         "plant_ticks_lost": ticks_lost,
+        "resources": serde_json::json!({"planned": run.planned, "shm_bytes_used": run.shm_used}),
         "budget": serde_json::json!({"period_ns": (spec.period * 1e9) as u64, "measured_ticks": measured, "over": r.over_budget, "first_over": r.first_over, "slowest_complete": r.worst_tick.map(|(k, ns)| serde_json::json!({"tick": k, "ns": ns}))}),
     });
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())

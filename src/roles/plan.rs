@@ -59,6 +59,8 @@ pub struct RunPlan {
     /// Stop the run when the record cannot be written (`--on-record-failure stop`).
     #[serde(default)]
     pub stop_on_record_failure: bool,
+    /// What the run takes of the machine, as checked before it started.
+    pub resources: cohort_runtime::resources::Needs,
 }
 
 /// `--live HOST:PORT` and `--live-rate HZ`.
@@ -146,6 +148,12 @@ mod tests {
             agents: Placement { priority: Some(60), cpu: None },
             live: Some(LivePlan { addr: "127.0.0.1:0".into(), rate_hz: 30.0 }),
             stop_on_record_failure: true,
+            resources: cohort_runtime::resources::Needs::of(&cohort_runtime::resources::RunShape {
+                agents: 1,
+                plant: true,
+                io_process: true,
+                live: true,
+            }),
         };
         let back = RunPlan::read(&plan.write().unwrap()).unwrap();
         assert_eq!(back, plan);

@@ -84,3 +84,13 @@ pub fn role_pid(run: &Path, role: &[&str]) -> Option<i32> {
         (has("role") && args.contains(&plan) && role.iter().all(|w| has(w))).then_some(pid)
     })
 }
+
+/// The pid of a live process (not a zombie) whose arguments contain all of `words`.
+pub fn pid_with_args(words: &[&str]) -> Option<i32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_string_lossy().parse().ok()?;
+        let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        words.iter().all(|w| args.iter().any(|a| a == w)).then_some(pid)
+    })
+}

@@ -8,7 +8,7 @@ use crate::payload::{estimate, AgentShare, GraspMatrix, PayloadLaw, PinMeasureme
 use crate::reference::{PathSpec, PointPath, PosePath};
 use crate::wmm::cooperative::{CooperativeGains, CooperativeInputs, CooperativeLaw, CooperativeOutput, PointReference};
 use cohort_plant::geometry::rotation;
-use cohort_plant::params::{check_non_negative, check_positive, ParamError, WmmParamsSpec};
+use cohort_plant::params::{check_non_negative, ParamError, WmmParamsSpec};
 use cohort_plant::wmm::dynamics;
 use nalgebra::{Matrix2x3, Vector2};
 use serde::Deserialize;
@@ -74,8 +74,8 @@ impl CooperativeController {
             ctx.payload.ok_or_else(|| ParamError { field: f("kind"), message: "a cooperative controller needs a payload".into() })?;
         let mass = spec.mass_estimate.unwrap_or(payload.mass);
         let inertia = spec.inertia_estimate.unwrap_or(payload.inertia);
-        check_positive(&f("mass_estimate"), mass)?;
-        check_positive(&f("inertia_estimate"), inertia)?;
+        cohort_plant::params::check_mass(&f("mass_estimate"), mass)?;
+        cohort_plant::params::check_inertia(&f("inertia_estimate"), inertia)?;
         for k in 0..3 {
             check_non_negative(&format!("{}[{k}]", f("kp")), spec.kp[k])?;
             check_non_negative(&format!("{}[{k}]", f("kv")), spec.kv[k])?;
@@ -83,7 +83,7 @@ impl CooperativeController {
         check_non_negative(&f("ee_stiffness"), spec.ee_stiffness)?;
         check_non_negative(&f("ee_damping"), spec.ee_damping)?;
         if let Some(m) = spec.ee_mass {
-            check_positive(&f("ee_mass"), m)?;
+            cohort_plant::params::check_mass(&f("ee_mass"), m)?;
         }
         check_non_negative(&f("base_stiffness"), spec.base_stiffness)?;
         check_non_negative(&f("base_damping"), spec.base_damping)?;

@@ -39,8 +39,8 @@ impl PayloadParams {
     }
 
     fn validate(&self, agents: usize) -> Result<(), ParamError> {
-        check_positive("payload.mass", self.mass)?;
-        check_positive("payload.inertia", self.inertia)?;
+        crate::params::check_mass("payload.mass", self.mass)?;
+        crate::params::check_inertia("payload.inertia", self.inertia)?;
         if self.grasp.len() != agents {
             return Err(ParamError {
                 field: "payload.grasp".into(),

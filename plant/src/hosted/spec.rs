@@ -3,7 +3,7 @@
 //! every value is checked when the plant is built, and errors name the field.
 
 use crate::collective::{Collective, CollectiveConfig, CollectiveState, PayloadParams, PayloadState, DEFAULT_SUBSTEPS};
-use crate::params::{check_finite, check_positive, ArmParamsSpec, ParamError, WmmParamsSpec};
+use crate::params::{check_finite, check_inertia, check_length, check_mass, check_positive, ArmParamsSpec, ParamError, WmmParamsSpec};
 use crate::sensors::NoiseConfig;
 use crate::unicycle::{Unicycle, UnicycleLimits, UnicyclePose};
 use crate::wall::WallSpec;
@@ -103,19 +103,19 @@ pub struct PayloadSpec {
 impl PayloadSpec {
     /// The payload's parameters for `n` robots.
     pub fn params(&self, n: usize) -> Result<PayloadParams, ParamError> {
-        check_positive("plant.payload.mass", self.mass)?;
+        check_mass("plant.payload.mass", self.mass)?;
         let shapes = usize::from(self.bar.is_some()) + usize::from(self.disc.is_some()) + usize::from(self.grasp.is_some());
         if shapes != 1 {
             return Err(ParamError { field: "plant.payload".into(), message: "give exactly one of `bar`, `disc` or `grasp`".into() });
         }
         let mut p = if let Some(l) = self.bar {
-            check_positive("plant.payload.bar", l)?;
+            check_length("plant.payload.bar", l)?;
             if n != 2 {
                 return Err(ParamError { field: "plant.payload.bar".into(), message: format!("a bar is held by 2 robots, got {n}") });
             }
             PayloadParams::bar(self.mass, l)
         } else if let Some(r) = self.disc {
-            check_positive("plant.payload.disc", r)?;
+            check_length("plant.payload.disc", r)?;
             check_finite("plant.payload.disc_start", self.disc_start)?;
             PayloadParams::disc(self.mass, r, n, self.disc_start)
         } else {
@@ -126,7 +126,7 @@ impl PayloadSpec {
             PayloadParams { mass: self.mass, inertia, grasp: g.iter().map(|a| Vector2::new(a[0], a[1])).collect() }
         };
         if let Some(i) = self.inertia {
-            check_positive("plant.payload.inertia", i)?;
+            check_inertia("plant.payload.inertia", i)?;
             p.inertia = i;
         }
         for (k, v) in self.pose.iter().chain(self.velocity.iter()).enumerate() {

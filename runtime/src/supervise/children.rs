@@ -10,8 +10,17 @@ use std::sync::{Arc, Mutex};
 pub enum SpawnError {
     #[error("own executable: {0}")]
     OwnExecutable(std::io::Error),
-    #[error("{role}: could not start: {source}")]
+    #[error("{role}: could not start: {}", why(.source))]
     Start { role: String, source: std::io::Error },
+}
+
+/// A failed fork in words that name the resource.
+fn why(e: &std::io::Error) -> String {
+    match e.raw_os_error() {
+        Some(libc::EAGAIN) => format!("{e}: no more processes (a pids cgroup's pids.max or ulimit -u is reached)"),
+        Some(libc::ENOMEM) => format!("{e}: no memory for another process"),
+        _ => e.to_string(),
+    }
 }
 
 impl From<SpawnError> for String {
@@ -32,13 +41,26 @@ pub struct ChildProc {
 impl ChildProc {
     pub fn spawn(role: &str, args: &[String]) -> Result<Self, SpawnError> {
         let exe = std::env::current_exe().map_err(SpawnError::OwnExecutable)?;
-        let mut child = Command::new(exe)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|source| SpawnError::Start { role: role.to_string(), source })?;
+        let mut cmd = Command::new(exe);
+        cmd.args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped());
+        // Dies with this process (thread) from the fork on, not only once it has set itself
+        // up: a supervisor killed during start-up leaves no orphan. If the supervisor is
+        // already gone by then, the child goes at once.
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: prctl, getppid and _exit are async-signal-safe and touch only the child.
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                if libc::getppid() != parent {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+        let mut child = cmd.spawn().map_err(|source| SpawnError::Start { role: role.to_string(), source })?;
         let log = Arc::new(Mutex::new(Vec::new()));
         if let Some(err) = child.stderr.take() {
             let (log, role) = (log.clone(), role.to_string());

@@ -2,6 +2,7 @@
 //! scheduler's view of them and of its ports.
 
 mod children;
+pub mod reaper;
 pub mod signals;
 
 pub use children::{ChildProc, SpawnError};
@@ -16,6 +17,14 @@ pub fn describe_exit(status: &std::process::ExitStatus) -> String {
     use std::os::unix::process::ExitStatusExt;
     match (status.code(), status.signal()) {
         (Some(code), _) => format!("exited with status {code}"),
+        // A bus error in a child of ours is, in practice, a shared-memory page that tmpfs
+        // could not back: say so, with what is left there.
+        (None, Some(libc::SIGBUS)) => format!(
+            "killed by SIGBUS: a shared-memory page could not be backed; {} has {} free",
+            crate::cleanup::SHM,
+            crate::resources::shm_free(std::path::Path::new(crate::cleanup::SHM))
+                .map_or("unknown".into(), |l| crate::resources::bytes(l.free))
+        ),
         (None, Some(sig)) => format!("killed by {}", signal_name(sig)),
         _ => format!("{status}"),
     }
@@ -116,7 +125,12 @@ mod tests {
     #[test]
     fn exits_are_described_in_words() {
         assert_eq!(describe_exit(&std::process::ExitStatus::from_raw(9)), "killed by SIGKILL");
-        assert_eq!(describe_exit(&std::process::ExitStatus::from_raw(7)), "killed by SIGBUS");
+        // A bus error is named with its likely cause and what /dev/shm has left.
+        let bus = describe_exit(&std::process::ExitStatus::from_raw(7));
+        assert!(
+            bus.starts_with("killed by SIGBUS: a shared-memory page could not be backed; /dev/shm has ") && bus.ends_with(" free"),
+            "{bus}"
+        );
         assert_eq!(describe_exit(&std::process::ExitStatus::from_raw(3 << 8)), "exited with status 3");
         assert_eq!(signal_name(64), "signal 64");
     }

@@ -14,7 +14,7 @@ pub use spec::*;
 use cohort_agents::controllers::BuildContext;
 use cohort_agents::interface::Agent;
 use cohort_plant::hosted::{PlantKind, PlantModel};
-use cohort_plant::params::{check_positive, ParamError};
+use cohort_plant::params::{check_positive, Num, ParamError};
 use cohort_plant::sensors::Sensors;
 use std::fmt;
 use std::path::Path;
@@ -186,8 +186,6 @@ impl Scenario {
 
     fn build(&self) -> Result<Setup, ParamError> {
         let s = &self.spec;
-        check_positive("duration", s.duration)?;
-        check_positive("period", s.period)?;
         check_run_length(s.period, s.duration)?;
         check_names(s)?;
         s.runtime.validate()?;
@@ -195,7 +193,7 @@ impl Scenario {
             if !(c.is_finite() && c >= 0.0) {
                 return Err(ParamError {
                     field: "criteria.control_lost".into(),
-                    message: format!("must be a finite number of agent-ticks >= 0, got {c}"),
+                    message: format!("must be a finite number of agent-ticks >= 0, got {}", Num(c)),
                 });
             }
         }
@@ -278,7 +276,6 @@ fn limits(given: Option<&[f64]>, len: usize, field: &str) -> Result<[f64; 4], Pa
     Ok(out)
 }
 
-/// Control periods from 10 µs to 1 s, and runs of at most [`Scenario::MAX_DURATION`]: nothing
 /// The id names the run's folder, and names tell robots apart: letters, digits, `-` and `_`
 /// (names may have spaces too), at most 64, no two agents named alike.
 fn check_names(s: &ScenarioSpec) -> Result<(), ParamError> {
@@ -304,24 +301,25 @@ fn check_names(s: &ScenarioSpec) -> Result<(), ParamError> {
     Ok(())
 }
 
+/// Control periods from 10 µs to 1 s, and runs of at most [`Scenario::MAX_DURATION`]: nothing
 /// outside is a control run, and the bound keeps tick counts and records finite.
 fn check_run_length(period: f64, duration: f64) -> Result<(), ParamError> {
     if !(1e-5..=1.0).contains(&period) {
         return Err(ParamError {
             field: "period".into(),
-            message: format!("{period} s: a control period lies between 1e-5 s (10 µs) and 1 s"),
+            message: format!("{} s: a control period lies between 1e-5 s (10 µs) and 1 s", Num(period)),
         });
     }
-    if duration > Scenario::MAX_DURATION {
+    if !(duration > 0.0 && duration <= Scenario::MAX_DURATION) {
         return Err(ParamError {
             field: "duration".into(),
-            message: format!("{duration} s: a run lasts at most {} s", Scenario::MAX_DURATION),
+            message: format!("{} s: a run lasts more than 0 s and at most {:e} s", Num(duration), Scenario::MAX_DURATION),
         });
     }
     if (duration / period).round() < 1.0 {
         return Err(ParamError {
             field: "duration".into(),
-            message: format!("{duration} s is not one period of {period} s: the run would have no tick"),
+            message: format!("{} s is not one period of {} s: the run would have no tick", Num(duration), Num(period)),
         });
     }
     Ok(())

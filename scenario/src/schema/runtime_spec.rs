@@ -69,7 +69,10 @@ impl RuntimeSpec {
             if v.is_finite() && (min..=max).contains(&v) {
                 Ok(())
             } else {
-                Err(ParamError { field: format!("runtime.{field}"), message: format!("must be between {min} and {max} s, got {v}") })
+                Err(ParamError {
+                    field: format!("runtime.{field}"),
+                    message: format!("must be between {min} and {max} s, got {}", cohort_plant::params::Num(v)),
+                })
             }
         };
         bounded("hold_limit", self.hold_limit, 0.0, MAX_HOLD_LIMIT)?;
