@@ -55,8 +55,18 @@ impl Signal {
         (x, xd, xdd)
     }
 
+    /// The most sine terms one coordinate may sum: each costs a `sin_cos` every tick, and the
+    /// evaluation must stay a small part of a 1 ms period.
+    pub const MAX_WAVES: usize = 64;
+
     /// Checks every number; `field` prefixes the names in errors.
     pub fn validate(&self, field: &str) -> Result<(), ParamError> {
+        if self.waves.len() > Self::MAX_WAVES {
+            return Err(ParamError {
+                field: format!("{field}.waves"),
+                message: format!("{} terms; a coordinate sums at most {}", self.waves.len(), Self::MAX_WAVES),
+            });
+        }
         check_finite(&format!("{field}.offset"), self.offset)?;
         check_finite(&format!("{field}.rate"), self.rate)?;
         for (k, w) in self.waves.iter().enumerate() {

@@ -44,6 +44,11 @@ fn errno() -> String {
     std::io::Error::last_os_error().to_string()
 }
 
+/// The CPUs this process may run on (its affinity mask), by id.
+pub fn cpu_ids() -> Vec<usize> {
+    core_affinity::get_core_ids().unwrap_or_default().into_iter().map(|c| c.id).collect()
+}
+
 /// Applies `req` to the calling thread (and, for memory, the whole process).
 pub fn apply(req: &RealtimeRequest) -> RealtimeReport {
     let locked_memory = if req.lock_memory {

@@ -120,6 +120,9 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         }
         None => scenario.ticks(),
     };
+    if args.record_every == 0 {
+        return Err("--record-every must be 1 (every tick) or more, got 0".into());
+    }
     let out = super::run_dir::prepare(args.out.as_deref(), &spec.id, args.force, "--out")?;
     let mut sim = ClosedLoop::new(scenario).map_err(|e| e.to_string())?;
     let mut metrics = Metrics::new(scenario);

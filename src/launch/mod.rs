@@ -164,6 +164,15 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
             return Err(format!("--priority must be 0 (normal scheduling) or 1 to 99 (SCHED_FIFO), got {p}"));
         }
     }
+    if args.poll_us > 1_000_000 {
+        return Err(format!("--poll-us must be at most 1000000 (1 s), got {}", args.poll_us));
+    }
+    if let Some(cpus) = &args.cpus {
+        let have = cohort_runtime::realtime::cpu_ids();
+        if let Some(c) = cpus.iter().find(|c| !have.is_empty() && !have.contains(c)) {
+            return Err(format!("--cpus: no CPU {c} for this run; it may use CPUs {have:?}"));
+        }
+    }
     let scenario = roles::load(&args.scenario, args.period).map_err(|e| e.to_string())?;
     scenario.setup().map_err(|e| e.to_string())?;
     let spec = &scenario.spec;

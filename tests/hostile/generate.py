@@ -72,6 +72,8 @@ put('limits_huge.toml', 'limits[1]', sub(body1, 'limits = [2.0, 3.0]', 'limits =
 put('limits_wrong_length.toml', 'limits', sub(body1, 'limits = [2.0, 3.0]', 'limits = [2.0, 3.0, 4.0]'), 'three limits for a two-input robot')
 put('rate_wave_freq_inf.toml', 'freq', sub(body1, 'freq = 0.10471975511965977, phase', 'freq = inf, phase'), 'an infinite frequency')
 put('rate_reference_rate_huge.toml', 'rate', sub(body5, 'x = { offset = 0.5, rate = 0.1 }', 'x = { offset = 0.5, rate = 1e300 }'), 'a reference moving at 1e300 m/s')
+put('rate_too_many_waves.toml', 'waves', sub(body1, 'waves = [{ amp = 6.0, freq = 0.10471975511965977 }]', 'waves = [' + ', '.join(['{ amp = 0.01, freq = 1.0 }'] * 65) + ']'), '65 sine terms in one coordinate')
+put('obstacles_too_many.toml', 'field `obstacles`', sub(body1, '[[agents]]', ''.join(f'[[obstacles]]\ncentre = [{100 + k}.0, 0.0]\ndetection = 1.0\navoidance = 0.5\n\n' for k in range(257)) + '[[agents]]'), '257 obstacles')
 put('position_base_nan.toml', 'base', sub(body5, 'base = [-0.1, 0.5, 0.0]', 'base = [nan, 0.5, 0.0]'), 'a base at NaN')
 put('position_pose_huge.toml', 'plant.payload.pose', sub(body5, 'pose = [0.48, 0.02, 0.0]', 'pose = [1e300, 0.02, 0.0]'), 'a payload 1e300 m away')
 put('speed_v_max_negative.toml', 'v_max', sub(body1, 'v_max = 2.0', 'v_max = -2.0'), 'a negative speed limit')

@@ -23,6 +23,9 @@ use std::path::Path;
 /// 64 (`cohort_runtime::tick::AgentSet::CAPACITY`; the binary checks the two agree).
 pub const MAX_AGENTS: usize = 64;
 
+/// The most static obstacles a scenario may list.
+pub const MAX_OBSTACLES: usize = 256;
+
 /// A scenario that could not be loaded: where, which field, what is wrong.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioError {
@@ -205,6 +208,15 @@ impl Scenario {
         }
         let (plant, sensors) = self.plant()?;
         let payload = self.payload()?;
+        if s.obstacles.len() > MAX_OBSTACLES {
+            return Err(ParamError {
+                field: "obstacles".into(),
+                message: format!(
+                    "{} obstacles; a scenario has at most {MAX_OBSTACLES} (every agent checks each one every tick)",
+                    s.obstacles.len()
+                ),
+            });
+        }
         for (k, o) in s.obstacles.iter().enumerate() {
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[0])?;
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[1])?;
