@@ -19,27 +19,38 @@ struct Ran {
     pid: u32,
 }
 
-/// Runs `cohort args…` to its end, killing it (and failing) if it hangs.
+/// Runs `cohort args…` to its end, killing it (and failing) if it hangs. Its output is read
+/// as it comes, so a talkative child cannot block on a full pipe and look hung.
 fn run(args: &[&str]) -> Ran {
+    use std::io::Read;
     let mut child = Command::new(bin()).args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let pid = child.id();
+    let drain = |mut r: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            String::from_utf8_lossy(&v).into_owned()
+        })
+    };
+    let (out, err) = (drain(Box::new(child.stdout.take().unwrap())), drain(Box::new(child.stderr.take().unwrap())));
     let t0 = Instant::now();
-    while child.try_wait().unwrap().is_none() {
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
         if t0.elapsed() > HANG {
             let _ = child.kill();
             panic!("cohort {args:?} hung for {HANG:?}");
         }
         std::thread::sleep(Duration::from_millis(5));
-    }
-    let out = child.wait_with_output().unwrap();
-    let s = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
-    Ran { code: out.status.code(), stdout: s(&out.stdout), stderr: s(&out.stderr), pid }
+    };
+    Ran { code: status.code(), stdout: out.join().unwrap(), stderr: err.join().unwrap(), pid }
 }
 
-/// The corpus: each entry and what its error must contain.
-fn corpus(scratch: &Path) -> Vec<(PathBuf, String)> {
+/// The corpus: each entry, what its error must contain, and whether it must point at a line.
+fn corpus(scratch: &Path) -> Vec<(PathBuf, String, bool)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/hostile");
-    let mut v: Vec<(PathBuf, String)> = std::fs::read_dir(&dir)
+    let mut v: Vec<(PathBuf, String, bool)> = std::fs::read_dir(&dir)
         .unwrap()
         .flatten()
         .map(|e| e.path())
@@ -47,17 +58,21 @@ fn corpus(scratch: &Path) -> Vec<(PathBuf, String)> {
         .map(|p| {
             // Links and directories carry no comment: what they must say is fixed here.
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
-            let expect = match name.as_str() {
-                "loop_a.toml" | "loop_b.toml" => "Too many levels of symbolic links".to_string(),
-                "link_to_dev_zero.toml" | "directory.toml" => "not a regular file".to_string(),
+            match name.as_str() {
+                "loop_a.toml" | "loop_b.toml" => (p, "Too many levels of symbolic links".to_string(), false),
+                "link_to_dev_zero.toml" | "directory.toml" => (p, "not a regular file".to_string(), false),
+                // What is read and parsed points at the line at fault (text that is not UTF-8
+                // has no lines to point at).
                 _ => {
                     let bytes = std::fs::read(&p).unwrap();
                     let text = String::from_utf8_lossy(&bytes);
                     let line = text.lines().nth(1).unwrap_or_default();
-                    line.strip_prefix("# expect: ").unwrap_or_else(|| panic!("{name}: no `# expect:` line")).to_string()
+                    let expect = line.strip_prefix("# expect: ").unwrap_or_else(|| panic!("{name}: no `# expect:` line")).to_string();
+                    let has_line = std::str::from_utf8(&bytes).is_ok();
+                    assert!(!name.contains(&expect), "{name}: its `# expect:` text is part of its name; say what the error adds");
+                    (p, expect, has_line)
                 }
-            };
-            (p, expect)
+            }
         })
         .collect();
     // Special files no repository holds.
@@ -65,25 +80,38 @@ fn corpus(scratch: &Path) -> Vec<(PathBuf, String)> {
     assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
     let huge = scratch.join("huge.toml");
     std::fs::write(&huge, format!("id = \"x\"\n#{}\n", "x".repeat(2 << 20))).unwrap();
-    v.push((fifo, "not a regular file".into()));
-    v.push((huge, "a scenario file has at most 1048576".into()));
-    v.push((PathBuf::from("/dev/zero"), "not a regular file".into()));
+    v.push((fifo, "not a regular file".into(), false));
+    // A socket cannot even be opened: the path is checked first.
+    let socket = scratch.join("socket.toml");
+    drop(std::os::unix::net::UnixListener::bind(&socket).unwrap());
+    v.push((socket, "not a regular file".into(), false));
+    v.push((huge, "bytes: a scenario file has at most 1048576".into(), false));
+    v.push((PathBuf::from("/dev/zero"), "not a regular file".into(), false));
     // A "regular" file of size 0 that cannot be read, and one far longer than its size says.
-    v.push((PathBuf::from("/proc/self/mem"), "Input/output error".into()));
-    v.push((PathBuf::from("/proc/kallsyms"), "kallsyms".into()));
-    v.push((scratch.join("absent.toml"), "No such file or directory".into()));
+    v.push((PathBuf::from("/proc/self/mem"), "Input/output error".into(), false));
+    v.push((PathBuf::from("/proc/kallsyms"), "more than 1048576 bytes: a scenario file has at most that".into(), false));
+    v.push((scratch.join("absent.toml"), "No such file or directory".into(), false));
     v.sort();
     v
 }
 
-/// One line on stderr naming the file (and what the corpus says), exit 2, nothing else.
-fn assert_refused(what: &str, path: &Path, expect: &str, r: &Ran) {
-    let file = path.file_name().unwrap().to_string_lossy();
+/// One line on stderr naming the file — as `FILE:LINE:` where the text has lines — and what
+/// the corpus says; exit 2, nothing else.
+fn assert_refused(what: &str, path: &Path, expect: &str, has_line: bool, r: &Ran) {
+    let file = path.display().to_string();
     let lines: Vec<&str> = r.stderr.lines().collect();
-    assert_eq!(r.code, Some(2), "{what} {}: exit {:?}\n{}", path.display(), r.code, r.stderr);
-    assert_eq!(lines.len(), 1, "{what} {}: one line, got\n{}", path.display(), r.stderr);
-    assert!(lines[0].contains(&*file) && lines[0].contains(expect), "{what} {}: wanted {expect:?} in\n{}", path.display(), lines[0]);
-    assert!(!r.stderr.contains("panicked") && r.stdout.is_empty(), "{what} {}: {}{}", path.display(), r.stdout, r.stderr);
+    assert_eq!(r.code, Some(2), "{what} {file}: exit {:?}\n{}", r.code, r.stderr);
+    assert_eq!(lines.len(), 1, "{what} {file}: one line, got\n{}", r.stderr);
+    // What follows the file's name must say it: the name itself (which often says what is
+    // wrong) does not count.
+    let after = lines[0].split_once(&*file).map(|(_, rest)| rest).filter(|rest| rest.starts_with(':'));
+    assert!(after.is_some_and(|a| a.contains(expect)), "{what} {file}: wanted `{file}:` then {expect:?} in\n{}", lines[0]);
+    if has_line {
+        let after = &after.unwrap_or_default()[1..];
+        let digits = after.bytes().take_while(u8::is_ascii_digit).count();
+        assert!(digits > 0 && after[digits..].starts_with(':'), "{what} {file}: no line number in\n{}", lines[0]);
+    }
+    assert!(!r.stderr.contains("panicked") && r.stdout.is_empty(), "{what} {file}: {}{}", r.stdout, r.stderr);
 }
 
 #[test]
@@ -91,14 +119,14 @@ fn every_hostile_scenario_is_refused_in_one_line_naming_the_file() {
     let scratch = tmp("hostile", "corpus");
     let entries = corpus(&scratch);
     assert!(entries.len() >= 50, "the corpus has {} entries", entries.len());
-    for (k, (path, expect)) in entries.iter().enumerate() {
+    for (k, (path, expect, has_line)) in entries.iter().enumerate() {
         let p = path.to_str().unwrap();
-        assert_refused("check", path, expect, &run(&["check", p]));
-        assert_refused("simulate", path, expect, &run(&["simulate", p, "--duration", "0.01"]));
+        assert_refused("check", path, expect, *has_line, &run(&["check", p]));
+        assert_refused("simulate", path, expect, *has_line, &run(&["simulate", p, "--duration", "0.01"]));
         // A launch refuses before it makes its run directory or any shared memory.
         let record = scratch.join(format!("run-{k}"));
         let r = run(&["launch", p, "--mode", "lockstep", "--record", record.to_str().unwrap()]);
-        assert_refused("launch", path, expect, &r);
+        assert_refused("launch", path, expect, *has_line, &r);
         assert!(!record.exists(), "launch {p}: made {}", record.display());
         assert!(leftovers(r.pid).is_empty(), "launch {p}: left {:?}", leftovers(r.pid));
     }
@@ -185,7 +213,7 @@ fn too_few_pids_or_too_little_memory_is_refused_naming_the_limit() {
     let out = memory.run(&args);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("memory: the run needs about 256.0 MiB") && err.contains("the memory cgroup"), "{err}");
+    assert!(err.contains("memory: the run needs about 26") && err.contains("MiB; the memory cgroup"), "{err}");
     assert!(!record.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -436,6 +436,8 @@ fn bad_flags_are_refused_naming_the_flag_and_its_bound() {
         (vec!["launch", &s5, "--live", "127.0.0.1"], "--live", "HOST:PORT"),
         (vec!["simulate", &s5, "--duration=-1"], "--duration", "positive"),
         (vec!["simulate", &s5, "--record-every", "0"], "--record-every", "1 (every tick) or more"),
+        (vec!["simulate", &s5, "--duration", "1e-9"], "--duration", "at least one period"),
+        (vec!["launch", &s5, "--duration", "1e-9"], "--duration", "at least one period"),
         (vec!["launch", &s5, "--poll-us", "99999999999"], "--poll-us", "1000000"),
         (vec!["launch", &s5, "--cpus", "0,4096"], "--cpus", "no CPU 4096"),
         (vec!["bench", "chain", "--agents", "65"], "--agents", "1 to 64"),
@@ -443,6 +445,9 @@ fn bad_flags_are_refused_naming_the_flag_and_its_bound() {
         (vec!["bench", "jitter", "--priority", "200"], "--priority", "1 to 99"),
         (vec!["bench", "hold", &s5, "--priority", "0"], "--priority", "1 to 99"),
         (vec!["bench", "hold", &s5, "--duration", "-1"], "--duration", "3600"),
+        (vec!["device", "netft", "--rate", "0"], "--rate", "1 to 7000"),
+        (vec!["device", "netft", "--buffered", "256"], "--buffered", "1 to 255"),
+        (vec!["device", "netft", "--loss", "-0.5"], "--loss", "0 to 1"),
     ] {
         let o = cohort(&args);
         let out = text(&o);

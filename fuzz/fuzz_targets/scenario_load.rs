@@ -15,7 +15,7 @@ fuzz_target!(|data: &[u8]| {
             assert_eq!(e.file, "fuzz.toml");
             let lines = text.lines().count().max(1);
             assert!(e.line.is_none_or(|l| (1..=lines + 1).contains(&l)), "line {:?} of {lines}: {e}", e.line);
-            assert!(!e.to_string().contains('\n') || e.message.contains('\n'), "{e}");
+            assert!(!e.to_string().contains('\n'), "a refusal is one line: {e}");
         }
     }
 });

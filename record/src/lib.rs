@@ -7,6 +7,7 @@ pub mod cdr;
 pub mod foxglove;
 mod live;
 mod mcap_io;
+mod open;
 mod repair;
 mod ring;
 mod scan;

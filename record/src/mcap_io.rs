@@ -158,7 +158,15 @@ impl McapRows<BufWriter<std::fs::File>> {
         // Opened without truncating, then locked, then emptied: a record another run is still
         // writing is refused, not cut. The lock is held while this run writes: `cohort repair`
         // refuses a record that is still growing.
-        let file = std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(path).map_err(io(path))?;
+        // Never through a link (made in the run folder after it was checked): ELOOP instead.
+        use std::os::unix::fs::OpenOptionsExt;
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(path)
+            .map_err(io(path))?;
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {

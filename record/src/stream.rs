@@ -94,7 +94,11 @@ impl RecordStream {
         let names = layout.names();
         let mcap = McapRows::create(&mcap_path, layout)?;
         let live_url = mcap.live_url();
-        let file = std::fs::File::create(&csv_path).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
+        let file = {
+            use std::os::unix::fs::OpenOptionsExt;
+            std::fs::OpenOptions::new().write(true).create(true).truncate(true).custom_flags(libc::O_NOFOLLOW).open(&csv_path)
+        }
+        .map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
         let mut csv = std::io::BufWriter::new(file);
         writeln!(csv, "{}", names.join(",")).map_err(|source| RecordError::Io { path: csv_path.clone(), source })?;
         let (producer, consumer) = row_ring(names.len(), opts.ring_rows);
@@ -345,15 +349,19 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// A link in the run folder is never written through (the full disk itself is tested on
+    /// a small tmpfs in tests/record.rs).
     #[test]
-    fn a_full_disk_at_start_is_named() {
-        let dir = std::env::temp_dir().join(format!("cohort-stream-full-{}", std::process::id()));
+    fn a_link_named_like_the_record_is_refused_not_followed() {
+        let dir = std::env::temp_dir().join(format!("cohort-stream-link-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        // Every write to /dev/full fails with ENOSPC, as a full disk does.
+        let target = dir.join("elsewhere");
+        std::fs::write(&target, b"precious").unwrap();
         let _ = std::fs::remove_file(dir.join("record.mcap"));
-        std::os::unix::fs::symlink("/dev/full", dir.join("record.mcap")).unwrap();
+        std::os::unix::fs::symlink(&target, dir.join("record.mcap")).unwrap();
         let e = RecordStream::start(&dir, names(), StreamOptions::default()).err().unwrap().to_string();
-        assert!(e.contains("record.mcap") && e.contains("No space left"), "{e}");
+        assert!(e.contains("record.mcap") && e.contains("symbolic links"), "{e}");
+        assert_eq!(std::fs::read(&target).unwrap(), b"precious");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

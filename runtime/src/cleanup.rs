@@ -87,8 +87,8 @@ pub fn files_with_prefix(prefix: &str) -> Vec<String> {
     v
 }
 
-/// Removes the files of runs whose supervisor is gone; returns the prefixes cleaned.
-pub fn remove_stale() -> Vec<String> {
+/// The prefixes of runs whose supervisor is gone (and whose reaper did not finish).
+pub fn stale_prefixes() -> Vec<String> {
     let mut stale = std::collections::BTreeSet::new();
     if let Ok(rd) = std::fs::read_dir(SHM) {
         for e in rd.flatten() {
@@ -103,10 +103,16 @@ pub fn remove_stale() -> Vec<String> {
             }
         }
     }
+    stale.into_iter().collect()
+}
+
+/// Removes the files of runs whose supervisor is gone; returns the prefixes cleaned.
+pub fn remove_stale() -> Vec<String> {
+    let stale = stale_prefixes();
     for p in &stale {
         remove_prefix(p);
     }
-    stale.into_iter().collect()
+    stale
 }
 
 #[cfg(test)]

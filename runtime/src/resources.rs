@@ -27,7 +27,7 @@ pub struct Needs {
     pub tasks: u64,
     /// Bytes of shared memory in `/dev/shm` (iceoryx2's segments and their management).
     pub shm_bytes: u64,
-    /// Bytes of resident memory, all processes together.
+    /// Bytes of resident memory, all processes together, their shared memory included.
     pub memory_bytes: u64,
 }
 
@@ -52,7 +52,13 @@ impl Needs {
             processes: 2 + children,
             tasks: supervisor_tasks + 1 + plant_tasks + io_tasks + 2 * n,
             shm_bytes: fit + fit / 4,
-            memory_bytes: 64 * MIB + if shape.plant { 64 * MIB } else { 0 } + if shape.io_process { 32 * MIB } else { 0 } + 16 * MIB * n,
+            // Shared-memory pages are memory too (charged to the cgroup, not in MemAvailable).
+            memory_bytes: 64 * MIB
+                + if shape.plant { 64 * MIB } else { 0 }
+                + if shape.io_process { 32 * MIB } else { 0 }
+                + 16 * MIB * n
+                + fit
+                + fit / 4,
         }
     }
 
@@ -152,44 +158,51 @@ fn read_u64(path: &Path) -> Option<u64> {
     std::fs::read_to_string(path).ok()?.trim().parse().ok()
 }
 
-/// The directory of this process's cgroup for `controller` (v1: a hierarchy of its own; v2:
-/// the unified one), where it can be found.
-fn cgroup_dir(controller: &str) -> Option<PathBuf> {
-    let text = std::fs::read_to_string("/proc/self/cgroup").ok()?;
-    for line in text.lines() {
+/// This process's cgroup directories for `controller` (v1: a hierarchy of its own; v2: the
+/// unified one), its own first and then each parent up to the root: a limit set on a parent
+/// (a systemd slice, a container's pod) binds as much as its own.
+fn cgroup_chain(controller: &str) -> Vec<PathBuf> {
+    let Ok(text) = std::fs::read_to_string("/proc/self/cgroup") else { return Vec::new() };
+    cgroup_chain_in(Path::new("/sys/fs/cgroup"), &text, controller)
+}
+
+/// [`cgroup_chain`] for a cgroup mount at `root` and the text of `/proc/self/cgroup`.
+fn cgroup_chain_in(root: &Path, proc_cgroup: &str, controller: &str) -> Vec<PathBuf> {
+    for line in proc_cgroup.lines() {
         let mut parts = line.splitn(3, ':');
-        let (_, list, path) = (parts.next()?, parts.next()?, parts.next()?);
-        let rel = path.trim_start_matches('/');
+        let (Some(_), Some(list), Some(path)) = (parts.next(), parts.next(), parts.next()) else { continue };
         let base = if list.split(',').any(|c| c == controller) {
-            PathBuf::from("/sys/fs/cgroup").join(controller)
-        } else if list.is_empty() {
-            PathBuf::from("/sys/fs/cgroup")
+            root.join(controller)
+        } else if list.is_empty() && root.join("cgroup.controllers").exists() {
+            root.to_path_buf()
         } else {
             continue;
         };
-        let limit_file = if controller == "pids" {
-            "pids.max"
-        } else if list.is_empty() {
-            "memory.max"
-        } else {
-            "memory.limit_in_bytes"
-        };
-        // Inside a cgroup namespace the path is relative to a root that is mounted as `base`.
-        for dir in [base.join(rel), base.clone()] {
-            if dir.join(limit_file).exists() {
-                return Some(dir);
-            }
+        // Inside a cgroup namespace the path is relative to a root mounted as `base`; one
+        // that climbs out of it (`/../..`) names nothing we can read: the root is used.
+        let inside = Path::new(path.trim_start_matches('/'));
+        let climbs = inside.components().any(|c| !matches!(c, std::path::Component::Normal(_)));
+        let mut dir = base.join(inside);
+        if climbs || !dir.is_dir() {
+            dir = base.clone();
         }
+        let mut chain = vec![dir.clone()];
+        while dir != base && dir.pop() {
+            chain.push(dir.clone());
+        }
+        return chain;
     }
-    None
+    Vec::new()
+}
+
+/// A `key value` line of a cgroup's `memory.stat`.
+fn stat_field(dir: &Path, key: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(dir.join("memory.stat")).ok()?;
+    text.lines().find_map(|l| l.strip_prefix(key)?.strip_prefix(' ')?.trim().parse().ok())
 }
 
 fn tasks_free() -> Option<Limit> {
-    let cgroup = cgroup_dir("pids").and_then(|dir| {
-        let max = read_u64(&dir.join("pids.max"))?; // "max" (no limit) does not parse
-        let current = read_u64(&dir.join("pids.current"))?;
-        Some(Limit { free: max.saturating_sub(current), source: format!("pids.max of {}", dir.display()) })
-    });
+    let cgroups = cgroup_chain("pids").into_iter().map(|dir| pids_limit(&dir));
     // /proc/loadavg's fourth field is running/total tasks.
     let kernel = (|| {
         let max = read_u64(Path::new("/proc/sys/kernel/threads-max"))?;
@@ -197,7 +210,14 @@ fn tasks_free() -> Option<Limit> {
         let total: u64 = load.split_whitespace().nth(3)?.split('/').nth(1)?.parse().ok()?;
         Some(Limit { free: max.saturating_sub(total), source: "kernel.threads-max".into() })
     })();
-    tightest([cgroup, kernel, nproc_free()])
+    tightest(cgroups.chain([kernel, nproc_free()]))
+}
+
+/// What a pids cgroup leaves: `pids.max − pids.current` (none where the max is `max`).
+fn pids_limit(dir: &Path) -> Option<Limit> {
+    let max = read_u64(&dir.join("pids.max"))?; // "max" (no limit) does not parse
+    let current = read_u64(&dir.join("pids.current"))?;
+    Some(Limit { free: max.saturating_sub(current), source: format!("pids.max of {}", dir.display()) })
 }
 
 /// `RLIMIT_NPROC` counts the tasks of the real user; root is not held to it.
@@ -225,34 +245,121 @@ fn memory_free() -> Option<Limit> {
         let kb: u64 = m.lines().find_map(|l| l.strip_prefix("MemAvailable:"))?.split_whitespace().next()?.parse().ok()?;
         Some(Limit { free: kb * 1024, source: "MemAvailable of /proc/meminfo".into() })
     });
-    let cgroup = cgroup_dir("memory").and_then(|dir| {
-        let (max, current) = if dir.join("memory.max").exists() {
-            (read_u64(&dir.join("memory.max"))?, read_u64(&dir.join("memory.current"))?)
-        } else {
-            (read_u64(&dir.join("memory.limit_in_bytes"))?, read_u64(&dir.join("memory.usage_in_bytes"))?)
-        };
-        Some(Limit { free: max.saturating_sub(current), source: format!("the memory cgroup {}", dir.display()) })
-    });
-    tightest([meminfo, cgroup])
+    let cgroups = cgroup_chain("memory").into_iter().map(|dir| memory_limit(&dir));
+    tightest(cgroups.chain([meminfo]))
+}
+
+/// What a memory cgroup (v1 or v2) leaves: its limit less its usage, where usage does not
+/// count the inactive file pages (page cache it would drop before it kills anything, as
+/// container runtimes count it); none where the limit is `max`.
+fn memory_limit(dir: &Path) -> Option<Limit> {
+    let (max, current, cache) = if dir.join("memory.limit_in_bytes").exists() {
+        let cache = stat_field(dir, "total_inactive_file").or_else(|| stat_field(dir, "inactive_file"));
+        (read_u64(&dir.join("memory.limit_in_bytes"))?, read_u64(&dir.join("memory.usage_in_bytes"))?, cache)
+    } else {
+        (read_u64(&dir.join("memory.max"))?, read_u64(&dir.join("memory.current"))?, stat_field(dir, "inactive_file"))
+    };
+    let used = current.saturating_sub(cache.unwrap_or(0));
+    Some(Limit { free: max.saturating_sub(used), source: format!("the memory cgroup {}", dir.display()) })
 }
 
 /// Bytes of shared memory the run with `prefix` holds now (its files in `/dev/shm`), to set
-/// beside what was planned.
+/// beside what was planned: the larger of a file's size and its allocated blocks, so the
+/// figure never understates it.
 pub fn shm_used(prefix: &str) -> u64 {
-    let Ok(rd) = std::fs::read_dir(crate::cleanup::SHM) else { return 0 };
-    rd.flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+    use std::os::unix::fs::MetadataExt;
+    shm_files(prefix).map(|m| m.len().max(m.blocks() * 512)).sum()
+}
+
+/// Bytes that removing the files of `prefix` would give back to `/dev/shm`: only their
+/// allocated blocks (a sparse segment frees less than its size), so credit is never
+/// overstated.
+pub fn shm_reclaimable(prefix: &str) -> u64 {
+    use std::os::unix::fs::MetadataExt;
+    shm_files(prefix).map(|m| m.blocks() * 512).sum()
+}
+
+fn shm_files(prefix: &str) -> impl Iterator<Item = std::fs::Metadata> + '_ {
+    std::fs::read_dir(crate::cleanup::SHM)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(move |e| e.file_name().to_string_lossy().starts_with(prefix))
         .filter_map(|e| e.metadata().ok())
-        .map(|m| {
-            use std::os::unix::fs::MetadataExt;
-            m.len().max(m.blocks() * 512)
-        })
-        .sum()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn fake_tree(files: &[(&str, &str)]) -> PathBuf {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static N: AtomicU32 = AtomicU32::new(0);
+        let root = std::env::temp_dir().join(format!("cohort-cgroup-{}-{}", std::process::id(), N.fetch_add(1, Ordering::SeqCst)));
+        for (path, text) in files {
+            let p = root.join(path);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, text).unwrap();
+        }
+        root
+    }
+
+    /// The tightest limit along the chain, as `tasks_free` and `memory_free` take it.
+    fn tightest_of(root: &Path, proc: &str, controller: &str, of: fn(&Path) -> Option<Limit>) -> Option<Limit> {
+        tightest(cgroup_chain_in(root, proc, controller).iter().map(|d| of(d)))
+    }
+
+    #[test]
+    fn a_limit_on_a_parent_cgroup_binds_v1_and_v2() {
+        // v1: pids limited on the parent, the leaf unlimited.
+        let v1 = fake_tree(&[
+            ("pids/slice/pids.max", "100\n"),
+            ("pids/slice/pids.current", "90\n"),
+            ("pids/slice/run/pids.max", "max\n"),
+            ("pids/slice/run/pids.current", "3\n"),
+        ]);
+        let proc = "12:pids:/slice/run\n11:memory:/slice/run\n";
+        let chain = cgroup_chain_in(&v1, proc, "pids");
+        assert_eq!(chain, [v1.join("pids/slice/run"), v1.join("pids/slice"), v1.join("pids")]);
+        let l = tightest_of(&v1, proc, "pids", pids_limit).unwrap();
+        assert_eq!(l.free, 10);
+        assert!(l.source.ends_with("pids/slice"), "{}", l.source);
+        // v2 (unified, `0::`): memory.max on the parent, `max` on the leaf; inactive file
+        // pages are room.
+        let v2 = fake_tree(&[
+            ("cgroup.controllers", "memory pids\n"),
+            ("pod/memory.max", "1000000\n"),
+            ("pod/memory.current", "900000\n"),
+            ("pod/memory.stat", "anon 1\ninactive_file 300000\nactive_file 5\n"),
+            ("pod/app/memory.max", "max\n"),
+            ("pod/app/memory.current", "800000\n"),
+        ]);
+        let l = tightest_of(&v2, "0::/pod/app\n", "memory", memory_limit).unwrap();
+        assert_eq!(l.free, 1_000_000 - (900_000 - 300_000));
+        // A hybrid machine (`0::` but no unified controllers) has no v2 memory limit to read.
+        let hybrid = fake_tree(&[("pod/memory.max", "10\n"), ("pod/memory.current", "1\n")]);
+        assert!(cgroup_chain_in(&hybrid, "0::/pod\n", "memory").is_empty());
+        for t in [v1, v2, hybrid] {
+            std::fs::remove_dir_all(t).unwrap();
+        }
+    }
+
+    #[test]
+    fn v1_memory_counts_total_inactive_file_and_namespaced_paths_stay_inside() {
+        let v1 = fake_tree(&[
+            ("memory/memory.limit_in_bytes", "2000\n"),
+            ("memory/memory.usage_in_bytes", "1500\n"),
+            ("memory/memory.stat", "inactive_file 100\ntotal_inactive_file 700\n"),
+        ]);
+        // A cgroup namespace's root (`/`), and a path that climbs out of it, both read the
+        // mounted root and nothing above it.
+        for path in ["/", "/../../elsewhere"] {
+            let chain = cgroup_chain_in(&v1, &format!("4:memory:{path}\n"), "memory");
+            assert_eq!(chain, [v1.join("memory")], "{path}");
+        }
+        assert_eq!(memory_limit(&v1.join("memory")).unwrap().free, 2000 - (1500 - 700));
+        std::fs::remove_dir_all(v1).unwrap();
+    }
 
     fn limit(free: u64, source: &str) -> Option<Limit> {
         Some(Limit { free, source: source.into() })

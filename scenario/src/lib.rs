@@ -9,5 +9,6 @@ pub mod record_schema;
 pub mod recorder;
 pub mod scene;
 mod schema;
+pub mod text_file;
 
 pub use schema::*;

@@ -37,15 +37,15 @@ pub struct NetFtArgs {
     /// Records per datagram in buffered mode.
     #[arg(long, default_value_t = 4)]
     pub buffered: u32,
-    #[arg(long, default_value_t = 1e6)]
+    #[arg(long, default_value_t = 1e6, allow_negative_numbers = true)]
     pub counts_per_force: f64,
-    #[arg(long, default_value_t = 1e6)]
+    #[arg(long, default_value_t = 1e6, allow_negative_numbers = true)]
     pub counts_per_torque: f64,
     /// The wrench measured: Fx,Fy,Fz (N),Tx,Ty,Tz (N·m).
     #[arg(long, value_delimiter = ',', default_value = "0,0,0,0,0,0", allow_hyphen_values = true)]
     pub wrench: Vec<f64>,
     /// Random datagram loss probability.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub loss: f64,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -70,7 +70,7 @@ pub struct NetFtArgs {
     #[arg(long, default_value_t = 0)]
     pub ignore_starts: u64,
     /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
 }
 
@@ -86,25 +86,25 @@ pub struct DrivesArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
     pub nodes: Vec<u8>,
     /// Rated torque (0x6076), N·m.
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     pub rated_torque: f64,
     #[arg(long, default_value_t = 1 << 20)]
     pub counts_per_rev: u32,
     /// Each motor turns this inertia (kg·m²) against this viscous friction (N·m·s/rad).
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
     pub inertia: f64,
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub damping: f64,
     /// At this time (s), drive number `--fault-drive` (0-based) faults (EMCY 0x2310).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub fault_at: Option<f64>,
     #[arg(long, default_value_t = 0)]
     pub fault_drive: usize,
     /// At this time (s), every drive stops its heartbeat.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub heartbeat_off_at: Option<f64>,
     /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
 }
 
@@ -146,7 +146,28 @@ pub fn run(cmd: DeviceCommand) -> ExitCode {
     }
 }
 
+/// A time flag: seconds, finite and at least 0 (at most a day: a simulated device is a test).
+fn check_seconds(flag: &str, v: Option<f64>) -> Result<(), String> {
+    match v {
+        Some(v) if !(0.0..=86_400.0).contains(&v) => Err(format!("{flag} must be from 0 to 86400 s, got {v}")),
+        _ => Ok(()),
+    }
+}
+
 fn netft(a: &NetFtArgs) -> Result<(), String> {
+    if !(0.0..=1.0).contains(&a.loss) {
+        return Err(format!("--loss is a probability, 0 to 1, got {}", a.loss));
+    }
+    if a.silence_ms > 86_400_000 {
+        return Err(format!("--silence-ms must be at most 86400000 (a day), got {}", a.silence_ms));
+    }
+    check_seconds("--duration", a.duration)?;
+    if !(1..=7000).contains(&a.rate) {
+        return Err(format!("--rate must be from 1 to 7000 Hz (the sensor's range), got {}", a.rate));
+    }
+    if !(1..=255).contains(&a.buffered) {
+        return Err(format!("--buffered must be from 1 to 255 records a datagram, got {}", a.buffered));
+    }
     let calibration = CountsPerUnit::si(a.counts_per_force, a.counts_per_torque).map_err(|e| format!("counts: {e}"))?;
     let mut c = SimConfig::loopback(calibration);
     c.rdt_bind = a.bind;
@@ -190,6 +211,12 @@ fn netft(a: &NetFtArgs) -> Result<(), String> {
 }
 
 fn drives(a: &DrivesArgs) -> Result<(), String> {
+    check_seconds("--duration", a.duration)?;
+    check_seconds("--fault-at", a.fault_at)?;
+    check_seconds("--heartbeat-off-at", a.heartbeat_off_at)?;
+    if !(a.inertia <= 1e5 && a.damping <= 1e9) {
+        return Err(format!("--inertia must be at most 1e5 kg·m² and --damping at most 1e9, got {} and {}", a.inertia, a.damping));
+    }
     let valid = a.inertia > 0.0 && a.damping >= 0.0 && a.rated_torque > 0.0 && a.rated_torque <= 1e6 && a.counts_per_rev > 0;
     if !valid {
         return Err("--inertia, --rated-torque (≤ 1e6) and --counts-per-rev must be positive, --damping not negative".into());

@@ -85,7 +85,9 @@ fn parse_list<const N: usize>(flag: &str, text: &str) -> Result<[f64; N], String
 }
 
 fn load_params(path: &Path) -> Result<WmmParams, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    // A parameter table is a few hundred bytes; 1 MiB is the scenario files' cap.
+    let text = cohort_scenario::text_file::read_text(path, cohort_scenario::Scenario::MAX_FILE_BYTES)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     let spec: WmmParamsSpec = toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), one_line(&e.to_string())))?;
     spec.resolve().map_err(|e| match line_of_key(&text, &e.field) {
         Some(line) => format!("{}:{line}: {e}", path.display()),

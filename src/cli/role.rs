@@ -61,8 +61,10 @@ pub fn run(cmd: RoleCommand) -> ExitCode {
 }
 
 fn reap(supervisor: u32, prefix: &str) -> ExitCode {
-    if !prefix.starts_with("cohort_") {
-        eprintln!("cohort role reaper: --prefix {prefix:?} is not a run's prefix (cohort_<pid>_<nonce>_)");
+    // Only the files of the run this supervisor started: `cohort_<its pid>_<nonce>_`.
+    let nonce = prefix.strip_prefix(&format!("cohort_{supervisor}_")).and_then(|r| r.strip_suffix('_'));
+    if !nonce.is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit())) {
+        eprintln!("cohort role reaper: --prefix {prefix:?} is not the prefix of a run of pid {supervisor} (cohort_{supervisor}_<digits>_)");
         return ExitCode::from(2);
     }
     match cohort_runtime::supervise::reaper::reap(supervisor, prefix) {

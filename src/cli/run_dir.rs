@@ -39,6 +39,7 @@ pub fn prepare(explicit: Option<&Path>, id: &str, force: bool, flag: &str) -> Re
                 }
                 clear(dir)?;
             }
+            no_links_out(dir, force, flag)?;
             std::fs::create_dir_all(dir).map_err(|e| format!("{flag} {}: {e}", dir.display()))?;
             Ok(dir.to_path_buf())
         }
@@ -50,8 +51,20 @@ pub fn prepare(explicit: Option<&Path>, id: &str, force: bool, flag: &str) -> Re
 /// Writes `dir/file` whole: a temporary file beside it, renamed over it, so a reader (or a
 /// kill mid-write) sees the previous copy or the new one, never half of one.
 pub fn write_whole(dir: &Path, file: &str, bytes: impl AsRef<[u8]>) -> Result<(), String> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
     let (path, tmp) = (dir.join(file), dir.join(format!("{file}.tmp")));
-    std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, &path)).map_err(|e| format!("{}: {e}", path.display()))
+    // The temporary file is this process's own: an old one (a kill mid-write) goes first, and
+    // a link in its place is removed, never written through.
+    let _ = std::fs::remove_file(&tmp);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(&tmp)
+        .and_then(|mut f| f.write_all(bytes.as_ref()))
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// A new `base/<UTC start time>` (with `-2`, `-3`… for runs in the same second) and
@@ -78,18 +91,42 @@ fn fresh(base: &Path) -> Result<PathBuf, String> {
     Ok(dir.0)
 }
 
+/// A name a run writes in its directory.
+fn is_run_file(name: &str) -> bool {
+    RUN_FILES.contains(&name)
+        || name.ends_with(".hgrm")
+        || name.ends_with(".hgrm.tmp")
+        || name == "criteria.json.tmp"
+        || name == "live.url.tmp"
+        || (name.starts_with("alloc_") && name.ends_with(".json"))
+        || (name.starts_with("io_agent") && name.ends_with(".csv"))
+}
+
+/// A run writes only inside its directory: a symbolic link by the name of one of its files
+/// would lead the write elsewhere. Refused, or (with `--force`) the link itself removed.
+fn no_links_out(dir: &Path, force: bool, flag: &str) -> Result<(), String> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if !(is_run_file(&name) && e.file_type().is_ok_and(|t| t.is_symlink())) {
+            continue;
+        }
+        let p = e.path();
+        if !force {
+            return Err(format!(
+                "{flag} {}: {name} is a symbolic link, and a run writes only inside its directory; remove it, or add --force to",
+                dir.display()
+            ));
+        }
+        std::fs::remove_file(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    Ok(())
+}
+
 fn clear(dir: &Path) -> Result<(), String> {
     let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        let ours = RUN_FILES.contains(&name.as_str())
-            || name.ends_with(".hgrm")
-            || name.ends_with(".hgrm.tmp")
-            || name == "criteria.json.tmp"
-            || name == "live.url.tmp"
-            || (name.starts_with("alloc_") && name.ends_with(".json"))
-            || (name.starts_with("io_agent") && name.ends_with(".csv"));
-        if !ours {
+        if !is_run_file(&e.file_name().to_string_lossy()) {
             continue;
         }
         let p = e.path();
@@ -164,6 +201,15 @@ mod tests {
         assert!(e.contains("--record") && e.contains("earlier run") && e.contains("--force"), "{e}");
         prepare(Some(&dir), "S5", true, "--record").unwrap();
         assert!(!dir.join("record.mcap").exists() && dir.join("notes.txt").exists(), "--force removes only a run's files");
+
+        // A link by a run file's name would lead the record out of the directory.
+        let outside = root.join("outside.csv");
+        std::fs::write(&outside, b"precious").unwrap();
+        std::os::unix::fs::symlink(&outside, dir.join("record.csv")).unwrap();
+        let e = prepare(Some(&dir), "S5", false, "--record").unwrap_err();
+        assert!(e.contains("record.csv is a symbolic link"), "{e}");
+        prepare(Some(&dir), "S5", true, "--record").unwrap();
+        assert!(!dir.join("record.csv").exists() && std::fs::read(&outside).unwrap() == b"precious", "the link went, not its target");
 
         let base = root.join("runs");
         let a = fresh(&base).unwrap();

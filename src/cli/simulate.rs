@@ -120,6 +120,9 @@ fn run(scenario: &Scenario, args: &SimulateArgs) -> Result<bool, String> {
         }
         None => scenario.ticks(),
     };
+    if ticks == 0 {
+        return Err(format!("--duration must be at least one period ({} s): the run would have no tick", spec.period));
+    }
     if args.record_every == 0 {
         return Err("--record-every must be 1 (every tick) or more, got 0".into());
     }

@@ -188,6 +188,9 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
         }
         None => scenario.ticks(),
     };
+    if ticks == 0 {
+        return Err(format!("--duration must be at least one period ({} s): the run would have no tick", spec.period));
+    }
     if !(args.live_rate > 0.0 && args.live_rate.is_finite()) {
         return Err(format!("--live-rate must be a positive rate, Hz (at most one message a tick is sent), got {}", args.live_rate));
     }
@@ -198,22 +201,32 @@ fn run(args: &LaunchArgs) -> Result<bool, String> {
         use std::net::ToSocketAddrs;
         addr.to_socket_addrs().map_err(|e| format!("--live {addr}: not an address to listen on (HOST:PORT): {e}"))?;
     }
-    let needs = machine_fit(&scenario, io, args.live.is_some())?;
-    let out = crate::cli::run_dir::prepare(args.record.as_deref(), &spec.id, args.force, "--record")?;
-    // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
-    let copy = out.join("scenario.toml");
-    std::fs::write(&copy, scenario.text()).map_err(|e| format!("{}: {e}", copy.display()))?;
+    // What runs that died left in /dev/shm is room for this one.
     let stale = cohort_runtime::cleanup::remove_stale();
     if !stale.is_empty() {
         log::warn!("removed shared memory left by {} earlier run(s) that died: {}", stale.len(), stale.join(", "));
     }
+    let needs = machine_fit(&scenario, io, args.live.is_some())?;
     let prefix = cohort_runtime::cleanup::new_prefix();
-    // Whatever ends this process (SIGKILL, a panic, the OOM killer), the reaper removes the
-    // run's shared memory; on a clean end we do, and dismiss it.
+    // Whatever ends this process (SIGKILL, a panic, the OOM killer of its own), the reaper
+    // removes the run's shared memory; on a clean end we do, and dismiss it.
     let reaper_args: Vec<String> =
         ["role", "reaper", "--supervisor", &std::process::id().to_string(), "--prefix", &prefix].map(String::from).to_vec();
-    let reaper = Reaper::start(&reaper_args).map_err(|e| format!("could not start the shared-memory reaper: {e}"))?;
+    let reaper = Reaper::start(&reaper_args)
+        .map_err(|e| format!("could not start the shared-memory reaper: {}", cohort_runtime::supervise::describe_spawn_error(&e)))?;
+    let out = match crate::cli::run_dir::prepare(args.record.as_deref(), &spec.id, args.force, "--record").and_then(|out| {
+        // The scenario travels with the record, so `cohort plot RUN` needs nothing else.
+        let copy = out.join("scenario.toml");
+        std::fs::write(&copy, scenario.text()).map_err(|e| format!("{}: {e}", copy.display())).map(|()| out)
+    }) {
+        Ok(out) => out,
+        Err(e) => {
+            reaper.dismiss();
+            return Err(e);
+        }
+    };
     signals::install();
+    signals::name_bus_errors("cohort launch");
     let result = supervise(args, &scenario, &prefix, &out, ticks, runtime, needs);
     cohort_runtime::cleanup::remove_prefix(&prefix);
     let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
@@ -330,7 +343,13 @@ fn supervise(
         poll: Duration::from_micros(args.poll_us),
     };
     let progress = Arc::new(Progress::default());
-    let (show, shower) = summary::progress_thread(progress.clone(), ticks, spec.period, out.to_path_buf(), mode);
+    let (show, shower) = match summary::progress_thread(progress.clone(), ticks, spec.period, out.to_path_buf(), mode) {
+        Ok(t) => t,
+        Err(e) => {
+            stop_all(&tick_out, &mut core, &mut agents);
+            return Err(format!("the progress thread could not start: {e} (a pids or ulimit -u limit?)"));
+        }
+    };
     let io_note = if has_devices { format!(", devices through the IO process ({})", io_name(io)) } else { String::new() };
     println!(
         "{} — {}: {} agents, {} ticks of {} ms, {:?}, {} processes{io_note}",
@@ -408,7 +427,12 @@ pub fn machine_fit(scenario: &cohort_scenario::Scenario, io: IoMode, live: bool)
     }
     let shape = RunShape { agents: scenario.spec.agents.len(), plant: io != IoMode::Hardware, io_process: devices, live };
     let needs = Needs::of(&shape);
-    let short = cohort_runtime::resources::shortages(&needs, &Machine::probe());
+    // Files of runs that died (a launch removes them before it gets here) are room too.
+    let mut machine = Machine::probe();
+    if let Some(shm) = machine.shm_free.as_mut() {
+        shm.free += cohort_runtime::cleanup::stale_prefixes().iter().map(|p| cohort_runtime::resources::shm_reclaimable(p)).sum::<u64>();
+    }
+    let short = cohort_runtime::resources::shortages(&needs, &machine);
     if short.is_empty() {
         Ok(needs)
     } else {

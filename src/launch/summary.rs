@@ -22,11 +22,11 @@ pub fn progress_thread(
     period: f64,
     out: std::path::PathBuf,
     mode: Mode,
-) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+) -> Result<(Arc<AtomicBool>, std::thread::JoinHandle<()>), std::io::Error> {
     let on = Arc::new(AtomicBool::new(true));
     let flag = on.clone();
     let terminal = std::io::stdout().is_terminal();
-    let handle = std::thread::spawn(move || {
+    let handle = std::thread::Builder::new().name("progress".into()).spawn(move || {
         let mut printed = false;
         let mut passes = 0u64;
         while flag.load(Ordering::Relaxed) {
@@ -50,8 +50,8 @@ pub fn progress_thread(
         if printed {
             println!();
         }
-    });
-    (on, handle)
+    })?;
+    Ok((on, handle))
 }
 
 /// The histograms so far (the loop's last copy, taken with `try_lock`: the loop never waits

@@ -83,7 +83,9 @@ impl RunPlan {
     }
 
     pub fn read(path: &Path) -> Result<RunPlan, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        // The plan carries the scenario text (at most 1 MiB) and a little more.
+        let text = cohort_scenario::text_file::read_text(path, 4 * cohort_scenario::Scenario::MAX_FILE_BYTES)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 

@@ -22,6 +22,9 @@ use std::f64::consts::FRAC_PI_2;
 /// Neighbours whose velocity is estimated; further ones still repel, as if standing still.
 pub const MAX_NEIGHBOURS: usize = 16;
 
+/// The most static obstacles one law avoids: each is checked every tick.
+pub const MAX_OBSTACLES: usize = 256;
+
 fn default_singular_band() -> f64 {
     0.05
 }
@@ -166,6 +169,12 @@ impl TrackingLaw {
     /// From configuration parts, naming bad keys as `law.k`, `obstacles[0].centre[1]`, `neighbours.alpha`.
     pub fn from_specs(spec: &LawSpec, obstacles: &[StaticObstacleSpec], neighbours: Option<&AvoidanceSpec>) -> Result<Self, ParamError> {
         spec.validate().map_err(|e| e.under("law"))?;
+        if obstacles.len() > MAX_OBSTACLES {
+            return Err(ParamError {
+                field: "obstacles".into(),
+                message: format!("{} obstacles; a law avoids at most {MAX_OBSTACLES}", obstacles.len()),
+            });
+        }
         let obstacles = resolve_obstacles(obstacles)?;
         let region = neighbours.map(|n| n.resolve().map_err(|e| e.under("neighbours"))).transpose()?;
         TrackingLaw::new(*spec, obstacles, region)

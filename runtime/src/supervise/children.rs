@@ -15,7 +15,7 @@ pub enum SpawnError {
 }
 
 /// A failed fork in words that name the resource.
-fn why(e: &std::io::Error) -> String {
+pub fn why(e: &std::io::Error) -> String {
     match e.raw_os_error() {
         Some(libc::EAGAIN) => format!("{e}: no more processes (a pids cgroup's pids.max or ulimit -u is reached)"),
         Some(libc::ENOMEM) => format!("{e}: no memory for another process"),
@@ -63,10 +63,11 @@ impl ChildProc {
         let mut child = cmd.spawn().map_err(|source| SpawnError::Start { role: role.to_string(), source })?;
         let log = Arc::new(Mutex::new(Vec::new()));
         if let Some(err) = child.stderr.take() {
-            let (log, role) = (log.clone(), role.to_string());
-            std::thread::spawn(move || {
+            let (log, tag) = (log.clone(), role.to_string());
+            let name = format!("stderr of {role}");
+            let forwarder = std::thread::Builder::new().name(name).spawn(move || {
                 for line in BufReader::new(err).lines().map_while(Result::ok) {
-                    eprintln!("[{role}] {line}");
+                    eprintln!("[{tag}] {line}");
                     if let Ok(mut l) = log.lock() {
                         l.push(line);
                         if l.len() > 20 {
@@ -75,6 +76,12 @@ impl ChildProc {
                     }
                 }
             });
+            // Without its forwarder the child would block on a full pipe: stop it, say why.
+            if let Err(source) = forwarder {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(SpawnError::Start { role: role.to_string(), source });
+            }
         }
         Ok(ChildProc { role: role.to_string(), child, log, exited: None })
     }

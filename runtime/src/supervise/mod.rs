@@ -5,7 +5,7 @@ mod children;
 pub mod reaper;
 pub mod signals;
 
-pub use children::{ChildProc, SpawnError};
+pub use children::{why as describe_spawn_error, ChildProc, SpawnError};
 
 use crate::ipc::{Inlet, IpcError, Outlet};
 use crate::scheduler::ports::{Processes, TickPorts};

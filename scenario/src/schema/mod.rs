@@ -23,8 +23,8 @@ use std::path::Path;
 /// 64 (`cohort_runtime::tick::AgentSet::CAPACITY`; the binary checks the two agree).
 pub const MAX_AGENTS: usize = 64;
 
-/// The most static obstacles a scenario may list.
-pub const MAX_OBSTACLES: usize = 256;
+/// The most static obstacles a scenario may list: what one avoidance law takes.
+pub const MAX_OBSTACLES: usize = cohort_agents::unicycle::law::MAX_OBSTACLES;
 
 /// A scenario that could not be loaded: where, which field, what is wrong.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,15 +37,31 @@ pub struct ScenarioError {
 
 impl fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
+        write_escaped(f, &self.file)?;
         if let Some(l) = self.line {
             write!(f, ":{l}")?;
         }
         if let Some(field) = &self.field {
-            write!(f, ": field `{field}`")?;
+            f.write_str(": field `")?;
+            write_escaped(f, field)?;
+            f.write_str("`")?;
         }
-        write!(f, ": {}", self.message)
+        f.write_str(": ")?;
+        write_escaped(f, &self.message)
     }
+}
+
+/// Writes `s` with control characters escaped (`\n`, `\u{1b}`): an error is one line, and a
+/// key or value quoted from a hostile file can neither break it nor drive the terminal.
+fn write_escaped(f: &mut fmt::Formatter<'_>, s: &str) -> fmt::Result {
+    for c in s.chars() {
+        if c.is_control() {
+            write!(f, "{}", c.escape_default())?;
+        } else {
+            write!(f, "{c}")?;
+        }
+    }
+    Ok(())
 }
 
 impl std::error::Error for ScenarioError {}
@@ -74,23 +90,17 @@ impl Scenario {
     /// (a FIFO would block the read for ever, a device or a huge file exhaust memory).
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let refuse = |message: String| ScenarioError { file: file.clone(), line: None, field: None, message };
-        let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
-        if !meta.is_file() {
-            return Err(refuse("not a regular file (a scenario is a TOML file)".into()));
-        }
-        if meta.len() > Self::MAX_FILE_BYTES {
-            return Err(refuse(format!("{} bytes: a scenario file has at most {}", meta.len(), Self::MAX_FILE_BYTES)));
-        }
-        let mut text = String::new();
-        use std::io::Read as _;
-        // Read no more than the cap, even if the file grows after the check.
-        std::fs::File::open(path)
-            .and_then(|f| f.take(Self::MAX_FILE_BYTES + 1).read_to_string(&mut text))
-            .map_err(|e| refuse(e.to_string()))?;
-        if text.len() as u64 > Self::MAX_FILE_BYTES {
-            return Err(refuse(format!("more than {} bytes: a scenario file has at most that", Self::MAX_FILE_BYTES)));
-        }
+        let text = crate::text_file::read_text(path, Self::MAX_FILE_BYTES).map_err(|e| {
+            use crate::text_file::TextFileError as E;
+            let message = match e {
+                E::NotRegular => "not a regular file (a scenario is a TOML file)".into(),
+                E::TooLarge { size, max } => format!("{size} bytes: a scenario file has at most {max}"),
+                E::LongerThan { max } => format!("more than {max} bytes: a scenario file has at most that"),
+                E::NotUtf8 => "stream did not contain valid UTF-8 (a scenario is a TOML file)".into(),
+                E::Io(e) => e.to_string(),
+            };
+            ScenarioError { file: file.clone(), line: None, field: None, message }
+        })?;
         Self::parse(&text, &file)
     }
 
@@ -192,14 +202,7 @@ impl Scenario {
         check_run_length(s.period, s.duration)?;
         check_names(s)?;
         s.runtime.validate()?;
-        if let Some(c) = s.criteria.control_lost {
-            if !(c.is_finite() && c >= 0.0) {
-                return Err(ParamError {
-                    field: "criteria.control_lost".into(),
-                    message: format!("must be a finite number of agent-ticks >= 0, got {}", Num(c)),
-                });
-            }
-        }
+        check_criteria(&s.criteria)?;
         if s.agents.len() > MAX_AGENTS {
             return Err(ParamError {
                 field: "agents".into(),
@@ -221,6 +224,7 @@ impl Scenario {
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[0])?;
             cohort_plant::params::check_finite(&format!("obstacles[{k}].centre"), o.centre[1])?;
             check_positive(&format!("obstacles[{k}].avoidance"), o.avoidance)?;
+            check_positive(&format!("obstacles[{k}].detection"), o.detection)?;
             if !(o.detection > o.avoidance) {
                 return Err(ParamError {
                     field: format!("obstacles[{k}].detection"),
@@ -230,6 +234,12 @@ impl Scenario {
         }
         debug_assert_eq!(plant.command_kind(), s.plant.kind.command_kind());
         let agents = (0..s.agents.len()).map(|i| self.agent(i, payload.as_ref())).collect::<Result<Vec<_>, _>>()?;
+        if s.faults.len() > MAX_AGENTS {
+            return Err(ParamError {
+                field: "faults".into(),
+                message: format!("{} faults; a scenario injects at most {MAX_AGENTS}", s.faults.len()),
+            });
+        }
         for (k, f) in s.faults.iter().enumerate() {
             if f.agent >= s.agents.len() {
                 return Err(ParamError {
@@ -286,6 +296,47 @@ fn limits(given: Option<&[f64]>, len: usize, field: &str) -> Result<[f64; 4], Pa
         }
     }
     Ok(out)
+}
+
+/// Every number of `[criteria]` is a finite distance, force, time or count, >= 0 (windows
+/// > 0): a NaN bound would pass or fail every run alike.
+fn check_criteria(c: &CriteriaSpec) -> Result<(), ParamError> {
+    use cohort_plant::params::check_non_negative as at_least_0;
+    let bounds = [
+        ("payload_error", c.payload_error),
+        ("base_error", c.base_error),
+        ("ee_error", c.ee_error),
+        ("internal_force", c.internal_force),
+        ("tracking_error", c.tracking_error),
+        ("formation_error", c.formation_error),
+    ];
+    for (name, b) in bounds {
+        if let Some(b) = b {
+            at_least_0(&format!("criteria.{name}.max"), b.max)?;
+            at_least_0(&format!("criteria.{name}.after"), b.after)?;
+        }
+    }
+    let recovery = |at: &str, r: &Recovery| -> Result<(), ParamError> {
+        at_least_0(&format!("{at}.max"), r.max)?;
+        at_least_0(&format!("{at}.within"), r.within)
+    };
+    for (name, v) in [("obstacle_distance", c.obstacle_distance), ("robot_distance", c.robot_distance), ("control_lost", c.control_lost)] {
+        if let Some(v) = v {
+            at_least_0(&format!("criteria.{name}"), v)?;
+        }
+    }
+    if let Some(r) = &c.recovery {
+        recovery("criteria.recovery", r)?;
+    }
+    if let Some(k) = &c.contact {
+        at_least_0("criteria.contact.force_error", k.force_error)?;
+        check_positive("criteria.contact.window", k.window)?;
+    }
+    if let Some(f) = &c.fault {
+        at_least_0("criteria.fault.payload_error_throughout", f.payload_error_throughout)?;
+        recovery("criteria.fault.recovery", &f.recovery)?;
+    }
+    Ok(())
 }
 
 /// The id names the run's folder, and names tell robots apart: letters, digits, `-` and `_`

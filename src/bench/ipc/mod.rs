@@ -60,7 +60,7 @@ pub struct IpcArgs {
     pub message: MessageArg,
     /// SCHED_FIFO priority of both processes (0: normal scheduling; spinning under SCHED_FIFO
     /// on every CPU can starve the machine).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub priority: i32,
     /// CPUs to pin the pinger and the echo to, e.g. 0,1.
     #[arg(long, value_delimiter = ',')]
@@ -190,8 +190,15 @@ fn measure<T: Wire, const W: usize>(args: &IpcArgs, prefix: &str) -> Result<Vec<
 }
 
 pub fn run(args: &IpcArgs) -> ExitCode {
-    if args.samples == 0 || args.blocks == 0 {
-        eprintln!("cohort bench ipc: --samples and --blocks must be positive");
+    if !(1..=10_000_000).contains(&args.samples) || !(1..=10_000).contains(&args.blocks) || args.interval_us > 1_000_000 {
+        eprintln!(
+            "cohort bench ipc: --samples must be 1 to 1e7, --blocks 1 to 10000 and --interval-us at most 1000000 (1 s), got {}, {} and {}",
+            args.samples, args.blocks, args.interval_us
+        );
+        return ExitCode::from(2);
+    }
+    if !(0..=99).contains(&args.priority) {
+        eprintln!("cohort bench ipc: --priority must be 0 (normal scheduling) or 1 to 99 (SCHED_FIFO), got {}", args.priority);
         return ExitCode::from(2);
     }
     let stale = cohort_runtime::cleanup::remove_stale();
@@ -199,6 +206,20 @@ pub fn run(args: &IpcArgs) -> ExitCode {
         eprintln!("removed shared memory left by {} earlier run(s) that died", stale.len());
     }
     let prefix = cohort_runtime::cleanup::new_prefix();
+    // As a launch does: however this process ends, the reaper removes its shared memory.
+    let reaper_args: Vec<String> =
+        ["role", "reaper", "--supervisor", &std::process::id().to_string(), "--prefix", &prefix].map(String::from).to_vec();
+    let reaper = match cohort_runtime::supervise::reaper::Reaper::start(&reaper_args) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!(
+                "cohort bench ipc: could not start the shared-memory reaper: {}",
+                cohort_runtime::supervise::describe_spawn_error(&e)
+            );
+            return ExitCode::from(1);
+        }
+    };
+    cohort_runtime::supervise::signals::name_bus_errors("cohort bench ipc");
     let (name, bytes) = match args.message {
         MessageArg::Command => (CommandMsg::NAME, std::mem::size_of::<CommandMsg>()),
         MessageArg::Sensor => (SensorMsg::NAME, std::mem::size_of::<SensorMsg>()),
@@ -221,6 +242,7 @@ pub fn run(args: &IpcArgs) -> ExitCode {
     };
     let removed = cohort_runtime::cleanup::remove_prefix(&prefix);
     let left = cohort_runtime::cleanup::files_with_prefix(&prefix);
+    reaper.dismiss();
     let code = match result {
         Ok(results) => {
             let meta = output::Meta {
