@@ -45,6 +45,7 @@ pub fn allocations() -> u64 {
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Window {
     start: Option<u64>,
+    end: Option<u64>,
     pub ticks: u64,
     pub sends: u64,
 }
@@ -65,9 +66,17 @@ impl Window {
         }
     }
 
-    /// Writes `alloc_<role>.json` into `dir`: ticks, samples sent, allocations.
+    /// The steady state is over (the loop ended): what came after is not counted.
+    pub fn close(&mut self) {
+        if self.end.is_none() {
+            self.end = Some(allocations());
+        }
+    }
+
+    /// Writes `alloc_<role>.json` into `dir`: ticks, samples sent, allocations (up to
+    /// [`close`](Self::close), or now).
     pub fn write(&self, dir: &std::path::Path, role: &str) {
-        let allocs = self.start.map_or(0, |s| allocations() - s);
+        let allocs = self.start.map_or(0, |s| self.end.unwrap_or_else(allocations) - s);
         let v = serde_json::json!({"role": role, "ticks": self.ticks, "sends": self.sends, "allocations": allocs});
         let _ = std::fs::write(dir.join(format!("alloc_{role}.json")), v.to_string());
     }

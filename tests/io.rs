@@ -76,7 +76,10 @@ fn s12_passes_through_the_devices_and_is_reproducible() {
     let sim = json(&a.join("devices_sim.json"));
     for d in sim["robots"][0]["drives"].as_array().unwrap() {
         assert!(d["syncs"].as_u64().unwrap() >= 6000 && d["tpdos_sent"].as_u64().unwrap() >= 12000, "{sim}");
+        // No drive ever lost the master or faulted, from power-up to the end.
+        assert_eq!(d["emcys_sent"], 0, "{sim}");
     }
+    assert_orderly_end(&io, &sim);
     // The IO process's loop allocates nothing of its own: one allocation per loaned sample.
     let alloc = json(&a.join("alloc_io.json"));
     assert_eq!(alloc["allocations"], alloc["sends"], "{alloc}");
@@ -309,7 +312,29 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     let (periods, skipped) = (io["agents"][0]["periods"].as_u64().unwrap(), io["ticks_skipped"].as_u64().unwrap());
     assert_eq!(Some(periods + skipped), timing["ticks"].as_u64(), "{io}");
     assert!(io["agents"][0]["late_answers"].as_u64().is_some() && io["plant_late"].as_u64().is_some());
+    // However the machine stalled, the drives were brought to their orderly end, as the
+    // drives themselves report it, and said nothing after it.
+    assert_orderly_end(&io, &json(&run.join("devices_sim.json")));
+    assert!(out.contains("drives at the end: node 1 switch on disabled / pre-operational"), "{out}");
     assert!(leftovers(pid).is_empty(), "shared memory left behind: {:?}", leftovers(pid));
+}
+
+/// Every drive ended switch on disabled and NMT pre-operational, as the IO process saw it
+/// (`io.json`) and as the simulated drives themselves were left (`devices_sim.json`), and no
+/// drive sent an EMCY in the 100 ms watched after the end.
+fn assert_orderly_end(io: &serde_json::Value, sim: &serde_json::Value) {
+    for d in io["agents"][0]["drives_at_end"].as_array().unwrap() {
+        assert_eq!((d["power"].as_str(), d["nmt"].as_str()), (Some("switch on disabled"), Some("pre-operational")), "{io}");
+    }
+    let ends = sim["robots"][0]["drives_at_end"].as_array().unwrap();
+    assert_eq!(ends.len(), 2, "{sim}");
+    for d in ends {
+        assert_eq!(
+            (d["power"].as_str(), d["nmt"].as_str(), d["emcys_after_end"].as_u64()),
+            (Some("switch on disabled"), Some("pre-operational"), Some(0)),
+            "{sim}"
+        );
+    }
 }
 
 /// Pid of the IO process of the run writing to `run`.

@@ -421,6 +421,9 @@ fn io_summary(out: &Path) {
     if let Some(n) = io["ticks_skipped"].as_u64().filter(|&n| n > 0) {
         println!("io: {n} ticks skipped after a stall (only the newest tick is served to real drives)");
     }
+    if let Some(n) = io["periods_bridged"].as_u64().filter(|&n| n > 0) {
+        println!("io: {n} periods with no tick bridged by the IO process (SYNC and heartbeat went on with the held torques)");
+    }
     for a in io["agents"].as_array().cloned().unwrap_or_default() {
         let faults: Vec<String> =
             a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();
@@ -436,5 +439,23 @@ fn io_summary(out: &Path) {
             a["netft"]["malformed"],
             if faults.is_empty() { "none".to_string() } else { format!("{} (first at tick {})", faults.join(", "), a["first_fault_tick"]) }
         );
+        // How each drive was left: the orderly end brings it to switch on disabled and NMT
+        // pre-operational; anything else is said.
+        let ends = a["drives_at_end"].as_array().cloned().unwrap_or_default();
+        let words: Vec<String> = ends
+            .iter()
+            .map(|d| {
+                format!("node {} {} / {}", d["node"], d["power"].as_str().unwrap_or("unknown"), d["nmt"].as_str().unwrap_or("unknown"))
+            })
+            .collect();
+        let orderly = ends.iter().all(|d| d["power"] == "switch on disabled" && d["nmt"] == "pre-operational");
+        if !ends.is_empty() {
+            println!(
+                "io agent {}: drives at the end: {}{}",
+                a["agent"],
+                words.join(", "),
+                if orderly { "" } else { " (NOT the orderly end)" }
+            );
+        }
     }
 }

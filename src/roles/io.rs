@@ -63,18 +63,16 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let plant: Option<Inlet<PlantMsg>> = if hil { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
     let ready = ipc.notifier(&node, names::READY)?;
     let capacity = (args.ticks as usize + 2).min(MAX_RECORD_TICKS);
+    // Everything that can stall — shared memory, memory locking, the real-time priority,
+    // sockets, preallocation — happens before any drive leaves pre-operational: from the
+    // first NMT start on, SYNC and the master heartbeat must never pause.
     let mut served = Vec::new();
+    let mut startup = Duration::ZERO;
     for e in &plan.agents {
         let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
         let cfg = station_config(&spec, e, args.lockstep)?;
-        let mut station = ArmStation::open(&cfg).map_err(|why| format!("agent {}: {why}", e.agent))?;
-        station.bring_up(period, Duration::from_secs_f64(spec.startup_timeout)).map_err(|why| format!("agent {}: {why}", e.agent))?;
-        if args.lockstep {
-            station.set_answer_timeout(LOCKSTEP_DEVICE_WAIT);
-            // Lock-step hardware in the loop: each tick brings exactly one answer per drive and
-            // one force record; a missing one is a fault at once (no wall-clock timeout).
-            station.set_strict(hil);
-        }
+        let station = ArmStation::open(&cfg).map_err(|why| format!("agent {}: {why}", e.agent))?;
+        startup = startup.max(Duration::from_secs_f64(spec.startup_timeout));
         served.push(Served {
             agent: e.agent,
             station,
@@ -94,6 +92,20 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     for r in report.refusals() {
         log::warn!("io: {r}; carrying on");
     }
+    // Every robot comes up together: no robot's drives wait out another's start-up.
+    {
+        let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
+        cohort_io::station::bring_up_together(&mut stations, period, startup)
+            .map_err(|(i, why)| format!("agent {}: {why}", plan.agents[i].agent))?;
+    }
+    for s in served.iter_mut() {
+        if args.lockstep {
+            s.station.set_answer_timeout(LOCKSTEP_DEVICE_WAIT);
+            // Lock-step hardware in the loop: each tick brings exactly one answer per drive and
+            // one force record; a missing one is a fault at once (no wall-clock timeout).
+            s.station.set_strict(hil);
+        }
+    }
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
@@ -102,12 +114,20 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     // Real time: ticks that queued up while this process was stopped, never sent to the drives.
     let mut skipped = 0u64;
     let mut ticking = false;
+    // The last tick served: the end's events are reported at it.
+    let mut last_tick = 0u64;
+    // When SYNC last went out, and the periods the IO process ran on its own between ticks.
+    let mut last_sent = Instant::now();
+    let mut bridged = 0u64;
     // Whatever ends the loop (the stop tick, or an error), the drives are quick-stopped and
     // the report is written.
     let mut serve = || -> Result<(), String> {
         loop {
-            if ticking {
+            if ticking && args.lockstep {
                 ticks.wait_polling_first(poll, None)?;
+            } else if ticking {
+                let until_due = (last_sent + period).saturating_duration_since(Instant::now());
+                ticks.wait_polling_first(poll.min(until_due), Some(until_due))?;
             } else {
                 ticks.wait(Some(period))?;
             }
@@ -130,6 +150,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     return Ok(());
                 }
                 let k = t.tick;
+                last_tick = k;
                 window.tick(k, served.len() as u64);
                 // Hardware in the loop: the simulated devices must hold the state of tick k.
                 if let Some(p) = &plant {
@@ -143,6 +164,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 for s in served.iter_mut() {
                     s.station.send(now, s.held, s.enabled);
                 }
+                last_sent = now;
                 let answers_by = now + if args.lockstep { LOCKSTEP_DEVICE_WAIT } else { period };
                 for s in served.iter_mut() {
                     let sample = s.station.collect(answers_by);
@@ -178,23 +200,46 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     }
                 }
             }
+            let now = Instant::now();
             if !got && !ticking {
                 // Before the first tick: keep SYNC going, or the drives' PDO and heartbeat
                 // supervision would run out while the agents start.
-                let now = Instant::now();
                 for s in served.iter_mut() {
                     s.station.keep_alive(now);
                 }
+                last_sent = now;
+            } else if !got && !args.lockstep && now >= last_sent + period {
+                // Real time, and no tick for a whole period (the scheduler stalled, or the run
+                // is ending): the bus goes on with the held torques, counted.
+                for s in served.iter_mut() {
+                    s.station.keep_alive_holding(now, s.held, s.enabled);
+                }
+                last_sent = now;
+                bridged += 1;
             }
         }
     };
     let result = serve();
-    window.write(&args.out, "io");
+    window.close();
     for s in served.iter_mut() {
         let _ = s.out.send_with(|m| m.stop = 1);
-        s.station.shut_down(period);
     }
-    let written = write_report(args, &served, (plant_late, skipped));
+    // The orderly end of every robot's drives, together, before anything else can stall.
+    {
+        let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
+        cohort_io::station::end_together(&mut stations, period);
+    }
+    for s in served.iter_mut() {
+        while let Some(e) = s.station.master().pop_event() {
+            if s.events.len() < s.events.capacity() {
+                s.events.push((last_tick, e));
+            } else {
+                s.events_dropped += 1;
+            }
+        }
+    }
+    window.write(&args.out, "io");
+    let written = write_report(args, &served, (plant_late, skipped, bridged));
     result.and(written)
 }
 
@@ -252,9 +297,32 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
     Ok(())
 }
 
-/// `late`: ticks the plant's state came late for (HIL), and ticks skipped after a stall.
-fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64)) -> Result<(), String> {
-    let (plant_late, skipped) = late;
+fn drive_end_words(d: &cohort_io::station::DriveEnd) -> String {
+    use cohort_io::cia402::{nmt_state_name, power_state_name};
+    format!(
+        "node {} was left in {} / NMT {} (the orderly end did not finish)",
+        d.node,
+        d.power.map_or("an unknown power state", power_state_name),
+        d.nmt.map_or("unknown", nmt_state_name)
+    )
+}
+
+/// How one drive was left: after the orderly end, switch on disabled and pre-operational.
+fn drive_end_json(d: &cohort_io::station::DriveEnd) -> serde_json::Value {
+    use cohort_io::cia402::{nmt_state_name, power_state_name};
+    serde_json::json!({
+        "node": d.node,
+        "power": d.power.map(power_state_name),
+        "nmt": d.nmt.map(nmt_state_name),
+        "phase": d.phase.to_string(),
+        "watches_master": d.watches_master,
+    })
+}
+
+/// `late`: ticks the plant's state came late for (HIL), ticks skipped after a stall, and
+/// periods the IO process bridged on its own while no tick came.
+fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64)) -> Result<(), String> {
+    let (plant_late, skipped, bridged) = late;
     let mut agents = Vec::new();
     for s in served {
         let c = s.station.counters();
@@ -279,7 +347,18 @@ fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64)) -> 
             );
         }
         for (k, e) in &s.events {
-            log::warn!("io: agent {}: tick {k}: {e:?}", s.agent);
+            if e.is_routine() {
+                log::info!("io: agent {}: tick {k}: {e}", s.agent);
+            } else {
+                log::warn!("io: agent {}: tick {k}: {e}", s.agent);
+            }
+        }
+        for d in s.station.drive_states() {
+            let left_defined = d.power == Some(cohort_io::cia402::PowerState::SwitchOnDisabled)
+                && d.nmt == Some(cohort_io::cia402::cob::NmtState::PreOperational);
+            if !left_defined && !matches!(d.phase, cohort_io::cia402::NodePhase::Failed(_)) {
+                log::warn!("io: agent {}: {}", s.agent, drive_end_words(&d));
+            }
         }
         if s.events_dropped > 0 {
             log::warn!("io: agent {}: {} more device events not kept", s.agent, s.events_dropped);
@@ -303,14 +382,15 @@ fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64)) -> 
             "force_missing": c.force_missing,
             "faults": fault_names(s.faults_seen),
             "first_fault_tick": s.first_fault.map(|f| f.0),
-            "events": s.events.iter().map(|(k, e)| format!("tick {k}: {e:?}")).collect::<Vec<_>>(),
+            "events": s.events.iter().map(|(k, e)| format!("tick {k}: {e}")).collect::<Vec<_>>(),
             "events_dropped": s.events_dropped,
+            "drives_at_end": s.station.drive_states().iter().map(drive_end_json).collect::<Vec<_>>(),
             "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "packets_sent": c.can.packets_sent, "packets_received": c.can.packets_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "seq_gaps": c.can.seq_gaps, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors, "dropped": c.can.dropped},
             "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped},
             "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
-    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "agents": agents});
+    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "agents": agents});
     let path = args.out.join("io.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }

@@ -13,6 +13,12 @@ use cohort_runtime::ipc::Inlet;
 use cohort_scenario::{AgentIoSpec, Scenario};
 use std::time::{Duration, Instant};
 
+/// How long the plant keeps the simulated drives for the IO process's orderly end.
+const RELEASE_WAIT: Duration = Duration::from_secs(3);
+/// How long the drives are watched after the end: more than any heartbeat consumer time of
+/// a real-time run (3 × the producer period), so a drive left watching would have spoken.
+const QUIET_WATCH: Duration = Duration::from_millis(100);
+
 struct Robot {
     agent: usize,
     devices: SimArmDevices,
@@ -136,14 +142,39 @@ impl Hil {
         }
     }
 
-    /// Stops the devices; what they counted, as JSON.
+    /// Stops the devices — once the IO process has brought the drives to their orderly end
+    /// (every drive NMT pre-operational), or after [`RELEASE_WAIT`] — then watches them for
+    /// [`QUIET_WATCH`] more, as a drive would sit after the run: what they counted and how they
+    /// were left, as JSON.
     pub fn finish(self) -> serde_json::Value {
+        let begin = Instant::now();
+        while !self.robots.iter().all(|r| r.devices.drives_released()) && begin.elapsed() < RELEASE_WAIT {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let emcys_at_end: Vec<Vec<u64>> =
+            self.robots.iter().map(|r| r.devices.drive_ios().iter().map(|io| io.emcys_sent()).collect()).collect();
+        std::thread::sleep(QUIET_WATCH);
         let mut out = Vec::new();
-        for r in self.robots {
+        for (r, emcys_before) in self.robots.into_iter().zip(emcys_at_end) {
+            use cohort_io::cia402::{nmt_state_name, power_state_name};
+            let ends: Vec<serde_json::Value> = r
+                .devices
+                .drive_ios()
+                .iter()
+                .zip(&emcys_before)
+                .map(|(io, before)| {
+                    serde_json::json!({
+                        "power": io.power_state().map(power_state_name),
+                        "nmt": io.nmt_state().map(nmt_state_name),
+                        "emcys_after_end": io.emcys_sent() - before,
+                    })
+                })
+                .collect();
             let sensor = r.devices.sensor_stats();
             let drives = r.devices.stop();
             out.push(serde_json::json!({
                 "agent": r.agent,
+                "drives_at_end": ends,
                 "drives": drives.as_ref().map(|(d, _)| d.iter().map(|c| serde_json::json!({"syncs": c.syncs, "rpdos_applied": c.rpdos_applied, "tpdos_sent": c.tpdos_sent, "heartbeats_sent": c.heartbeats_sent, "emcys_sent": c.emcys_sent, "malformed": c.malformed})).collect::<Vec<_>>()),
                 "can_malformed": drives.as_ref().map(|(_, t)| t.malformed),
                 "netft": sensor.map(|s| serde_json::json!({"records_sent": s.records_sent, "datagrams_sent": s.datagrams_sent, "starts": s.starts, "stops": s.stops})),

@@ -56,6 +56,8 @@ pub struct Master {
     events: VecDeque<MasterEvent>,
     next_heartbeat: Option<Duration>,
     pub(super) counters: MasterCounters,
+    /// The orderly end, once [`Master::end`] asked for it.
+    pub(super) ending: Option<super::master_end::Ending>,
 }
 
 impl Master {
@@ -77,6 +79,9 @@ impl Master {
             }
             if d.counts_per_rev == 0 {
                 return Err(ConfigError::ZeroCountsPerRev(d.node_id));
+            }
+            if d.rated_torque_mnm == Some(0) {
+                return Err(ConfigError::BadRatedTorque(d.node_id));
             }
         }
         if cfg.heartbeat_producer_ms == 0 {
@@ -103,6 +108,7 @@ impl Master {
             events: VecDeque::with_capacity(MAX_EVENTS),
             next_heartbeat: None,
             counters: MasterCounters::default(),
+            ending: None,
         })
     }
 
@@ -127,6 +133,7 @@ impl Master {
         for i in 0..self.nodes.len() {
             self.supervise(i, now, out);
         }
+        self.advance_end(now, out);
         self.cyclic(out);
         self.produce_heartbeat(now, out);
     }
@@ -147,11 +154,14 @@ impl Master {
 
     /// Handle frames that arrived after this period's `step`: the drives' answers to its SYNC,
     /// so that the feedback is this period's, not the last one's. Nothing cyclic is sent; an
-    /// SDO follow-up, if any, is appended to `out`.
+    /// SDO follow-up, if any, and the fault reaction ([`Master::react`]) to a fault these
+    /// frames revealed are appended to `out`.
     pub fn absorb(&mut self, now: Duration, rx: &[CanFrame], out: &mut Vec<CanFrame>) {
         for f in rx {
             self.receive(now, f, out);
         }
+        // A fault seen in these answers is reacted to now, not at the next period.
+        self.react(out);
     }
 
     /// Torque for drive `index` (order of `MasterConfig::drives`), N·m. A non-finite value is
@@ -298,35 +308,68 @@ impl Master {
     }
 
     fn cyclic(&mut self, out: &mut Vec<CanFrame>) {
-        let running = |n: &Node| matches!(n.status.phase, NodePhase::Starting | NodePhase::Operational);
-        if !self.nodes.iter().any(running) {
+        if !self.nodes.iter().any(Node::running) {
             return;
         }
         out.push(sync_frame());
         self.counters.syncs_sent += 1;
-        let any_stop = self.nodes.iter().any(|n| n.status.stop.any());
-        for n in self.nodes.iter_mut().filter(|n| running(n)) {
-            let quick = !self.agent_safe || n.status.stop.any() || (self.cfg.stop_all_on_fault && any_stop);
-            let goal = if quick {
-                PowerGoal::QuickStop
-            } else if self.enable {
-                PowerGoal::Enable
-            } else {
-                PowerGoal::Shutdown
-            };
-            let fb = &n.status.feedback;
-            let cw = n.power.next(fb.state, goal);
-            let torque_ok = goal == PowerGoal::Enable
-                && cw == controlword::ENABLE_OPERATION
-                && fb.state == Some(PowerState::OperationEnabled)
-                && fb.mode_display == od::MODE_CST;
-            let permille =
-                if torque_ok { to_permille(n.status.commanded_nm, n.status.rated_torque_mnm, self.cfg.torque_limit_permille) } else { 0 };
-            out.push(Rpdo1 { controlword: cw, target_torque: permille }.to_frame(n.cfg.node_id));
-            n.status.last_controlword = cw;
-            n.status.last_target_permille = permille;
-            self.counters.rpdos_sent += 1;
+        for i in 0..self.nodes.len() {
+            if self.nodes[i].running() {
+                self.send_rpdo(i, out);
+            }
         }
+    }
+
+    /// What drive `i` is driven to now.
+    fn goal(&self, i: usize) -> PowerGoal {
+        let any_stop = self.nodes.iter().any(|n| n.status.stop.any());
+        let n = &self.nodes[i];
+        let quick = !self.agent_safe || n.status.stop.any() || (self.cfg.stop_all_on_fault && any_stop);
+        if let Some(goal) = self.ending.as_ref().map(|e| e.goal()) {
+            goal
+        } else if quick {
+            PowerGoal::QuickStop
+        } else if self.enable {
+            PowerGoal::Enable
+        } else {
+            PowerGoal::Shutdown
+        }
+    }
+
+    fn send_rpdo(&mut self, i: usize, out: &mut Vec<CanFrame>) {
+        let goal = self.goal(i);
+        let limit = self.cfg.torque_limit_permille;
+        let n = &mut self.nodes[i];
+        let fb = &n.status.feedback;
+        let cw = n.power.next(fb.state, goal);
+        let torque_ok = goal == PowerGoal::Enable
+            && cw == controlword::ENABLE_OPERATION
+            && fb.state == Some(PowerState::OperationEnabled)
+            && fb.mode_display == od::MODE_CST;
+        let permille = if torque_ok { to_permille(n.status.commanded_nm, n.status.rated_torque_mnm, limit) } else { 0 };
+        out.push(Rpdo1 { controlword: cw, target_torque: permille }.to_frame(n.cfg.node_id));
+        n.status.last_controlword = cw;
+        n.status.last_target_permille = permille;
+        self.counters.rpdos_sent += 1;
+    }
+
+    /// The fault reaction within the period: for every running drive that must now be
+    /// quick-stopped but whose last RPDO1 (sent after this period's SYNC) still asked for
+    /// something else, a quick-stop RPDO1 (torque 0) goes out at once. A synchronous RPDO
+    /// takes effect at the next SYNC, so it replaces the one already sent: the torque of the
+    /// period in which the fault was seen is never applied. Returns how many were sent.
+    pub fn react(&mut self, out: &mut Vec<CanFrame>) -> usize {
+        let mut sent = 0;
+        for i in 0..self.nodes.len() {
+            let n = &self.nodes[i];
+            let stale = n.status.last_controlword != controlword::QUICK_STOP || n.status.last_target_permille != 0;
+            if n.running() && self.goal(i) == PowerGoal::QuickStop && stale {
+                self.send_rpdo(i, out);
+                self.counters.fault_reactions += 1;
+                sent += 1;
+            }
+        }
+        sent
     }
 }
 
@@ -360,6 +403,10 @@ pub fn to_permille(nm: f64, rated_mnm: Option<u32>, limit: i16) -> i16 {
 }
 
 impl Node {
+    fn running(&self) -> bool {
+        matches!(self.status.phase, NodePhase::Starting | NodePhase::Operational)
+    }
+
     fn new(cfg: DriveConfig, m: &MasterConfig) -> Self {
         let status = NodeStatus {
             node_id: cfg.node_id,
@@ -373,6 +420,8 @@ impl Node {
             last_controlword: 0,
             last_target_permille: 0,
             commanded_nm: 0.0,
+            watches_master: true,
+            rated_torque_configured: false,
         };
         Self {
             sdo: SdoClient::new(cfg.node_id, m.sdo_timeout, m.sdo_retries),

@@ -14,6 +14,9 @@ pub struct DriveConfig {
     pub node_id: u8,
     /// Encoder counts per motor revolution (position counts → rad).
     pub counts_per_rev: u32,
+    /// Rated torque to use when the drive has no 0x6076 (mN·m); `None`: such a drive fails
+    /// start-up. A drive that has 0x6076 is always taken at its word.
+    pub rated_torque_mnm: Option<u32>,
 }
 
 /// The master's configuration.
@@ -62,7 +65,7 @@ impl MasterConfig {
     /// its loss, PDO timeout 30 ms, SDO 50 ms × 3 tries, start timeout 500 ms, limit ±1000 ‰.
     pub fn new(node_ids: &[u8]) -> Self {
         Self {
-            drives: node_ids.iter().map(|&node_id| DriveConfig { node_id, counts_per_rev: 4096 }).collect(),
+            drives: node_ids.iter().map(|&node_id| DriveConfig { node_id, counts_per_rev: 4096, rated_torque_mnm: None }).collect(),
             heartbeat_producer_ms: 10,
             heartbeat_timeout: Duration::from_millis(30),
             master_node_id: DEFAULT_MASTER_NODE_ID,
@@ -83,7 +86,7 @@ impl MasterConfig {
 /// The master's default node id: the highest, where drive ids (numbered from 1) rarely go.
 pub const DEFAULT_MASTER_NODE_ID: u8 = 127;
 
-/// Why a configuration was refused.
+/// Why a configuration was refused (in words: [`super::describe`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ConfigError {
     NoDrives,
@@ -102,6 +105,8 @@ pub enum ConfigError {
     BadConsumerTimeout(Duration),
     /// `abort_option` is not 0..=3.
     BadAbortOption(i16),
+    /// A drive's configured `rated_torque_mnm` is 0.
+    BadRatedTorque(u8),
 }
 
 /// Where a node is in its life.
@@ -113,6 +118,9 @@ pub enum NodePhase {
     Starting,
     /// PDOs flowing every period.
     Operational,
+    /// Brought to an orderly end ([`super::Master::end`]): disabled, NMT pre-operational, no
+    /// longer watching the master.
+    Ended,
     /// Given up on; `reconfigure` starts over.
     Failed(NodeFailure),
 }
@@ -126,6 +134,8 @@ pub enum NodeFailure {
     NotCia402(u32),
     /// 0x6076 read as 0 (or of the wrong size).
     BadRatedTorque(u32),
+    /// The drive has no 0x6076 (the read aborted with `code`) and none was configured.
+    RatedTorqueUnknown { code: u32 },
     /// No TPDO1 within `start_timeout` of NMT start.
     StartTimeout,
     /// The node sent a boot-up message: it reset and lost its configuration.
@@ -191,6 +201,12 @@ pub struct NodeStatus {
     pub last_target_permille: i16,
     /// Torque asked for by `set_torque`, N·m.
     pub commanded_nm: f64,
+    /// The drive watches the master's heartbeat itself (0x1016 and 0x6007 accepted): if the
+    /// master dies it stops on its own. `false` for a drive without those objects: only the
+    /// master's supervision and the runtime's stop protect it.
+    pub watches_master: bool,
+    /// The rated torque came from the configuration (the drive has no 0x6076).
+    pub rated_torque_configured: bool,
 }
 
 /// Something worth logging happened.
@@ -233,6 +249,31 @@ pub enum MasterEvent {
     TorqueRefused {
         node: u8,
     },
+    /// An optional object is missing (the transfer aborted with `code`); the master carries
+    /// on as `instead` says.
+    OptionalMissing {
+        node: u8,
+        index: u16,
+        sub: u8,
+        code: u32,
+        instead: &'static str,
+    },
+    /// The orderly end is over for this node: the state it was last seen in.
+    Ended {
+        node: u8,
+        state: Option<PowerState>,
+        nmt: Option<NmtState>,
+    },
+}
+
+impl MasterEvent {
+    /// A step of a drive's normal life (configured, operational, enabled, ended), not news.
+    pub fn is_routine(&self) -> bool {
+        matches!(
+            self,
+            MasterEvent::Configured { .. } | MasterEvent::Operational { .. } | MasterEvent::Enabled { .. } | MasterEvent::Ended { .. }
+        )
+    }
 }
 
 /// Master counters.
@@ -255,4 +296,6 @@ pub struct MasterCounters {
     pub foreign: u64,
     /// Events dropped because nobody drained them.
     pub events_dropped: u64,
+    /// Quick-stop RPDOs sent within the period a fault was seen ([`super::Master::react`]).
+    pub fault_reactions: u64,
 }

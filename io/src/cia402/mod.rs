@@ -6,10 +6,12 @@
 //! [`link::exchange`].
 
 pub mod cob;
+pub mod describe;
 pub mod fuzz;
 pub mod heartbeat;
 pub mod link;
 pub mod master;
+mod master_end;
 mod master_rx;
 mod master_startup;
 pub mod master_types;
@@ -26,8 +28,10 @@ mod sim_malformed;
 pub mod sim_od;
 mod sim_sdo;
 
+pub use describe::{emcy_meaning, nmt_state_name, power_state_name};
 pub use fuzz::{fuzz_pdo, fuzz_sdo};
 pub use master::{emcy_is_fault, to_permille, Master};
+pub use master_end::{EndStage, END_STAGE_TIMEOUT};
 pub use master_types::{
     ConfigError, DriveConfig, Feedback, MasterConfig, MasterCounters, MasterEvent, NodeFailure, NodePhase, NodeStatus, StopFlags,
 };

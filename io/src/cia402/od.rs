@@ -162,6 +162,11 @@ impl ObjectDictionary {
         self.entries.insert((index, sub), Entry { ty, access, mappable, raw });
     }
 
+    /// Remove every sub-index of `index` (a device without that object).
+    pub fn remove(&mut self, index: u16) {
+        self.entries.retain(|&(i, _), _| i != index);
+    }
+
     /// The entry, if defined.
     pub fn entry(&self, index: u16, sub: u8) -> Option<&Entry> {
         self.entries.get(&(index, sub))

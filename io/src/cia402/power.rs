@@ -81,6 +81,8 @@ pub enum PowerGoal {
     QuickStop,
     /// Power stage off, ready to switch on.
     Shutdown,
+    /// Disable voltage: switch on disabled, from any state but fault (the end of a run).
+    Disable,
 }
 
 /// Periods the fault-reset bit is held high before trying a new edge.
@@ -142,6 +144,7 @@ impl PowerController {
                     // quick stop option code (0x605A) is.
                     (PowerGoal::Enable, Some(PowerState::QuickStopActive)) => DISABLE_VOLTAGE,
                     (PowerGoal::QuickStop, _) => QUICK_STOP,
+                    (PowerGoal::Disable, _) => DISABLE_VOLTAGE,
                     (PowerGoal::Shutdown, Some(PowerState::QuickStopActive)) => DISABLE_VOLTAGE,
                     (PowerGoal::Shutdown, _) => SHUTDOWN,
                     (_, Some(_)) => DISABLE_VOLTAGE,

@@ -12,8 +12,9 @@
 //! fault, EMCY), heartbeat loss, silence, malformed frames.
 //!
 //! Master heartbeat lost (0x1016 sub 1 = master node id << 16 | ms, written by the master at
-//! start-up): while NMT operational, more than that time without a heartbeat from that node
-//! (counted from entering operational, so a master that never sends one is caught) applies
+//! start-up): in any NMT state after boot-up, more than that time without a heartbeat from
+//! that node (counted from the write or the last NMT change, so a master that never sends one
+//! is caught) applies
 //! 0x6007 once — 3 quick stop (→ quick stop active), 2 disable voltage (→ switch-on
 //! disabled), 1 fault (fault reaction → fault), 0 nothing — with torque 0 and one EMCY
 //! 0x8130. Enable operation is refused until the master's heartbeat is back; the master then
@@ -161,6 +162,11 @@ impl SimDrive {
     pub fn set_silent(&mut self, silent: bool) {
         self.silent = silent;
     }
+    /// Take `index` out of the dictionary: a drive without that (optional) object, whose SDO
+    /// transfers to it abort 0x06020000.
+    pub fn remove_object(&mut self, index: u16) {
+        self.od.remove(index);
+    }
     /// Send this malformed frame once, at the next step.
     pub fn inject_malformed(&mut self, m: Malformed) {
         self.malformed.push(m);
@@ -197,6 +203,8 @@ impl SimDrive {
         if self.silent {
             out.truncate(start);
         }
+        let sw = self.od.get(od::STATUSWORD, 0) as u16;
+        self.io.publish_state(sw, self.nmt, self.counters.emcys_sent);
     }
 
     fn boot(&mut self, now: Duration, out: &mut Vec<CanFrame>) {

@@ -82,6 +82,16 @@ impl SimArmDevices {
         (0..self.drives.len()).all(|i| self.drives.io(i).is_some_and(|io| io.enabled()))
     }
 
+    /// Each drive's handle (its power and NMT state, torque, EMCYs), in joint order.
+    pub fn drive_ios(&self) -> Vec<crate::cia402::DriveIo> {
+        (0..self.drives.len()).filter_map(|i| self.drives.io(i).cloned()).collect()
+    }
+
+    /// Every drive was brought to NMT pre-operational (the master's orderly end is over).
+    pub fn drives_released(&self) -> bool {
+        self.drive_ios().iter().all(|io| io.nmt_state() == Some(crate::cia402::cob::NmtState::PreOperational))
+    }
+
     pub fn inject(&self, c: DriveCommand) {
         self.drives.command(c);
     }

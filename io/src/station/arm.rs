@@ -69,6 +69,8 @@ pub struct ArmStation {
     wants_enabled: bool,
     enable_from: Duration,
     syncs_since_enable: u32,
+    /// Counters and strictness kept aside while the orderly end runs.
+    saved: Option<(StationCounters, bool)>,
 }
 
 /// How long drives may take to come back to operation enabled from a quick stop the runtime
@@ -82,7 +84,7 @@ pub const REENABLE_SYNCS: u32 = 32;
 pub enum StationError {
     #[error("an arm needs 2 drives, one per joint; got {0}")]
     DriveCount(usize),
-    #[error("drives: {0:?}")]
+    #[error("drives: {0}")]
     Master(crate::cia402::ConfigError),
     #[error("{interface}: {source}")]
     SocketCan { interface: String, source: crate::can::TransportError },
@@ -90,8 +92,8 @@ pub enum StationError {
     Cannelloni { local: std::net::SocketAddr, remote: std::net::SocketAddr, source: std::io::Error },
     #[error("Net F/T {sensor}: {source}")]
     NetFt { sensor: std::net::SocketAddr, source: std::io::Error },
-    #[error("drive node {node} failed during start-up: {phase}")]
-    NodeFailed { node: u8, phase: String },
+    #[error("drives failed during start-up: {0}")]
+    NodeFailed(String),
     #[error("devices not up within {timeout_s:.1} s ({states}; {force})")]
     NotUp { timeout_s: f64, states: String, force: &'static str },
 }
@@ -144,43 +146,67 @@ impl ArmStation {
             wants_enabled: true,
             enable_from: Duration::ZERO,
             syncs_since_enable: 0,
+            saved: None,
         })
     }
 
     /// Configures and enables the drives and starts the force stream, one step per `period`,
-    /// until all are up or `timeout` passes (then: why not).
+    /// until all are up or `timeout` passes (then: why not). Several robots come up together
+    /// with [`super::bring_up_together`].
     pub fn bring_up(&mut self, period: Duration, timeout: Duration) -> Result<(), StationError> {
-        let begin = Instant::now();
+        super::bring_up_together(&mut [self], period, timeout).map_err(|(_, e)| e)
+    }
+
+    /// Start-up begins at `now`: the force stream is asked for (and the tare).
+    pub(super) fn begin_bring_up(&mut self, now: Instant) {
         if let Some((c, _)) = &mut self.force {
-            let _ = c.start(begin);
+            let _ = c.start(now);
             if self.tare > 0 {
                 c.tare(self.tare);
             }
         }
-        loop {
-            let now = Instant::now();
-            self.send(now, None, true);
-            let sample = self.collect(now + period.min(self.answer_timeout));
-            let force_up = self.force.as_ref().is_none_or(|(c, _)| c.latest().is_some() && !c.tare_pending());
-            if self.master.all_enabled() && sample.drives_fresh && force_up {
-                // Periods count from here: start-up is not late, and faults latch from now on.
-                self.counters = StationCounters::default();
-                self.armed = true;
-                return Ok(());
-            }
-            if let Some(n) = self.master.nodes().find(|n| matches!(n.phase, NodePhase::Failed(_))) {
-                return Err(StationError::NodeFailed { node: n.node_id, phase: format!("{:?}", n.phase) });
-            }
-            if now.duration_since(begin) > timeout {
-                let states: Vec<String> =
-                    self.master.nodes().map(|n| format!("node {}: {:?}, {:?}", n.node_id, n.phase, n.feedback.state)).collect();
-                let force = if force_up { "force sensor streaming" } else { "no data from the force sensor" };
-                return Err(StationError::NotUp { timeout_s: timeout.as_secs_f64(), states: states.join("; "), force });
-            }
-            let next = now + period;
-            let left = next.saturating_duration_since(Instant::now());
-            std::thread::sleep(left);
+    }
+
+    /// One start-up period at `now`: `Ok(true)` once every drive is enabled and answering and
+    /// the force sensor streams; an error when a drive failed or `begin + timeout` passed.
+    pub(super) fn bring_up_period(
+        &mut self,
+        now: Instant,
+        period: Duration,
+        begin: Instant,
+        timeout: Duration,
+    ) -> Result<bool, StationError> {
+        self.send(now, None, true);
+        let sample = self.collect(now + period.min(self.answer_timeout));
+        let force_up = self.force.as_ref().is_none_or(|(c, _)| c.latest().is_some() && !c.tare_pending());
+        if self.master.all_enabled() && sample.drives_fresh && force_up {
+            // Periods count from here: start-up is not late, and faults latch from now on.
+            self.counters = StationCounters::default();
+            self.armed = true;
+            return Ok(true);
         }
+        let failed: Vec<String> = self
+            .master
+            .nodes()
+            .filter(|n| matches!(n.phase, NodePhase::Failed(_)))
+            .map(|n| format!("node {}: {}", n.node_id, n.phase))
+            .collect();
+        if !failed.is_empty() {
+            return Err(StationError::NodeFailed(failed.join("; ")));
+        }
+        if now.duration_since(begin) > timeout {
+            let states: Vec<String> = self
+                .master
+                .nodes()
+                .map(|n| {
+                    let power = n.feedback.state.map_or("no statusword yet", crate::cia402::power_state_name);
+                    format!("node {}: {}, {power}", n.node_id, n.phase)
+                })
+                .collect();
+            let force = if force_up { "force sensor streaming" } else { "no data from the force sensor" };
+            return Err(StationError::NotUp { timeout_s: timeout.as_secs_f64(), states: states.join("; "), force });
+        }
+        Ok(false)
     }
 
     /// Starts a period at `now`: the joint torques to apply (`None`: zero), or `safe = false`
@@ -225,9 +251,17 @@ impl ArmStation {
     /// Between start-up and the first tick: one SYNC with zero torque and its answers, so
     /// the drives' and the master's supervision keep seeing traffic. Not counted as a period.
     pub fn keep_alive(&mut self, now: Instant) {
+        self.keep_alive_holding(now, None, true);
+    }
+
+    /// A period of the station's own when no tick came for a whole period (the scheduler
+    /// stalled): SYNC, the held `torques` (what a drive applies anyway until a new RPDO) or a
+    /// quick stop (`safe = false`), and the answers — so the drives' watch on the master never
+    /// sees the scheduler's stall. Not counted as a period.
+    pub fn keep_alive_holding(&mut self, now: Instant, torques: Option<[f64; 2]>, safe: bool) {
         let (counters, strict) = (self.counters, self.strict);
         self.strict = false;
-        self.send(now, None, true);
+        self.send(now, torques, safe);
         let _ = self.collect(now + self.answer_timeout);
         self.counters = counters;
         self.strict = strict;
@@ -301,6 +335,20 @@ impl ArmStation {
     }
 
     fn sample(&mut self) -> ArmSample {
+        let latched_before = self.force_fault || self.answer_fault;
+        let s = self.read_sample();
+        if !latched_before && (self.force_fault || self.answer_fault) {
+            // A fault this station latched stops the drives within this period: quick-stop
+            // RPDOs replace the ones already sent, before the next SYNC applies them.
+            self.master.set_agent_safe(false);
+            self.tx.clear();
+            self.master.react(&mut self.tx);
+            self.transmit();
+        }
+        s
+    }
+
+    fn read_sample(&mut self) -> ArmSample {
         let fresh = self.answered();
         if !fresh {
             self.counters.late_answers += 1;
@@ -385,14 +433,63 @@ impl ArmStation {
         }
     }
 
-    /// Quick-stops the drives for a few periods (so they see it) and stops the force stream.
+    /// The orderly end ([`Master::end`]): quick stop, disable voltage, the drives' watch on
+    /// the master switched off, NMT pre-operational — one step a `period`, SYNC and the
+    /// master heartbeat going on until the drives confirmed it (bounded by the master's stage
+    /// timeouts) — then the force stream is stopped. The periods of the end are not counted.
+    /// Several robots end together with [`super::end_together`].
     pub fn shut_down(&mut self, period: Duration) {
-        for _ in 0..5 {
-            self.send(Instant::now(), None, false);
-            std::thread::sleep(period);
+        super::end_together(&mut [self], period);
+    }
+
+    pub(super) fn begin_end(&mut self) {
+        self.saved = Some((self.counters, self.strict));
+        self.strict = false;
+        self.master.end();
+    }
+
+    /// One period of the end at `now`; true once it is over.
+    pub(super) fn end_period(&mut self, now: Instant, period: Duration) -> bool {
+        if !self.master.ended() {
+            self.send(now, None, false);
+            let _ = self.collect(now + period.min(self.answer_timeout));
+        }
+        self.master.ended()
+    }
+
+    pub(super) fn finish_end(&mut self) {
+        if let Some((counters, strict)) = self.saved.take() {
+            self.counters = counters;
+            self.strict = strict;
         }
         if let Some((c, _)) = &mut self.force {
             let _ = c.stop();
         }
     }
+
+    /// Each drive's state as last seen: node id, power state, NMT state, phase (after
+    /// [`shut_down`](Self::shut_down): how each drive was left).
+    pub fn drive_states(&self) -> Vec<DriveEnd> {
+        self.master
+            .nodes()
+            .map(|n| DriveEnd {
+                node: n.node_id,
+                power: n.feedback.state,
+                nmt: n.nmt_state,
+                phase: n.phase,
+                watches_master: n.watches_master,
+            })
+            .collect()
+    }
+}
+
+/// How a drive was left at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveEnd {
+    pub node: u8,
+    pub power: Option<crate::cia402::PowerState>,
+    pub nmt: Option<crate::cia402::cob::NmtState>,
+    pub phase: NodePhase,
+    /// The drive watched the master's heartbeat during the run (it has 0x1016).
+    pub watches_master: bool,
 }

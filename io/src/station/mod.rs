@@ -10,11 +10,13 @@
 mod arm;
 mod config;
 mod mapping;
+mod together;
 mod wait;
 
-pub use arm::{ArmSample, ArmStation, StationCounters, StationError};
+pub use arm::{ArmSample, ArmStation, DriveEnd, StationCounters, StationError};
 pub use config::{ArmStationConfig, DrivesConfig, ForceSensorConfig, TransportConfig};
 pub use mapping::{JointMap, SensorMount};
+pub use together::{bring_up_together, end_together};
 pub use wait::wait_readable;
 
 /// Sample flag: a drive reported a fault (EMCY or statusword), or a node failed.
