@@ -262,6 +262,9 @@ fn bad_device_keys_are_named_by_file_line_and_field() {
         ("gear = [1.0, 1.0]", "gear = [1.0, 5000.0]", "agents[0].io.drives.gear[1]"),
         ("pdo_timeout = 0.03", "pdo_timeout = 1e300", "agents[0].io.drives.pdo_timeout"),
         ("startup_timeout = 5.0", "startup_timeout = 1e30", "agents[0].io.startup_timeout"),
+        ("timeout = 0.005", "timeout = 0.005\ncalinfo = \"sensor:49151\"", "agents[0].io.netft.calinfo"),
+        ("timeout = 0.005", "timeout = 0.005\nhttp = \"192.168.1.1\"", "agents[0].io.netft.http"),
+        ("rated_torque = 20.0", "rated_torque = -2.0", "agents[0].io.drives.rated_torque"),
     ] {
         let good = std::fs::read_to_string(scenario("s12_force_control_hil.toml")).unwrap();
         assert!(good.contains(from));
@@ -317,6 +320,53 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
     assert_orderly_end(&io, &json(&run.join("devices_sim.json")));
     assert!(out.contains("drives at the end: node 1 switch on disabled / pre-operational"), "{out}");
     assert!(leftovers(pid).is_empty(), "shared memory left behind: {:?}", leftovers(pid));
+}
+
+/// The master's contract on the wire, in real time, as the simulated drives received it
+/// (kernel arrival times on their socket): from the first NMT start to the NMT command of the
+/// orderly end, SYNC and the master heartbeat never paused as long as the drives' heartbeat
+/// consumer time (3 × 10 ms), so no drive ever lost the master — start-up and end included.
+/// A machine that stalls the IO process that long makes a run fail the contract; the run is
+/// tried again, at most three times.
+#[test]
+fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
+    let _serial = serial();
+    let dir = tmp("wire");
+    let run = dir.join("run");
+    let consumer_ms = 30.0;
+    let mut last = String::new();
+    for attempt in 1..=3 {
+        let _ = std::fs::remove_dir_all(&run);
+        let o = cohort(&[
+            "launch",
+            &scenario("s12_force_control_hil.toml"),
+            "--mode",
+            "realtime",
+            "--duration",
+            "2",
+            "--record",
+            run.to_str().unwrap(),
+        ]);
+        let out = text(&o);
+        assert!(matches!(o.status.code(), Some(0) | Some(1)) && !out.contains("panicked"), "{out}");
+        let sim = json(&run.join("devices_sim.json"));
+        let wire = &sim["robots"][0]["wire"];
+        let (sync_gap, hb_gap) = (wire["sync_gap_max_ms"].as_f64().unwrap(), wire["heartbeat_gap_max_ms"].as_f64().unwrap());
+        println!("attempt {attempt}: {wire}");
+        assert_eq!(wire["ended"], true, "the orderly end reached the wire: {wire}");
+        assert_eq!(wire["unstamped_frames"], 0, "every frame has a kernel timestamp: {wire}");
+        assert!(wire["syncs"].as_u64().unwrap() >= 2000 && wire["heartbeats"].as_u64().unwrap() >= 190, "{wire}");
+        let emcys: u64 = sim["robots"][0]["drives"].as_array().unwrap().iter().map(|d| d["emcys_sent"].as_u64().unwrap()).sum();
+        if sync_gap < consumer_ms && hb_gap < consumer_ms {
+            // Held on the wire: and so no drive raised anything, and both ended as they should.
+            assert_eq!(emcys, 0, "{sim}");
+            assert_orderly_end(&json(&run.join("io.json")), &sim);
+            return;
+        }
+        last = format!("attempt {attempt}: SYNC gap {sync_gap:.1} ms, heartbeat gap {hb_gap:.1} ms (EMCYs {emcys}): {wire}");
+        eprintln!("{last}; the machine stalled the IO process, trying again");
+    }
+    panic!("three runs broke the drives' heartbeat contract on the wire; {last}");
 }
 
 /// Every drive ended switch on disabled and NMT pre-operational, as the IO process saw it

@@ -342,3 +342,28 @@ fn fuzz_entry_points_survive_garbage() {
         fuzz_parse_calibration(text.as_bytes());
     }
 }
+
+#[test]
+fn a_wild_sequence_jump_is_one_resync_not_millions_lost() {
+    use cohort_io::netft::sequence::MAX_GAP;
+    // One stray datagram numbered 466 million ahead, then the stream goes on: one resync, no
+    // loss, and the stray's values are not taken.
+    let mut t = SequenceTracker::new();
+    feed(&mut t, &[100, 101, 102]);
+    assert_eq!(t.observe(102 + 466_288_640), SeqEvent::Jump);
+    assert!(!SeqEvent::Jump.is_distinct() && !SeqEvent::Jump.is_newest());
+    assert_eq!(feed(&mut t, &[103, 104, 105]), [SeqEvent::InOrder; 3]);
+    assert_eq!(t.counts(), SeqCounts { lost: 0, duplicate: 0, out_of_order: 0, resyncs: 1 });
+    assert_eq!(t.last(), Some(105));
+    // A stream that really jumped: the next record follows the jump, and the tracker goes on
+    // from there (counted once).
+    let mut t = SequenceTracker::new();
+    feed(&mut t, &[7, 8]);
+    let far = 8 + MAX_GAP + 1;
+    assert_eq!(feed(&mut t, &[far, far + 1, far + 2]), [SeqEvent::Jump, SeqEvent::Resync, SeqEvent::InOrder]);
+    assert_eq!(t.counts(), SeqCounts { lost: 0, duplicate: 0, out_of_order: 0, resyncs: 1 });
+    // A gap up to MAX_GAP is still a gap of lost records.
+    let mut t = SequenceTracker::new();
+    feed(&mut t, &[1]);
+    assert_eq!(t.observe(1 + MAX_GAP), SeqEvent::Gap { lost: MAX_GAP - 1 });
+}

@@ -7,7 +7,7 @@ use cohort_io::cia402::{MasterConfig, SimDriveConfig};
 use cohort_io::hil::{DriveCommand, SimArmConfig, SimArmDevices};
 use cohort_io::netft::{CountsPerUnit, NetFtConfig, SimClock, SimConfig};
 use cohort_io::station::{
-    ArmStation, ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig, FAULT_DRIVE,
+    ArmStation, ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig, FAULT_DRIVE, FAULT_PDO,
 };
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -28,6 +28,10 @@ fn setup() -> (SimArmDevices, ArmStation) {
 }
 
 fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
+    setup_with(tare, |_| {})
+}
+
+fn setup_with(tare: u32, tune: impl FnOnce(&mut MasterConfig)) -> (SimArmDevices, ArmStation) {
     let cal = CountsPerUnit::si(1_000_000.0, 1_000_000.0).unwrap();
     let (master_addr, drives_addr) = (free_port(), free_port());
     let mut sensor = SimConfig::loopback(cal);
@@ -42,6 +46,7 @@ fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
         can_local: drives_addr,
         can_peer: master_addr,
         force: Some((sensor, mount)),
+        wire_log: 100_000,
     })
     .unwrap();
     let mut master = MasterConfig::new(&[1, 2]);
@@ -51,6 +56,7 @@ fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
     master.heartbeat_timeout = Duration::from_millis(500);
     master.pdo_timeout = Duration::from_millis(500);
     master.consumer_timeout = Duration::from_millis(500);
+    tune(&mut master);
     let mut client = NetFtConfig::new(devices.netft_addr().unwrap(), cal);
     client.silence_timeout = Duration::from_millis(500);
     let cfg = ArmStationConfig {
@@ -109,9 +115,9 @@ fn joint_state_force_and_torque_cross_the_protocols() {
     assert_eq!(c.late_answers, 0);
     assert_eq!(c.netft.lost + c.netft.malformed + c.can.malformed, 0, "{c:?}");
     drop(station);
-    let (drives, can) = devices.stop().unwrap();
-    assert!(drives.iter().all(|d| d.syncs >= 200 && d.malformed == 0));
-    assert_eq!(can.malformed, 0);
+    let report = devices.stop().unwrap();
+    assert!(report.drives.iter().all(|d| d.syncs >= 200 && d.malformed == 0));
+    assert_eq!(report.link.malformed, 0);
 }
 
 #[test]
@@ -153,4 +159,71 @@ fn software_tare_removes_the_start_up_reading() {
     let s = station.collect(Instant::now() + Duration::from_millis(200));
     assert!(s.force_fresh);
     assert!((s.force[0] - contact[0]).abs() < 1e-4 && (s.force[1] - contact[1]).abs() < 1e-4, "{:?}", s.force);
+}
+
+#[test]
+fn a_latched_silent_drive_is_reported_once_not_late_every_period() {
+    let (devices, mut station) = setup_with(0, |m| m.pdo_timeout = Duration::from_millis(30));
+    station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
+    for _ in 0..20 {
+        station.send(Instant::now(), Some([0.0, 0.0]), true);
+        station.collect(Instant::now() + Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let before = station.counters().late_answers;
+    devices.inject(DriveCommand::Silent { index: 1, silent: true });
+    let mut stale_at = None;
+    for k in 0..300 {
+        station.send(Instant::now(), Some([0.0, 0.0]), true);
+        let s = station.collect(Instant::now() + Duration::from_millis(5));
+        if s.faults & FAULT_PDO != 0 && stale_at.is_none() {
+            stale_at = Some((k, station.counters().late_answers));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (k, late_at_latch) = stale_at.expect("the silent drive's PDOs go stale");
+    let late = station.counters().late_answers;
+    // Late while the drive was expected to answer (until the PDO timeout latched), then not.
+    assert!(late_at_latch > before && late_at_latch - before <= k as u64 + 1, "{before} {late_at_latch} {k}");
+    assert!(late - late_at_latch <= 1, "late answers went on after the latch: {late_at_latch} → {late}");
+    assert_eq!(devices.joint_torques(), [0.0, 0.0]);
+}
+
+/// The fault reaction is on the wire within the period it is seen: between the SYNC at which
+/// a drive faulted (its EMCY comes back with that SYNC's answers) and the next SYNC, each
+/// drive's last RPDO1 is a quick stop with torque 0 — replacing the torque RPDO the master had
+/// already sent, which a synchronous drive would otherwise apply at the next SYNC.
+#[test]
+fn a_drive_fault_is_quick_stopped_on_the_wire_before_the_next_sync() {
+    use cohort_io::cia402::pdo::Rpdo1;
+    let (devices, mut station) = setup();
+    station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
+    for k in 0..60 {
+        if k == 30 {
+            devices.inject(DriveCommand::Fault { index: 1, code: 0x2310 });
+        }
+        station.send(Instant::now(), Some([5.0, 5.0]), true);
+        station.collect(Instant::now() + Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(station);
+    let report = devices.stop().unwrap();
+    let log = &report.log;
+    let at = *report.injected_at.first().expect("the fault was injected at a SYNC");
+    assert_eq!(log[at].1.std_id(), Some(0x080), "injected at a SYNC");
+    let next_sync = at + 1 + log[at + 1..].iter().position(|(_, f)| f.std_id() == Some(0x080)).expect("a later SYNC");
+    let window = &log[at + 1..next_sync];
+    for node in [1u16, 2] {
+        let rpdos: Vec<Rpdo1> =
+            window.iter().filter(|(_, f)| f.std_id() == Some(0x200 + node)).map(|(_, f)| Rpdo1::decode(f.data()).unwrap()).collect();
+        let last = rpdos.last().unwrap_or_else(|| panic!("node {node}: no RPDO1 between the fault's SYNC and the next"));
+        // The healthy drive gets quick stop; the faulted one (in fault, torque off already)
+        // the controlword for fault (0x00); both torque 0.
+        let want = if node == 1 { 0x02 } else { 0x00 };
+        assert_eq!((last.controlword, last.target_torque), (want, 0), "node {node}: {rpdos:?}");
+        // The torque RPDO of that period had gone out first: the reaction replaced it.
+        assert!(rpdos.len() >= 2 && rpdos[0].target_torque != 0, "node {node}: {rpdos:?}");
+    }
+    // Kernel arrival times on every frame, in order.
+    assert!(log.iter().all(|(t, _)| *t > 0) && log.windows(2).all(|w| w[0].0 <= w[1].0));
 }

@@ -274,13 +274,13 @@ fn drives(a: &DrivesArgs) -> Result<(), String> {
     let torques: Vec<f64> = (0..cfgs.len()).map(|i| host.io(i).map_or(0.0, |io| io.torque_nm())).collect();
     let report = host.stop().ok_or("the drives' thread failed")?;
     let drives: Vec<serde_json::Value> = report
-        .0
+        .drives
         .iter()
         .map(|c| serde_json::json!({"syncs": c.syncs, "rpdos_applied": c.rpdos_applied, "tpdos_sent": c.tpdos_sent, "heartbeats_sent": c.heartbeats_sent, "emcys_sent": c.emcys_sent, "sdo_requests": c.sdo_requests, "malformed": c.malformed}))
         .collect();
     println!(
         "{}",
-        serde_json::json!({"device": "drives", "drives": drives, "positions_rad": positions, "enabled": enabled, "torque_nm": torques, "can_malformed": report.1.malformed, "can_frames_received": report.1.frames_received})
+        serde_json::json!({"device": "drives", "drives": drives, "positions_rad": positions, "enabled": enabled, "torque_nm": torques, "can_malformed": report.link.malformed, "can_frames_received": report.link.frames_received, "wire": report.wire})
     );
     Ok(())
 }

@@ -62,16 +62,15 @@ impl DevicePlan {
                     Some(n) => n.sensor(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
                     None => None,
                 };
-                // A real sensor serves calibration on its own address: web port 80, TCP 49151.
-                let with_port = |p: u16| netft.map(|a| SocketAddr::new(a.ip(), p));
-                Endpoints {
-                    agent,
-                    master,
-                    drives,
-                    netft,
-                    netft_http: with_port(80),
-                    netft_calinfo: with_port(cohort_io::netft::calibration::CALINFO_PORT),
-                }
+                // A real sensor serves calibration on its own address (web port 80, TCP
+                // 49151) unless the scenario says where.
+                let (netft_http, netft_calinfo) = match &spec.netft {
+                    Some(n) => {
+                        n.calibration_endpoints().map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?
+                    }
+                    None => (None, None),
+                };
+                Endpoints { agent, master, drives, netft, netft_http, netft_calinfo }
             } else {
                 let netft = spec.netft.as_ref().map(|_| free_udp()).transpose()?;
                 let tcp = |k: CalibrationKind| spec.netft.as_ref().filter(|n| n.calibration == k).map(|_| free_tcp()).transpose();
@@ -127,6 +126,8 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
     let mut master = MasterConfig::new(&d.nodes);
     for m in &mut master.drives {
         m.counts_per_rev = d.counts_per_rev;
+        // Only for a drive without 0x6076.
+        m.rated_torque_mnm = d.rated_torque.map(|nm| (nm * 1e3).round().max(1.0) as u32);
     }
     master.heartbeat_producer_ms = d.heartbeat_ms;
     master.heartbeat_timeout = floor(d.heartbeat_timeout);
@@ -145,7 +146,9 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
                 CalibrationKind::Http => CalibrationSource::Http(e.netft_http.ok_or("no Net F/T web address")?),
                 CalibrationKind::Tcp => CalibrationSource::Tcp(e.netft_calinfo.ok_or("no Net F/T calibration address")?),
             };
-            let calibration = source.resolve(cohort_runtime::timeouts::CALIBRATION_WAIT).map_err(|e| format!("Net F/T {sensor}: {e}"))?;
+            let calibration = source
+                .resolve(cohort_runtime::timeouts::CALIBRATION_WAIT)
+                .map_err(|e| format!("Net F/T {sensor}: calibration from {}: {e}", source.endpoint()))?;
             let mut client = NetFtConfig::new(sensor, calibration);
             client.silence_timeout = floor(n.timeout);
             Some(ForceSensorConfig { client, mount: SensorMount { angle: n.mount_angle }, tare: n.tare })
@@ -165,7 +168,7 @@ pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::S
         .nodes
         .iter()
         .map(|&n| SimDriveConfig {
-            rated_torque_mnm: (d.rated_torque * 1e3).round() as u32,
+            rated_torque_mnm: (d.sim_rated_torque() * 1e3).round() as u32,
             counts_per_rev: d.counts_per_rev,
             ..SimDriveConfig::new(n)
         })
@@ -188,5 +191,38 @@ pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::S
         can_local: e.drives.ok_or("no drives address")?,
         can_peer: e.master.ok_or("no master address")?,
         force,
+        wire_log: 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A calibration endpoint that does not answer is named in the error — the endpoint, not
+    /// the sensor's RDT port.
+    #[test]
+    fn a_calibration_failure_names_its_endpoint() {
+        let closed = free_tcp().unwrap(); // bound and released: nothing listens there now
+        let rdt = free_udp().unwrap();
+        for (kind, want) in [
+            (CalibrationKind::Tcp, format!("READCALINFO at tcp {closed}")),
+            (CalibrationKind::Http, format!("http://{closed}/netftapi2.xml")),
+        ] {
+            let spec = AgentIoSpec {
+                netft: Some(cohort_scenario::NetFtSpec { calibration: kind, ..cohort_scenario::NetFtSpec::default() }),
+                ..AgentIoSpec::default()
+            };
+            let e = Endpoints {
+                agent: 0,
+                master: Some(free_udp().unwrap()),
+                drives: Some(free_udp().unwrap()),
+                netft: Some(rdt),
+                netft_http: Some(closed),
+                netft_calinfo: Some(closed),
+            };
+            let err = station_config(&spec, &e, false).err().expect("nothing answers there");
+            assert!(err.contains(&want) && err.starts_with(&format!("Net F/T {rdt}: calibration from")), "{err}");
+        }
+    }
 }

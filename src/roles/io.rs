@@ -109,6 +109,10 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     ready.notify().map_err(|e| format!("ready: {e:?}"))?;
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
+    // Real drives are on the period's clock: a command the scheduler saw but that has not
+    // reached this process yet is waited for a quarter period at most (then the held one
+    // goes out), so SYNC is never late for it.
+    let command_wait = if args.lockstep { args.seen_sample_wait() } else { args.seen_sample_wait().min(period / 4) };
     let mut plant_tick: Option<u64> = None;
     let mut plant_late = 0u64;
     // Real time: ticks that queued up while this process was stopped, never sent to the drives.
@@ -159,7 +163,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                         plant_late += 1;
                     }
                 }
-                take_commands(&commands, &t, &mut served, args.seen_sample_wait())?;
+                take_commands(&commands, &t, &mut served, command_wait)?;
                 let now = Instant::now();
                 for s in served.iter_mut() {
                     s.station.send(now, s.held, s.enabled);

@@ -31,6 +31,9 @@ pub struct CannelloniUdp {
     rx_buf: Box<[u8]>,
     rx_decoded: Vec<CanFrame>,
     rx_frames: VecDeque<CanFrame>,
+    /// Kernel receive times of the frames in `rx_frames`, when asked for.
+    rx_stamps: Option<VecDeque<u64>>,
+    last_rx_stamp: Option<u64>,
     last_rx_seq: Option<u8>,
     last_error: Option<CannelloniError>,
     counters: TransportCounters,
@@ -57,6 +60,8 @@ impl CannelloniUdp {
             rx_buf: vec![0u8; 65536].into_boxed_slice(),
             rx_decoded: Vec::with_capacity(64),
             rx_frames: VecDeque::with_capacity(256),
+            rx_stamps: None,
+            last_rx_stamp: None,
             last_rx_seq: None,
             last_error: None,
             counters: TransportCounters::default(),
@@ -66,6 +71,21 @@ impl CannelloniUdp {
     /// The bound local address (to tell the peer).
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
+    }
+
+    /// From now on, every datagram is stamped by the kernel on arrival (`SO_TIMESTAMPNS`);
+    /// [`last_rx_kernel_ns`](Self::last_rx_kernel_ns) gives the stamp of the frame `try_recv`
+    /// returned last. For wire-level checks: the time is the wire's, not the reader's.
+    pub fn enable_kernel_timestamps(&mut self) -> io::Result<()> {
+        super::kernel_stamp::enable(&self.socket)?;
+        self.rx_stamps = Some(VecDeque::with_capacity(256));
+        Ok(())
+    }
+
+    /// The kernel's receive time (ns, `CLOCK_REALTIME`) of the datagram that carried the frame
+    /// `try_recv` returned last.
+    pub fn last_rx_kernel_ns(&self) -> Option<u64> {
+        self.last_rx_stamp
     }
 
     /// Where packets go, and the only source accepted unless `accept_any_source`.
@@ -137,7 +157,7 @@ impl CannelloniUdp {
     }
 
     /// Handle one received datagram of `n` bytes in `rx_buf`.
-    fn accept_datagram(&mut self, n: usize) {
+    fn accept_datagram(&mut self, n: usize, stamp: Option<u64>) {
         self.counters.packets_received += 1;
         self.rx_decoded.clear();
         match decode_packet(&self.rx_buf[..n], &mut self.rx_decoded) {
@@ -147,6 +167,9 @@ impl CannelloniUdp {
                 }
                 self.last_rx_seq = Some(h.seq_no);
                 self.counters.frames_received += self.rx_decoded.len() as u64;
+                if let Some(stamps) = &mut self.rx_stamps {
+                    stamps.extend(std::iter::repeat_n(stamp.unwrap_or(0), self.rx_decoded.len()));
+                }
                 self.rx_frames.extend(self.rx_decoded.drain(..));
             }
             Err(e) => {
@@ -159,6 +182,14 @@ impl CannelloniUdp {
 
 /// Datagrams one `try_recv` reads at most before it returns.
 pub const MAX_DATAGRAMS_PER_RECV: usize = 64;
+
+impl CannelloniUdp {
+    fn pop_frame(&mut self) -> Option<CanFrame> {
+        let f = self.rx_frames.pop_front()?;
+        self.last_rx_stamp = self.rx_stamps.as_mut().and_then(|s| s.pop_front()).filter(|&t| t != 0);
+        Some(f)
+    }
+}
 
 impl CanTransport for CannelloniUdp {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError> {
@@ -175,16 +206,20 @@ impl CanTransport for CannelloniUdp {
         // Bounded: a flood of foreign or malformed datagrams cannot hold the caller; what is
         // left waits for the next call.
         for _ in 0..MAX_DATAGRAMS_PER_RECV {
-            if let Some(f) = self.rx_frames.pop_front() {
+            if let Some(f) = self.pop_frame() {
                 return Ok(Some(f));
             }
-            match self.socket.recv_from(&mut self.rx_buf) {
-                Ok((n, src)) => {
+            let got = match self.rx_stamps {
+                Some(_) => super::kernel_stamp::recv_from(&self.socket, &mut self.rx_buf),
+                None => self.socket.recv_from(&mut self.rx_buf).map(|(n, src)| (n, src, None)),
+            };
+            match got {
+                Ok((n, src, stamp)) => {
                     if !self.accept_any_source && src != self.peer {
                         self.counters.foreign += 1;
                         continue;
                     }
-                    self.accept_datagram(n);
+                    self.accept_datagram(n, stamp);
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
@@ -199,7 +234,7 @@ impl CanTransport for CannelloniUdp {
                 }
             }
         }
-        Ok(self.rx_frames.pop_front())
+        Ok(self.pop_frame())
     }
 
     fn flush(&mut self) -> Result<(), TransportError> {

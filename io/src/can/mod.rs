@@ -6,6 +6,7 @@
 pub mod cannelloni;
 pub mod cannelloni_udp;
 pub mod frame;
+pub mod kernel_stamp;
 pub mod socketcan;
 
 pub use cannelloni::{fuzz_cannelloni, CannelloniError};

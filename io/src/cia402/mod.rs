@@ -27,6 +27,7 @@ pub mod sim_io;
 mod sim_malformed;
 pub mod sim_od;
 mod sim_sdo;
+pub mod wire;
 
 pub use describe::{emcy_meaning, nmt_state_name, power_state_name};
 pub use fuzz::{fuzz_pdo, fuzz_sdo};
@@ -39,3 +40,4 @@ pub use power::{PowerGoal, PowerState};
 pub use sim_bus::SimBus;
 pub use sim_drive::{Malformed, SimDrive, SimDriveConfig};
 pub use sim_io::DriveIo;
+pub use wire::{WireMonitor, WireReport};

@@ -19,6 +19,9 @@ pub struct SimArmConfig {
     pub can_local: SocketAddr,
     pub can_peer: SocketAddr,
     pub force: Option<(SimConfig, SensorMount)>,
+    /// Frames from the master kept with their arrival time (0: none; the wire report is
+    /// always made).
+    pub wire_log: usize,
 }
 
 /// Running devices of one arm.
@@ -30,7 +33,7 @@ pub struct SimArmDevices {
 
 impl SimArmDevices {
     pub fn start(cfg: &SimArmConfig) -> std::io::Result<SimArmDevices> {
-        let drives = DriveHost::start(&cfg.drives, cfg.can_local, cfg.can_peer)?;
+        let drives = DriveHost::start_logged(&cfg.drives, cfg.can_local, cfg.can_peer, cfg.wire_log)?;
         let force = match &cfg.force {
             Some((c, m)) => Some((SimNetFt::start(c.clone())?, *m)),
             None => None,

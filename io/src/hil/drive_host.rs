@@ -1,11 +1,15 @@
 //! Simulated CiA 402 drives on a thread of their own, answering a cannelloni UDP socket: each
 //! datagram from the master is handled when it arrives (SDO answers, SYNC → TPDOs and the
 //! buffered torque applied), and the heartbeat runs on the thread's clock, as on a real bus.
+//! Every frame from the master is timed by the kernel on arrival and fed to a
+//! [`WireMonitor`] (the master's SYNC and heartbeat gaps, start to end); a bounded log of
+//! those frames can be kept for tests that check the wire frame by frame.
 
-use crate::can::{CanTransport, CannelloniUdp, TransportCounters};
-use crate::cia402::link::{exchange, LinkBuffers};
+use crate::can::{CanFrame, CanTransport, CannelloniUdp, TransportCounters};
+use crate::cia402::link::LinkBuffers;
 use crate::cia402::sim_drive::SimDriveCounters;
 use crate::cia402::{DriveIo, Malformed, SimDrive, SimDriveConfig};
+use crate::cia402::{WireMonitor, WireReport};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Sender};
@@ -30,7 +34,17 @@ pub enum DriveCommand {
 }
 
 /// What the thread hands back when it stops.
-pub type HostReport = (Vec<SimDriveCounters>, TransportCounters);
+#[derive(Debug, Clone)]
+pub struct HostReport {
+    pub drives: Vec<SimDriveCounters>,
+    pub link: TransportCounters,
+    /// The master's contract on the wire, as the drives received it.
+    pub wire: WireReport,
+    /// Frames from the master with their kernel arrival time (ns), the first `log` of them
+    /// (see [`DriveHost::start_logged`]); the fault injections' SYNC positions in it.
+    pub log: Vec<(u64, CanFrame)>,
+    pub injected_at: Vec<usize>,
+}
 
 /// Drives serving one cannelloni socket from their own thread. Dropping it stops the thread.
 pub struct DriveHost {
@@ -44,7 +58,14 @@ pub struct DriveHost {
 impl DriveHost {
     /// Binds `local` (port 0: ephemeral), talks to `peer` (the master), starts the drives.
     pub fn start(drives: &[SimDriveConfig], local: SocketAddr, peer: SocketAddr) -> std::io::Result<DriveHost> {
+        Self::start_logged(drives, local, peer, 0)
+    }
+
+    /// [`start`](Self::start), keeping the first `log` frames from the master.
+    pub fn start_logged(drives: &[SimDriveConfig], local: SocketAddr, peer: SocketAddr, log: usize) -> std::io::Result<DriveHost> {
         let mut link = CannelloniUdp::bind(local, peer)?;
+        link.enable_kernel_timestamps()?;
+        let mut wire = WireMonitor::new(&drives.iter().map(|d| d.node_id).collect::<Vec<_>>());
         let local = link.local_addr()?;
         let mut sims: Vec<SimDrive> = drives.iter().map(|c| SimDrive::new(*c)).collect();
         let ios = sims.iter().map(SimDrive::io).collect();
@@ -54,25 +75,48 @@ impl DriveHost {
         let thread = std::thread::Builder::new().name("sim-drives".into()).spawn(move || {
             let epoch = Instant::now();
             let mut bufs = LinkBuffers::default();
+            let mut frames: Vec<(u64, CanFrame)> = Vec::with_capacity(log);
+            let mut injected_at = Vec::new();
             while !flag.load(Ordering::Relaxed) {
                 // Heartbeats need a step at least every millisecond even on a quiet bus.
                 let _ = link.wait_readable(Duration::from_millis(1));
                 let now = epoch.elapsed();
-                let _ = exchange(&mut link, now, &mut bufs, |now, frames, tx| {
-                    // Injections take effect at a SYNC, just before the drives see it: a
-                    // fault queued ahead of SYNC k acts at SYNC k, and its EMCY goes out with
-                    // the answers to SYNC k, in every run (reproducible lock-step).
-                    if frames.iter().any(|f| f.std_id() == Some(SYNC_COB_ID)) {
-                        while let Ok(c) = rx.try_recv() {
-                            apply(&mut sims, c);
-                        }
+                bufs.rx.clear();
+                bufs.tx.clear();
+                while let Ok(Some(f)) = link.try_recv() {
+                    let t = link.last_rx_kernel_ns();
+                    wire.on_frame(t, &f);
+                    if frames.len() < log {
+                        frames.push((t.unwrap_or(0), f));
                     }
-                    for d in sims.iter_mut() {
-                        d.step_into(now, frames, tx);
+                    bufs.rx.push(f);
+                }
+                // Injections take effect at a SYNC, just before the drives see it: a fault
+                // queued ahead of SYNC k acts at SYNC k, and its EMCY goes out with the
+                // answers to SYNC k, in every run (reproducible lock-step).
+                if let Some(k) = bufs.rx.iter().position(|f| f.std_id() == Some(SYNC_COB_ID)) {
+                    while let Ok(c) = rx.try_recv() {
+                        apply(&mut sims, c);
+                        let at = frames.len().saturating_sub(bufs.rx.len()) + k;
+                        injected_at.push(at);
                     }
-                });
+                }
+                for d in sims.iter_mut() {
+                    d.step_into(now, &bufs.rx, &mut bufs.tx);
+                }
+                for f in &bufs.tx {
+                    let _ = link.send(f);
+                }
+                let _ = link.flush();
             }
-            (sims.iter().map(SimDrive::counters).collect(), link.counters())
+            let now_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+            HostReport {
+                drives: sims.iter().map(SimDrive::counters).collect(),
+                link: link.counters(),
+                wire: wire.report(now_ns),
+                log: frames,
+                injected_at,
+            }
         })?;
         Ok(DriveHost { ios, local, commands, stop, thread: Some(thread) })
     }

@@ -287,6 +287,15 @@ pub enum CalibrationSource {
 }
 
 impl CalibrationSource {
+    /// Where the calibration is asked for, as an error names it.
+    pub fn endpoint(&self) -> String {
+        match self {
+            CalibrationSource::Configured(_) => "the configuration".into(),
+            CalibrationSource::Http(addr) => format!("http://{addr}/netftapi2.xml"),
+            CalibrationSource::Tcp(addr) => format!("READCALINFO at tcp {addr}"),
+        }
+    }
+
     /// Obtain the counts per unit; network sources are bounded by `timeout`.
     pub fn resolve(&self, timeout: Duration) -> Result<CountsPerUnit, CalibrationError> {
         match *self {

@@ -14,6 +14,11 @@
 //! reboot, a start from elsewhere, or the record numbered 1 lost): the tracker re-bases instead of
 //! discarding the new stream as late or duplicate data. Legitimate reordering moves single
 //! records, so it never produces such a run.
+//!
+//! Wild jumps: a record more than [`MAX_GAP`] ahead of the newest (a corrupted or forged
+//! datagram from the sensor's address) is not a gap of millions of lost records: it is counted
+//! as a resync and its values are not used. If the next record follows it, the stream really
+//! jumped and the tracker re-bases there; if the old numbering goes on, it was a stray.
 
 use super::rdt::seq_delta;
 
@@ -21,6 +26,9 @@ use super::rdt::seq_delta;
 pub const SEQ_WINDOW: u32 = 64;
 /// Consecutive records older than the newest after which the tracker re-bases.
 pub const RESYNC_AFTER: u32 = 4;
+/// The largest forward step counted as records lost: 65 536 records, over 9 s at the
+/// sensor's fastest 7 kHz (a longer outage ends in a new start, numbered from 1).
+pub const MAX_GAP: u32 = 1 << 16;
 
 /// What one sequence number was, relative to what came before.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -38,6 +46,9 @@ pub enum SeqEvent {
     Late { refilled: bool },
     /// An older record outside the window: too old to tell; ignored.
     Stale,
+    /// A record more than [`MAX_GAP`] ahead: counted as a resync, its values not used
+    /// (re-based on if the next record follows it).
+    Jump,
     /// The stream restarted; this record is the new baseline. (A record numbered 1 after a
     /// reset re-bases too, but as [`SeqEvent::First`]: that restart was expected.)
     Resync,
@@ -51,20 +62,21 @@ impl SeqEvent {
 
     /// The record was not seen before (newest or late); only duplicates are not.
     pub const fn is_distinct(self) -> bool {
-        !matches!(self, SeqEvent::Duplicate)
+        !matches!(self, SeqEvent::Duplicate | SeqEvent::Jump)
     }
 }
 
 /// Counts kept by a [`SequenceTracker`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SeqCounts {
-    /// Records skipped by the sequence and not (yet) arrived late.
+    /// Records skipped by the sequence (at most [`MAX_GAP`] at a time) and not (yet) arrived
+    /// late.
     pub lost: u64,
     /// Records seen twice.
     pub duplicate: u64,
     /// Records that arrived after a newer one (late or stale).
     pub out_of_order: u64,
-    /// Times the tracker re-based on a restarted stream.
+    /// Times the tracker re-based on a restarted stream, or met a wild jump.
     pub resyncs: u64,
 }
 
@@ -81,6 +93,8 @@ pub struct SequenceTracker {
     /// A start was sent: a record numbered 1 begins the new stream.
     expect_new_stream: bool,
     first: Option<u32>,
+    /// A wild jump's sequence number, until the next record says whether it was one.
+    jump_to: Option<u32>,
     counts: SeqCounts,
 }
 
@@ -115,6 +129,7 @@ impl SequenceTracker {
         self.backward_run = 0;
         self.expect_new_stream = true;
         self.first = None;
+        self.jump_to = None;
     }
 
     /// The newest sequence number seen since the last reset.
@@ -137,6 +152,7 @@ impl SequenceTracker {
         self.known = 1;
         self.backward_run = 0;
         self.first = Some(seq);
+        self.jump_to = None;
     }
 
     /// Classify `seq` and update the counts.
@@ -154,6 +170,18 @@ impl SequenceTracker {
                 self.rebase(seq);
                 return SeqEvent::First;
             }
+        }
+        if let Some(j) = self.jump_to.take() {
+            if (1..=RESYNC_AFTER as i32).contains(&seq_delta(seq, j)) {
+                // The jump was real: the stream goes on from there (already counted).
+                self.rebase(seq);
+                return SeqEvent::Resync;
+            }
+        }
+        if d > 0 && d as u32 > MAX_GAP {
+            self.counts.resyncs += 1;
+            self.jump_to = Some(seq);
+            return SeqEvent::Jump;
         }
         if d > 0 {
             let d = d as u32;

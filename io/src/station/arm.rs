@@ -32,7 +32,8 @@ pub struct ArmSample {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StationCounters {
     pub periods: u64,
-    /// Periods whose drive answers were not all in by the deadline.
+    /// Periods whose drive answers were not all in by the deadline, not counting drives
+    /// already latched silent (their fault is reported once, not every period after).
     pub late_answers: u64,
     /// Periods without a new force record.
     pub force_missing: u64,
@@ -350,11 +351,17 @@ impl ArmStation {
 
     fn read_sample(&mut self) -> ArmSample {
         let fresh = self.answered();
-        if !fresh {
+        // A drive already known silent (PDOs stale, heartbeat lost, failed: latched, its
+        // drives stopped) is not late every period after: only the ones expected to answer.
+        let expected_answered = self.master.nodes().all(|n| {
+            let silent = n.stop.pdo_stale || n.stop.heartbeat_lost || n.stop.node_failed || n.phase != NodePhase::Operational;
+            silent || self.node_answered(n)
+        });
+        if !expected_answered && !self.answer_fault {
             self.counters.late_answers += 1;
-            if self.strict && self.armed {
-                self.answer_fault = true;
-            }
+        }
+        if !fresh && self.strict && self.armed {
+            self.answer_fault = true;
         }
         let mut s = ArmSample { drives_fresh: fresh, force: self.last.force, ..ArmSample::default() };
         for (i, n) in self.master.nodes().enumerate() {

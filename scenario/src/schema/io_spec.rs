@@ -105,8 +105,11 @@ pub struct DrivesSpec {
     pub pdo_timeout: f64,
     /// Torque command saturation, ‰ of rated torque.
     pub torque_limit: i16,
-    /// Simulated drives only (a real drive reports 0x6076): rated torque, N·m.
-    pub rated_torque: f64,
+    /// Rated torque, N·m: what simulated drives report in 0x6076 (default 20), and for real
+    /// drives the value used only by a drive without 0x6076 (a drive that has it is taken at
+    /// its word; without either, that drive fails start-up).
+    #[serde(default)]
+    pub rated_torque: Option<f64>,
     /// Simulated drives only: at this time (s), drive `fault_drive` faults (EMCY 0x2310).
     #[serde(default)]
     pub fault_at: Option<f64>,
@@ -130,7 +133,7 @@ impl Default for DrivesSpec {
             heartbeat_timeout: 0.03,
             pdo_timeout: 0.03,
             torque_limit: 1000,
-            rated_torque: 20.0,
+            rated_torque: None,
             fault_at: None,
             fault_drive: 0,
         }
@@ -158,6 +161,13 @@ pub struct NetFtSpec {
     pub address: Option<String>,
     #[serde(default)]
     pub calibration: CalibrationKind,
+    /// Hardware mode: the web server for `calibration = "http"` (default: the sensor's
+    /// address, port 80) and the TCP command interface for `"tcp"` (default port 49151), as
+    /// `ip:port` — a sensor behind NAT or a port forward has them elsewhere.
+    #[serde(default)]
+    pub http: Option<String>,
+    #[serde(default)]
+    pub calinfo: Option<String>,
     #[serde(default = "default_counts")]
     pub counts_per_force: f64,
     #[serde(default = "default_counts")]
@@ -183,6 +193,8 @@ impl Default for NetFtSpec {
         NetFtSpec {
             address: None,
             calibration: CalibrationKind::Given,
+            http: None,
+            calinfo: None,
             counts_per_force: default_counts(),
             counts_per_torque: default_counts(),
             timeout: default_netft_timeout(),
@@ -238,7 +250,15 @@ fn address(field: &str, a: &Option<String>, required: bool) -> Result<Option<Soc
     }
 }
 
+/// The rated torque simulated drives report when the scenario gives none, N·m.
+pub const SIM_RATED_TORQUE: f64 = 20.0;
+
 impl DrivesSpec {
+    /// What simulated drives report in 0x6076, N·m.
+    pub fn sim_rated_torque(&self) -> f64 {
+        self.rated_torque.unwrap_or(SIM_RATED_TORQUE)
+    }
+
     pub fn signs(&self) -> Vec<f64> {
         self.sign.clone().unwrap_or_else(|| vec![1.0; self.nodes.len()])
     }
@@ -254,9 +274,24 @@ impl DrivesSpec {
     }
 }
 
+/// The Net F/T's web port and TCP command (READCALINFO) port.
+pub const NETFT_HTTP_PORT: u16 = 80;
+pub const NETFT_CALINFO_PORT: u16 = 49151;
+
 impl NetFtSpec {
     pub fn sensor(&self, hardware: bool) -> Result<Option<SocketAddr>, ParamError> {
         address("netft.address", &self.address, hardware)
+    }
+
+    /// Hardware mode: the web and TCP calibration endpoints, as given or on the sensor's
+    /// address at the standard ports.
+    pub fn calibration_endpoints(&self) -> Result<(Option<SocketAddr>, Option<SocketAddr>), ParamError> {
+        let sensor = self.sensor(false)?;
+        let or_port = |given: Option<SocketAddr>, port: u16| given.or_else(|| sensor.map(|a| SocketAddr::new(a.ip(), port)));
+        Ok((
+            or_port(address("netft.http", &self.http, false)?, NETFT_HTTP_PORT),
+            or_port(address("netft.calinfo", &self.calinfo, false)?, NETFT_CALINFO_PORT),
+        ))
     }
 }
 
@@ -307,7 +342,12 @@ impl AgentIoSpec {
         }
         check_timeout("drives.heartbeat_timeout", d.heartbeat_timeout)?;
         check_timeout("drives.pdo_timeout", d.pdo_timeout)?;
-        check_positive("drives.rated_torque", d.rated_torque)?;
+        if let Some(r) = d.rated_torque {
+            check_positive("drives.rated_torque", r)?;
+            if !(r <= 1e6) {
+                return Err(ParamError { field: "drives.rated_torque".into(), message: format!("N·m, at most 1e6; got {r}") });
+            }
+        }
         // The drives watch the master's heartbeat for three of its periods (0x1016, ≤ 65535 ms).
         if d.heartbeat_ms == 0 || d.heartbeat_ms > 20_000 || f64::from(d.heartbeat_ms) * 1e-3 >= d.heartbeat_timeout {
             return Err(ParamError {
@@ -330,9 +370,6 @@ impl AgentIoSpec {
         if let Some(t) = d.fault_at {
             check_positive("drives.fault_at", t)?;
         }
-        if !(d.rated_torque <= 1e6) {
-            return Err(ParamError { field: "drives.rated_torque".into(), message: format!("N·m, at most 1e6; got {}", d.rated_torque) });
-        }
         match d.transport {
             CanTransportKind::Socketcan if d.interface.as_deref().is_none_or(str::is_empty) => {
                 return Err(ParamError { field: "drives.interface".into(), message: "SocketCAN needs an interface, e.g. \"can0\"".into() })
@@ -352,6 +389,7 @@ impl AgentIoSpec {
         check_timeout("startup_timeout", self.startup_timeout)?;
         if let Some(f) = &self.netft {
             f.sensor(hardware)?;
+            f.calibration_endpoints()?;
             check_positive("netft.counts_per_force", f.counts_per_force)?;
             check_positive("netft.counts_per_torque", f.counts_per_torque)?;
             check_timeout("netft.timeout", f.timeout)?;
