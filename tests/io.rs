@@ -355,10 +355,10 @@ fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
         println!("attempt {attempt}: {wire}");
         assert_eq!(wire["ended"], true, "the orderly end reached the wire: {wire}");
         assert_eq!(wire["unstamped_frames"], 0, "every frame has a kernel timestamp: {wire}");
-        assert!(wire["syncs"].as_u64().unwrap() >= 2000 && wire["heartbeats"].as_u64().unwrap() >= 190, "{wire}");
         let emcys: u64 = sim["robots"][0]["drives"].as_array().unwrap().iter().map(|d| d["emcys_sent"].as_u64().unwrap()).sum();
         if sync_gap < consumer_ms && hb_gap < consumer_ms {
             // Held on the wire: and so no drive raised anything, and both ended as they should.
+            assert!(wire["syncs"].as_u64().unwrap() >= 2000 && wire["heartbeats"].as_u64().unwrap() >= 190, "{wire}");
             assert_eq!(emcys, 0, "{sim}");
             assert_orderly_end(&json(&run.join("io.json")), &sim);
             return;

@@ -118,3 +118,21 @@ fn a_drive_without_0x1016_ends_pre_operational_with_no_consumer_to_switch_off() 
     assert!(b.drives.iter().all(|d| d.nmt_state() == NmtState::PreOperational && d.state() == PowerState::SwitchOnDisabled));
     assert_eq!(silence(&mut b), Vec::<u16>::new());
 }
+
+#[test]
+fn a_drive_that_failed_during_the_run_is_released_too_and_every_outcome_is_reported() {
+    use cohort_io::cia402::cob::{nmt_frame, NmtCommand};
+    use cohort_io::cia402::{NodeFailure, NodePhase};
+    let mut b = running_bus(&[]);
+    // Node 2 is sent to pre-operational behind the master's back: it fails, still watching.
+    b.inject_to_drives(nmt_frame(NmtCommand::PreOperational, 2));
+    b.run(30);
+    assert_eq!(b.master.node(1).unwrap().phase, NodePhase::Failed(NodeFailure::LeftOperational(NmtState::PreOperational)));
+    b.master.end();
+    b.run_until(3000, |b| b.master.ended()).expect("the end finishes");
+    assert_eq!(b.drives[1].od().get(od::CONSUMER_HEARTBEAT_TIME, 1), 0, "the failed drive's watch is off too");
+    assert_eq!(b.master.node(0).unwrap().consumer_off, Some(true));
+    assert_eq!(b.master.node(1).unwrap().consumer_off, Some(true));
+    let codes = silence(&mut b);
+    assert_eq!(codes, Vec::<u16>::new(), "no drive speaks once the master is gone");
+}

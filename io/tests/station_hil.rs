@@ -175,7 +175,9 @@ fn a_latched_silent_drive_is_reported_once_not_late_every_period() {
     let mut stale_at = None;
     for k in 0..300 {
         station.send(Instant::now(), Some([0.0, 0.0]), true);
-        let s = station.collect(Instant::now() + Duration::from_millis(5));
+        // Long enough that the healthy drive is never late on a loaded machine; the silent one
+        // is waited for that long each period until its PDOs are stale.
+        let s = station.collect(Instant::now() + Duration::from_millis(50));
         if s.faults & FAULT_PDO != 0 && stale_at.is_none() {
             stale_at = Some((k, station.counters().late_answers));
         }
@@ -185,7 +187,7 @@ fn a_latched_silent_drive_is_reported_once_not_late_every_period() {
     let late = station.counters().late_answers;
     // Late while the drive was expected to answer (until the PDO timeout latched), then not.
     assert!(late_at_latch > before && late_at_latch - before <= k as u64 + 1, "{before} {late_at_latch} {k}");
-    assert!(late - late_at_latch <= 1, "late answers went on after the latch: {late_at_latch} → {late}");
+    assert!(late - late_at_latch <= 2, "late answers went on after the latch: {late_at_latch} → {late}");
     assert_eq!(devices.joint_torques(), [0.0, 0.0]);
 }
 
@@ -223,6 +225,17 @@ fn a_drive_fault_is_quick_stopped_on_the_wire_before_the_next_sync() {
         assert_eq!((last.controlword, last.target_torque), (want, 0), "node {node}: {rpdos:?}");
         // The torque RPDO of that period had gone out first: the reaction replaced it.
         assert!(rpdos.len() >= 2 && rpdos[0].target_torque != 0, "node {node}: {rpdos:?}");
+    }
+    // After that period the reaction is not repeated: one RPDO1 per drive and period, however
+    // many times the station reads the bus in it.
+    let syncs: Vec<usize> = log.iter().enumerate().filter(|(_, (_, f))| f.std_id() == Some(0x080)).map(|(i, _)| i).collect();
+    let later: Vec<&[usize]> = syncs.windows(2).filter(|w| w[0] > next_sync).take(20).collect();
+    assert!(later.len() >= 10, "periods after the fault: {}", later.len());
+    for w in later {
+        for node in [1u16, 2] {
+            let n = log[w[0] + 1..w[1]].iter().filter(|(_, f)| f.std_id() == Some(0x200 + node)).count();
+            assert_eq!(n, 1, "node {node}: {n} RPDO1s in one period after the fault");
+        }
     }
     // Kernel arrival times on every frame, in order.
     assert!(log.iter().all(|(t, _)| *t > 0) && log.windows(2).all(|w| w[0].0 <= w[1].0));

@@ -422,7 +422,15 @@ fn io_summary(out: &Path) {
         println!("io: {n} ticks skipped after a stall (only the newest tick is served to real drives)");
     }
     if let Some(n) = io["periods_bridged"].as_u64().filter(|&n| n > 0) {
-        println!("io: {n} periods with no tick bridged by the IO process (SYNC and heartbeat went on with the held torques)");
+        let stopped = io["periods_bridged_stopped"].as_u64().unwrap_or(0);
+        println!(
+            "io: {n} periods with no tick bridged by the IO process (SYNC and heartbeat went on with the held torques{})",
+            if stopped > 0 {
+                format!("; {stopped} of them past the drives' watch time, with the robots quick-stopped")
+            } else {
+                String::new()
+            }
+        );
     }
     for a in io["agents"].as_array().cloned().unwrap_or_default() {
         let faults: Vec<String> =

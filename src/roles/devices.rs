@@ -221,7 +221,7 @@ mod tests {
                 netft_http: Some(closed),
                 netft_calinfo: Some(closed),
             };
-            let err = station_config(&spec, &e, false).err().expect("nothing answers there");
+            let err = station_config(&spec, &e, false).expect_err("nothing answers there");
             assert!(err.contains(&want) && err.starts_with(&format!("Net F/T {rdt}: calibration from")), "{err}");
         }
     }

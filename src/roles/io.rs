@@ -93,10 +93,18 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         log::warn!("io: {r}; carrying on");
     }
     // Every robot comes up together: no robot's drives wait out another's start-up.
-    {
+    // A failure ends every robot's drives that did come up, in order, before it is reported.
+    let end_all = |served: &mut Vec<Served>| {
+        let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
+        cohort_io::station::end_together(&mut stations, period);
+    };
+    let up = {
         let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
         cohort_io::station::bring_up_together(&mut stations, period, startup)
-            .map_err(|(i, why)| format!("agent {}: {why}", plan.agents[i].agent))?;
+    };
+    if let Err((i, why)) = up {
+        end_all(&mut served);
+        return Err(format!("agent {}: {why}", plan.agents[i].agent));
     }
     for s in served.iter_mut() {
         if args.lockstep {
@@ -106,7 +114,13 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             s.station.set_strict(hil);
         }
     }
-    ready.notify().map_err(|e| format!("ready: {e:?}"))?;
+    if let Err(e) = ready.notify() {
+        end_all(&mut served);
+        return Err(format!("ready: {e:?}"));
+    }
+    // Torques are held through periods with no tick for at most the drives' own watch on
+    // the master (3 heartbeat periods): past it the IO process quick-stops them itself.
+    let bridge_hold = specs.iter().flatten().map(|s| Duration::from_millis(3 * u64::from(s.drives.heartbeat_ms))).min().unwrap_or(period);
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
     // Real drives are on the period's clock: a command the scheduler saw but that has not
@@ -122,7 +136,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut last_tick = 0u64;
     // When SYNC last went out, and the periods the IO process ran on its own between ticks.
     let mut last_sent = Instant::now();
-    let mut bridged = 0u64;
+    let mut last_tick_at = Instant::now();
+    let (mut bridged, mut bridged_stopped) = (0u64, 0u64);
     // Whatever ends the loop (the stop tick, or an error), the drives are quick-stopped and
     // the report is written.
     let mut serve = || -> Result<(), String> {
@@ -169,6 +184,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     s.station.send(now, s.held, s.enabled);
                 }
                 last_sent = now;
+                last_tick_at = now;
                 let answers_by = now + if args.lockstep { LOCKSTEP_DEVICE_WAIT } else { period };
                 for s in served.iter_mut() {
                     let sample = s.station.collect(answers_by);
@@ -212,14 +228,21 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     s.station.keep_alive(now);
                 }
                 last_sent = now;
-            } else if !got && !args.lockstep && now >= last_sent + period {
-                // Real time, and no tick for a whole period (the scheduler stalled, or the run
-                // is ending): the bus goes on with the held torques, counted.
+            } else if !got && !args.lockstep && now >= last_sent + period * 3 / 2 {
+                // Real time, and no tick for a period and a half (the scheduler stalled, or the
+                // run is ending): the bus goes on with the held torques, counted — for as long
+                // as the drives would wait themselves, then with a quick stop.
+                let stopped = now.saturating_duration_since(last_tick_at) > bridge_hold;
                 for s in served.iter_mut() {
-                    s.station.keep_alive_holding(now, s.held, s.enabled);
+                    if stopped {
+                        s.station.keep_alive_holding(now, None, false);
+                    } else {
+                        s.station.keep_alive_holding(now, s.held, s.enabled);
+                    }
                 }
                 last_sent = now;
                 bridged += 1;
+                bridged_stopped += u64::from(stopped);
             }
         }
     };
@@ -243,7 +266,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         }
     }
     window.write(&args.out, "io");
-    let written = write_report(args, &served, (plant_late, skipped, bridged));
+    let written = write_report(args, &served, (plant_late, skipped, bridged, bridged_stopped));
     result.and(written)
 }
 
@@ -320,13 +343,14 @@ fn drive_end_json(d: &cohort_io::station::DriveEnd) -> serde_json::Value {
         "nmt": d.nmt.map(nmt_state_name),
         "phase": d.phase.to_string(),
         "watches_master": d.watches_master,
+        "consumer_off": d.consumer_off,
     })
 }
 
 /// `late`: ticks the plant's state came late for (HIL), ticks skipped after a stall, and
 /// periods the IO process bridged on its own while no tick came.
-fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64)) -> Result<(), String> {
-    let (plant_late, skipped, bridged) = late;
+fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64, u64)) -> Result<(), String> {
+    let (plant_late, skipped, bridged, bridged_stopped) = late;
     let mut agents = Vec::new();
     for s in served {
         let c = s.station.counters();
@@ -363,6 +387,13 @@ fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64)
             if !left_defined && !matches!(d.phase, cohort_io::cia402::NodePhase::Failed(_)) {
                 log::warn!("io: agent {}: {}", s.agent, drive_end_words(&d));
             }
+            if d.consumer_off == Some(false) {
+                log::warn!(
+                    "io: agent {}: node {} did not acknowledge 0x1016:01 = 0: it may still watch the master's heartbeat",
+                    s.agent,
+                    d.node
+                );
+            }
         }
         if s.events_dropped > 0 {
             log::warn!("io: agent {}: {} more device events not kept", s.agent, s.events_dropped);
@@ -390,11 +421,11 @@ fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64)
             "events_dropped": s.events_dropped,
             "drives_at_end": s.station.drive_states().iter().map(drive_end_json).collect::<Vec<_>>(),
             "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "packets_sent": c.can.packets_sent, "packets_received": c.can.packets_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "seq_gaps": c.can.seq_gaps, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors, "dropped": c.can.dropped},
-            "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped},
+            "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped, "fault_reactions": c.master.fault_reactions},
             "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
-    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "agents": agents});
+    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "periods_bridged_stopped": bridged_stopped, "agents": agents});
     let path = args.out.join("io.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }

@@ -5,7 +5,9 @@ use std::io;
 use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, SocketAddrV4, SocketAddrV6, UdpSocket};
 use std::os::fd::AsRawFd;
 
-/// Asks the kernel to stamp every datagram `socket` receives.
+/// Asks the kernel to stamp every datagram `socket` receives. The kernel switches its
+/// receive stamping on asynchronously: a datagram that arrives in the first moments after may
+/// be stamped when it is read instead (enable it before the traffic that is measured).
 pub fn enable(socket: &UdpSocket) -> io::Result<()> {
     let on: libc::c_int = 1;
     // SAFETY: a valid socket and an int option of the right size.
@@ -83,6 +85,8 @@ mod tests {
         let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
         enable(&rx).unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        // Stamping is switched on asynchronously: let it take effect first.
+        std::thread::sleep(std::time::Duration::from_millis(100));
         let before = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
         tx.send_to(b"abc", rx.local_addr().unwrap()).unwrap();
         std::thread::sleep(std::time::Duration::from_millis(50));

@@ -362,7 +362,9 @@ impl Master {
         let mut sent = 0;
         for i in 0..self.nodes.len() {
             let n = &self.nodes[i];
-            let stale = n.status.last_controlword != controlword::QUICK_STOP || n.status.last_target_permille != 0;
+            // Only an RPDO that could still apply torque is replaced: a drive already sent quick
+            // stop, or a disable / fault controlword, is left to this period's cyclic one.
+            let stale = n.status.last_target_permille != 0 || n.status.last_controlword == controlword::ENABLE_OPERATION;
             if n.running() && self.goal(i) == PowerGoal::QuickStop && stale {
                 self.send_rpdo(i, out);
                 self.counters.fault_reactions += 1;
@@ -421,6 +423,7 @@ impl Node {
             last_target_permille: 0,
             commanded_nm: 0.0,
             watches_master: true,
+            consumer_off: None,
             rated_torque_configured: false,
         };
         Self {

@@ -1,7 +1,8 @@
 //! The master's orderly end of a run, so that drives are left in a defined state and raise
 //! nothing once the master is gone (docs/protocols.md, End of a run):
 //!
-//! 1. **Quick stop** (controlword 0x02, torque 0) until no drive is in operation enabled;
+//! 1. **Quick stop** (controlword 0x02, torque 0) until no drive is in operation enabled and
+//!    none in quick stop active still turns (its ramp is not cut short);
 //! 2. **Disable voltage** (0x00) until every drive is in switch on disabled (power stage off;
 //!    a holding brake, if any, engages);
 //! 3. **Consumer off**: 0x1016:01 = 0 by SDO, so the drive stops watching the master's heartbeat
@@ -11,11 +12,13 @@
 //!    to confirm it, then reports each drive's last power and NMT state ([`MasterEvent::Ended`]).
 //!
 //! Each stage waits at most [`END_STAGE_TIMEOUT`] for the drives' answers, then goes on (a
-//! drive that did not follow is reported as last seen). Failed nodes are left alone.
+//! drive that did not follow is reported as last seen). A node that failed (but did not
+//! reboot: it lost the configuration, consumer included) gets stages 3 and 4 too, best effort;
+//! it is not waited for.
 
 use super::cob::{nmt_frame, NmtCommand, NmtState};
 use super::master::Master;
-use super::master_types::{MasterEvent, NodePhase};
+use super::master_types::{MasterEvent, NodeFailure, NodePhase};
 use super::od;
 use super::power::{PowerGoal, PowerState};
 use super::sdo_client::SdoJob;
@@ -24,6 +27,9 @@ use std::time::Duration;
 
 /// Longest wait for the drives in each stage of the end.
 pub const END_STAGE_TIMEOUT: Duration = Duration::from_millis(500);
+/// A drive in quick stop active turning slower than this (rad/s at the motor) has stopped:
+/// disabling the power stage then does not cut its deceleration ramp short.
+pub const END_STANDSTILL_RAD_S: f64 = 0.05;
 
 /// Where the end is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,25 +83,40 @@ impl Master {
         let since = *e.since.get_or_insert(now);
         let timed_out = now.saturating_sub(since) >= END_STAGE_TIMEOUT;
         let running = |p: NodePhase| matches!(p, NodePhase::Starting | NodePhase::Operational);
-        let states = || self.nodes.iter().filter(|n| running(n.status.phase)).map(|n| n.status.feedback.state);
+        // Failed nodes that may still watch the master: released too, not waited for.
+        let release = |p: NodePhase| running(p) || matches!(p, NodePhase::Failed(f) if f != NodeFailure::Rebooted);
+        let states =
+            || self.nodes.iter().filter(|n| running(n.status.phase)).map(|n| (n.status.feedback.state, n.status.feedback.velocity_rad_s));
         let next = match e.stage {
             // At least one step of quick stop goes out before anything else.
-            EndStage::QuickStop if now > since && (timed_out || states().all(|s| s != Some(PowerState::OperationEnabled))) => {
+            EndStage::QuickStop
+                if now > since
+                    && (timed_out
+                        || states().all(|(s, v)| {
+                            s != Some(PowerState::OperationEnabled)
+                                && (s != Some(PowerState::QuickStopActive) || v.abs() < END_STANDSTILL_RAD_S)
+                        })) =>
+            {
                 Some(EndStage::Disable)
             }
-            EndStage::Disable if timed_out || states().all(|s| matches!(s, Some(PowerState::SwitchOnDisabled | PowerState::Fault))) => {
-                for n in self.nodes.iter_mut().filter(|n| running(n.status.phase) && n.status.watches_master) {
+            EndStage::Disable
+                if timed_out || states().all(|(s, _)| matches!(s, Some(PowerState::SwitchOnDisabled | PowerState::Fault))) =>
+            {
+                for n in self.nodes.iter_mut().filter(|n| release(n.status.phase) && n.status.watches_master) {
                     n.sdo.push(SdoJob::write_u32(od::CONSUMER_HEARTBEAT_TIME, 1, 0));
+                    n.status.consumer_off = Some(false);
                 }
                 Some(EndStage::ConsumerOff)
             }
             EndStage::ConsumerOff if timed_out || self.nodes.iter().all(|n| n.sdo.is_idle()) => {
-                for n in self.nodes.iter_mut().filter(|n| running(n.status.phase)) {
+                for n in self.nodes.iter_mut().filter(|n| release(n.status.phase)) {
                     out.push(nmt_frame(NmtCommand::PreOperational, n.cfg.node_id));
-                    n.status.phase = NodePhase::Ended;
                     n.sdo.clear();
-                    // What its heartbeat says from now on is the confirmation.
-                    n.status.nmt_state = None;
+                    if running(n.status.phase) {
+                        n.status.phase = NodePhase::Ended;
+                        // What its heartbeat says from now on is the confirmation.
+                        n.status.nmt_state = None;
+                    }
                 }
                 Some(EndStage::PreOperational)
             }

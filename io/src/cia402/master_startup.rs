@@ -66,6 +66,10 @@ impl Master {
     pub(super) fn completed(&mut self, i: usize, now: Duration, done: SdoCompletion, out: &mut Vec<CanFrame>) {
         let n = &mut self.nodes[i];
         if n.status.phase != NodePhase::Configuring {
+            // The orderly end's one transfer: its outcome is reported.
+            if self.ending.is_some() && done.job.index == od::CONSUMER_HEARTBEAT_TIME && done.job.sub == 1 {
+                n.status.consumer_off = Some(done.outcome.is_ok());
+            }
             return;
         }
         let (index, sub, outcome) = (done.job.index, done.job.sub, done.outcome);

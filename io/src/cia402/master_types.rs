@@ -201,10 +201,13 @@ pub struct NodeStatus {
     pub last_target_permille: i16,
     /// Torque asked for by `set_torque`, N·m.
     pub commanded_nm: f64,
-    /// The drive watches the master's heartbeat itself (0x1016 and 0x6007 accepted): if the
-    /// master dies it stops on its own. `false` for a drive without those objects: only the
-    /// master's supervision and the runtime's stop protect it.
+    /// The drive watches the master's heartbeat itself (it accepted 0x1016): if the master
+    /// dies it stops on its own. `false` for a drive without 0x1016: only the master's
+    /// supervision and the runtime's stop protect it.
     pub watches_master: bool,
+    /// The orderly end's 0x1016:01 = 0: `Some(true)` acknowledged, `Some(false)` refused or
+    /// unanswered, `None` not sent (no end yet, or a drive without 0x1016).
+    pub consumer_off: Option<bool>,
     /// The rated torque came from the configuration (the drive has no 0x6076).
     pub rated_torque_configured: bool,
 }

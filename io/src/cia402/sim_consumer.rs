@@ -3,9 +3,10 @@
 //!
 //! 0x1016 sub 1 names one producer (bits 16..=23, the master's node id) and a time in ms
 //! (bits 0..=15); node id 0 or above 127, or time 0, means unused (the default: nothing is
-//! consumed). As in CiA 301, the consumer runs in every NMT state after boot-up
-//! (pre-operational, operational, stopped): its timer starts when 0x1016 is written or the
-//! NMT state changes, and restarts at every heartbeat from the producer, so a master that
+//! consumed). The consumer runs in pre-operational and operational (CiA 301 has it in every
+//! state after boot-up; in stopped a drive sends no EMCY, so it is left out here): its timer
+//! starts when 0x1016 is written or the NMT state changes (a simplification: CiA 301 starts
+//! it at the producer's first heartbeat), and restarts at every heartbeat from the producer, so a master that
 //! never sends one is caught too — and a master that ends a run without switching the
 //! consumer off (0x1016:01 = 0) leaves drives that raise EMCY 0x8130 once it is gone. More
 //! than the consumer time without one is a loss, acted on once:
@@ -58,7 +59,7 @@ impl SimDrive {
     /// state changes and when 0x1016 is written.
     pub(super) fn consumer_arm(&mut self, now: Duration) {
         self.consumer.monitor = match (self.nmt, self.consumer_entry()) {
-            (NmtState::Operational | NmtState::PreOperational | NmtState::Stopped, Some((_, ms))) => {
+            (NmtState::Operational | NmtState::PreOperational, Some((_, ms))) => {
                 let mut m = HeartbeatMonitor::new(Duration::from_millis(ms as u64));
                 m.arm(now);
                 Some(m)

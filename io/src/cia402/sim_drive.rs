@@ -12,7 +12,7 @@
 //! fault, EMCY), heartbeat loss, silence, malformed frames.
 //!
 //! Master heartbeat lost (0x1016 sub 1 = master node id << 16 | ms, written by the master at
-//! start-up): in any NMT state after boot-up, more than that time without a heartbeat from
+//! start-up): in pre-operational or operational, more than that time without a heartbeat from
 //! that node (counted from the write or the last NMT change, so a master that never sends one
 //! is caught) applies
 //! 0x6007 once — 3 quick stop (→ quick stop active), 2 disable voltage (→ switch-on

@@ -31,6 +31,8 @@ pub struct WireReport {
 #[derive(Debug, Clone, Default)]
 pub struct WireMonitor {
     drives: Vec<u8>,
+    /// Drives sent an NMT command other than start since the first start.
+    released: Vec<u8>,
     last_sync: Option<u64>,
     last_heartbeat: Option<u64>,
     report: WireReport,
@@ -65,9 +67,18 @@ impl WireMonitor {
                         self.last_heartbeat = Some(t);
                     }
                     NmtCommand::Start => {}
+                    // The end: every drive told to leave operational (one command to all, or
+                    // one each); a single drive re-configured during the run is not the end.
                     _ if self.measuring() => {
-                        self.gaps_until(t);
-                        self.report.end_ns = Some(t);
+                        if node == 0 {
+                            self.released = self.drives.clone();
+                        } else if !self.released.contains(&node) {
+                            self.released.push(node);
+                        }
+                        if self.drives.iter().all(|d| self.released.contains(d)) {
+                            self.gaps_until(t);
+                            self.report.end_ns = Some(t);
+                        }
                     }
                     _ => {}
                 }
@@ -140,7 +151,10 @@ mod tests {
             // The drives' own heartbeats are not the master's.
             w.on_frame(Some(t), &heartbeat_frame(2, NmtState::Operational));
         }
-        w.on_frame(Some(620 * ms), &nmt_frame(NmtCommand::PreOperational, 1));
+        // Node 1 alone is not the end; node 2 too is.
+        w.on_frame(Some(619 * ms), &nmt_frame(NmtCommand::PreOperational, 1));
+        assert_eq!(w.report(619 * ms).end_ns, None);
+        w.on_frame(Some(620 * ms), &nmt_frame(NmtCommand::PreOperational, 2));
         // After the end nothing counts either.
         w.on_frame(Some(900 * ms), &sync_frame());
         let r = w.report(1000 * ms);

@@ -485,6 +485,7 @@ impl ArmStation {
                 nmt: n.nmt_state,
                 phase: n.phase,
                 watches_master: n.watches_master,
+                consumer_off: n.consumer_off,
             })
             .collect()
     }
@@ -499,4 +500,6 @@ pub struct DriveEnd {
     pub phase: NodePhase,
     /// The drive watched the master's heartbeat during the run (it has 0x1016).
     pub watches_master: bool,
+    /// The end's 0x1016:01 = 0 was acknowledged (`None`: not sent).
+    pub consumer_off: Option<bool>,
 }
