@@ -120,6 +120,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     }
     // Torques are held through periods with no tick for at most the drives' own watch on
     // the master (3 heartbeat periods): past it the IO process quick-stops them itself.
+    // A tick more than half a period late: the IO process runs the period itself.
+    let bridge_after = period * 3 / 2;
     let bridge_hold = specs.iter().flatten().map(|s| Duration::from_millis(3 * u64::from(s.drives.heartbeat_ms))).min().unwrap_or(period);
     let mut window = crate::alloc_count::Window::default();
     let poll = args.poll;
@@ -145,7 +147,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             if ticking && args.lockstep {
                 ticks.wait_polling_first(poll, None)?;
             } else if ticking {
-                let until_due = (last_sent + period).saturating_duration_since(Instant::now());
+                // Until a bridged period would be due (never a busy loop: at that point one is).
+                let until_due = (last_sent + bridge_after).saturating_duration_since(Instant::now());
                 ticks.wait_polling_first(poll.min(until_due), Some(until_due))?;
             } else {
                 ticks.wait(Some(period))?;
@@ -228,7 +231,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     s.station.keep_alive(now);
                 }
                 last_sent = now;
-            } else if !got && !args.lockstep && now >= last_sent + period * 3 / 2 {
+            } else if !got && !args.lockstep && now >= last_sent + bridge_after {
                 // Real time, and no tick for a period and a half (the scheduler stalled, or the
                 // run is ending): the bus goes on with the held torques, counted — for as long
                 // as the drives would wait themselves, then with a quick stop.
