@@ -139,7 +139,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     // When SYNC last went out, and the periods the IO process ran on its own between ticks.
     let mut last_sent = Instant::now();
     let mut last_tick_at = Instant::now();
-    let (mut bridged, mut bridged_stopped) = (0u64, 0u64);
+    let (mut bridged, mut bridged_stopped, mut after_last) = (0u64, 0u64, 0u64);
     // Whatever ends the loop (the stop tick, or an error), the drives are quick-stopped and
     // the report is written.
     let mut serve = || -> Result<(), String> {
@@ -235,7 +235,10 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 // Real time, and no tick for a period and a half (the scheduler stalled, or the
                 // run is ending): the bus goes on with the held torques, counted — for as long
                 // as the drives would wait themselves, then with a quick stop.
-                let stopped = now.saturating_duration_since(last_tick_at) > bridge_hold;
+                // After the run's last tick, the periods until the stop are the run ending:
+                // the robots are quick-stopped at once, and it is not a stall.
+                let ended = last_tick + 1 >= args.ticks;
+                let stopped = ended || now.saturating_duration_since(last_tick_at) > bridge_hold;
                 for s in served.iter_mut() {
                     if stopped {
                         s.station.keep_alive_holding(now, None, false);
@@ -244,8 +247,12 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     }
                 }
                 last_sent = now;
-                bridged += 1;
-                bridged_stopped += u64::from(stopped);
+                if ended {
+                    after_last += 1;
+                } else {
+                    bridged += 1;
+                    bridged_stopped += u64::from(stopped);
+                }
             }
         }
     };
@@ -269,7 +276,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         }
     }
     window.write(&args.out, "io");
-    let written = write_report(args, &served, (plant_late, skipped, bridged, bridged_stopped));
+    let written = write_report(args, &served, (plant_late, skipped, [bridged, bridged_stopped, after_last]));
     result.and(written)
 }
 
@@ -350,10 +357,11 @@ fn drive_end_json(d: &cohort_io::station::DriveEnd) -> serde_json::Value {
     })
 }
 
-/// `late`: ticks the plant's state came late for (HIL), ticks skipped after a stall, and
-/// periods the IO process bridged on its own while no tick came.
-fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64, u64)) -> Result<(), String> {
-    let (plant_late, skipped, bridged, bridged_stopped) = late;
+/// `late`: ticks the plant's state came late for (HIL), ticks skipped after a stall, and the
+/// periods the IO process ran on its own while no tick came: bridged (all, and those past the
+/// drives' watch time, quick-stopped), and after the run's last tick.
+fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, [u64; 3])) -> Result<(), String> {
+    let (plant_late, skipped, [bridged, bridged_stopped, after_last]) = late;
     let mut agents = Vec::new();
     for s in served {
         let c = s.station.counters();
@@ -428,7 +436,7 @@ fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, u64,
             "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
-    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "periods_bridged_stopped": bridged_stopped, "agents": agents});
+    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "periods_bridged_stopped": bridged_stopped, "periods_after_last_tick": after_last, "agents": agents});
     let path = args.out.join("io.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }
