@@ -353,6 +353,7 @@ fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
         let wire = &sim["robots"][0]["wire"];
         let (sync_gap, hb_gap) = (wire["sync_gap_max_ms"].as_f64().unwrap(), wire["heartbeat_gap_max_ms"].as_f64().unwrap());
         println!("attempt {attempt}: {wire}");
+        assert!(out.contains("io agent 0: on the wire (drives' kernel timestamps, start to end): longest gap without SYNC"), "{out}");
         assert_eq!(wire["ended"], true, "the orderly end reached the wire: {wire}");
         assert_eq!(wire["unstamped_frames"], 0, "every frame has a kernel timestamp: {wire}");
         let emcys: u64 = sim["robots"][0]["drives"].as_array().unwrap().iter().map(|d| d["emcys_sent"].as_u64().unwrap()).sum();

@@ -466,4 +466,32 @@ fn io_summary(out: &Path) {
             );
         }
     }
+    wire_summary(out);
+}
+
+/// Hardware in the loop, real time: the master's contract as the simulated drives received it
+/// (kernel receive times on their socket, from the first NMT start to the end), from
+/// `devices_sim.json`. (In lock-step, ticks are not wall time: gaps say nothing there.)
+fn wire_summary(out: &Path) {
+    let realtime = std::fs::read_to_string(out.join("timing.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|t| t["mode"] == "Realtime");
+    if !realtime {
+        return;
+    }
+    let Some(sim) =
+        std::fs::read_to_string(out.join("devices_sim.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    else {
+        return;
+    };
+    for r in sim["robots"].as_array().cloned().unwrap_or_default() {
+        let w = &r["wire"];
+        let (Some(sync), Some(hb)) = (w["sync_gap_max_ms"].as_f64(), w["heartbeat_gap_max_ms"].as_f64()) else { continue };
+        println!(
+            "io agent {}: on the wire (drives' kernel timestamps, start to end{}): longest gap without SYNC {sync:.1} ms, without the master's heartbeat {hb:.1} ms",
+            r["agent"],
+            if w["ended"] == true { "" } else { "; the end never reached the drives" }
+        );
+    }
 }
