@@ -17,6 +17,7 @@ mod table;
 
 pub use live::{LiveChannel, LiveError, LiveServer, LiveStats};
 pub use mcap_io::{now_ns, read_mcap, stream_rows, DerivedChannel, LiveSpec, McapRows, RecordError, RecordLayout, RowVisitor};
+pub use open::{open_regular, OpenError};
 pub use repair::{repair_mcap, Repair};
 pub use ring::{row_ring, RowConsumer, RowProducer};
 pub use schema::{layout, ChannelLayout, Column, SchemaError};

@@ -23,7 +23,7 @@ pub enum Repair {
 pub fn repair_mcap(path: &Path) -> Result<Repair, RecordError> {
     let io = |source| RecordError::Io { path: path.to_path_buf(), source };
     let refuse = |message: String| RecordError::McapFile { path: path.to_path_buf(), message };
-    let original = crate::open::open_regular(path).map_err(io)?;
+    let original = crate::open::open_record_file(path).map_err(io)?;
     // The run's writer holds this lock until it has finished the file.
     match original.try_lock() {
         Ok(()) => {}
@@ -54,7 +54,7 @@ fn finished(path: &Path) -> bool {
     use std::io::{Read, Seek, SeekFrom};
     // A footer record (opcode 0x02, 8-byte length, 20 bytes of fields) and the magic.
     let mut tail = [0u8; 37];
-    crate::open::open_regular(path)
+    crate::open::open_record_file(path)
         .and_then(|mut f| {
             if f.metadata()?.len() < 8 + 37 {
                 return Err(std::io::ErrorKind::UnexpectedEof.into());

@@ -27,7 +27,7 @@ pub enum Item<'a> {
 pub fn scan(path: &Path, on: &mut dyn FnMut(Item<'_>) -> Result<(), RecordError>) -> Result<Option<String>, RecordError> {
     let io = |source| RecordError::Io { path: path.to_path_buf(), source };
     let damaged = |e: mcap::McapError| RecordError::McapFile { path: path.to_path_buf(), message: format!("damaged: {e}") };
-    let mut file = crate::open::open_regular(path).map_err(io)?;
+    let mut file = crate::open::open_record_file(path).map_err(io)?;
     let mut magic = [0u8; 8];
     let got = file.read(&mut magic).map_err(io)?;
     if magic[..got] != mcap::MAGIC[..got] || got < mcap::MAGIC.len() {
@@ -84,7 +84,7 @@ pub fn scan(path: &Path, on: &mut dyn FnMut(Item<'_>) -> Result<(), RecordError>
 /// chunk on the way must have a length that agrees with its own fields, and every record a
 /// known opcode; anything else is damage.
 fn tail_is_cut(path: &Path) -> std::io::Result<bool> {
-    let mut f = crate::open::open_regular(path)?;
+    let mut f = crate::open::open_record_file(path)?;
     let len = f.metadata()?.len();
     let mut pos = mcap::MAGIC.len() as u64;
     let mut head = [0u8; 9];

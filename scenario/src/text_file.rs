@@ -1,8 +1,6 @@
-//! Reading a text file a user names, bounded: only a regular file, at most a given size, as
-//! UTF-8. The path is checked before it is opened (a socket cannot be opened, and opening a
-//! device can have effects), then opened without blocking and checked again on the open
-//! descriptor, so a path swapped between the check and the open can neither block the reader
-//! nor fill memory.
+//! Reading a text file a user names, bounded: only a regular file (opened as the record's
+//! files are, [`cohort_record::open_regular`]: never blocking, never a device), at most a
+//! given size, as UTF-8, so no path can block the reader or fill memory.
 
 use std::io::Read;
 use std::path::Path;
@@ -25,15 +23,11 @@ pub enum TextFileError {
 
 /// The text of `path`, a regular file of at most `max` bytes.
 pub fn read_text(path: &Path, max: u64) -> Result<String, TextFileError> {
-    use std::os::unix::fs::OpenOptionsExt;
-    if !std::fs::metadata(path)?.is_file() {
-        return Err(TextFileError::NotRegular);
-    }
-    let file = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY).open(path)?;
+    let file = cohort_record::open_regular(path).map_err(|e| match e {
+        cohort_record::OpenError::NotRegular => TextFileError::NotRegular,
+        cohort_record::OpenError::Io(e) => TextFileError::Io(e),
+    })?;
     let meta = file.metadata()?;
-    if !meta.is_file() {
-        return Err(TextFileError::NotRegular);
-    }
     if meta.len() > max {
         return Err(TextFileError::TooLarge { size: meta.len(), max });
     }

@@ -280,7 +280,7 @@ fn drives(a: &DrivesArgs) -> Result<(), String> {
         .collect();
     println!(
         "{}",
-        serde_json::json!({"device": "drives", "drives": drives, "positions_rad": positions, "enabled": enabled, "torque_nm": torques, "can_malformed": report.link.malformed, "can_frames_received": report.link.frames_received, "wire": report.wire})
+        serde_json::json!({"device": "drives", "drives": drives, "positions_rad": positions, "enabled": enabled, "torque_nm": torques, "can_malformed": report.link.malformed, "can_frames_received": report.link.frames_received, "wire": crate::roles::devices::wire_json(&report.wire)})
     );
     Ok(())
 }

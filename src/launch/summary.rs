@@ -216,8 +216,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, r
     }
     // The plant judged the criteria on the true state, and counted what each robot's actuators
     // held; hardware runs have no plant, so neither.
-    let mut verdict: Option<serde_json::Value> =
-        if with_model { std::fs::read_to_string(out.join("criteria.json")).ok().and_then(|t| serde_json::from_str(&t).ok()) } else { None };
+    let mut verdict: Option<serde_json::Value> = if with_model { run_json(out, "criteria.json") } else { None };
     // What the scheduler counted per agent joins what the plant counted, in criteria.json too.
     if let Some(agents) = verdict.as_mut().and_then(|v| v["agents"].as_array_mut()) {
         for (i, a) in agents.iter_mut().enumerate().take(r.counts.len()) {
@@ -329,7 +328,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, r
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
         .map_err(|e| format!("timing.json: {e}"))?;
 
-    io_summary(out);
+    io_summary(out, mode);
     if !with_model {
         println!(
             "\ncriteria: not judged (hardware mode: no model holds the true state); the devices' readings: {}/io_agent*.csv",
@@ -411,10 +410,14 @@ fn plural(n: u64) -> &'static str {
     }
 }
 
+/// A JSON file the run's processes wrote into `out`, if it is there and parses.
+fn run_json(out: &Path, name: &str) -> Option<serde_json::Value> {
+    std::fs::read_to_string(out.join(name)).ok().and_then(|t| serde_json::from_str(&t).ok())
+}
+
 /// One line per robot the IO process served (from its `io.json`), if it ran.
-fn io_summary(out: &Path) {
-    let Some(io) = std::fs::read_to_string(out.join("io.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-    else {
+fn io_summary(out: &Path, mode: Mode) {
+    let Some(io) = run_json(out, "io.json") else {
         return;
     };
     println!();
@@ -466,23 +469,16 @@ fn io_summary(out: &Path) {
             );
         }
     }
-    wire_summary(out);
+    if mode == Mode::Realtime {
+        wire_summary(out);
+    }
 }
 
 /// Hardware in the loop, real time: the master's contract as the simulated drives received it
 /// (kernel receive times on their socket, from the first NMT start to the end), from
 /// `devices_sim.json`. (In lock-step, ticks are not wall time: gaps say nothing there.)
 fn wire_summary(out: &Path) {
-    let realtime = std::fs::read_to_string(out.join("timing.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|t| t["mode"] == "Realtime");
-    if !realtime {
-        return;
-    }
-    let Some(sim) =
-        std::fs::read_to_string(out.join("devices_sim.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-    else {
+    let Some(sim) = run_json(out, "devices_sim.json") else {
         return;
     };
     for r in sim["robots"].as_array().cloned().unwrap_or_default() {

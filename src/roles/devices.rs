@@ -64,12 +64,15 @@ impl DevicePlan {
                 };
                 // A real sensor serves calibration on its own address (web port 80, TCP
                 // 49151) unless the scenario says where.
-                let (netft_http, netft_calinfo) = match &spec.netft {
+                let (http, calinfo) = match &spec.netft {
                     Some(n) => {
-                        n.calibration_endpoints().map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?
+                        n.calibration_addresses().map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?
                     }
                     None => (None, None),
                 };
+                use cohort_io::netft::calibration::{CALINFO_PORT, HTTP_PORT};
+                let on_sensor = |given: Option<SocketAddr>, port: u16| given.or_else(|| netft.map(|a| SocketAddr::new(a.ip(), port)));
+                let (netft_http, netft_calinfo) = (on_sensor(http, HTTP_PORT), on_sensor(calinfo, CALINFO_PORT));
                 Endpoints { agent, master, drives, netft, netft_http, netft_calinfo }
             } else {
                 let netft = spec.netft.as_ref().map(|_| free_udp()).transpose()?;
@@ -192,6 +195,23 @@ pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::S
         can_peer: e.master.ok_or("no master address")?,
         force,
         wire_log: 0,
+    })
+}
+
+/// The master's contract as simulated drives received it (kernel arrival times), in ms, as
+/// `devices_sim.json` and `cohort device drives` give it.
+pub fn wire_json(w: &cohort_io::cia402::WireReport) -> serde_json::Value {
+    let ms = |ns: u64| ns as f64 * 1e-6;
+    serde_json::json!({
+        "measured_ms": w.start_ns.zip(w.end_ns).map(|(a, b)| ms(b.saturating_sub(a))),
+        "ended": w.end_ns.is_some(),
+        "syncs": w.syncs,
+        "heartbeats": w.heartbeats,
+        "sync_gap_max_ms": ms(w.sync_gap_max_ns),
+        "heartbeat_gap_max_ms": ms(w.heartbeat_gap_max_ns),
+        "sync_gap_at_ms": ms(w.sync_gap_at_ns),
+        "heartbeat_gap_at_ms": ms(w.heartbeat_gap_at_ns),
+        "unstamped_frames": w.unstamped,
     })
 }
 

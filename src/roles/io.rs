@@ -262,10 +262,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let _ = s.out.send_with(|m| m.stop = 1);
     }
     // The orderly end of every robot's drives, together, before anything else can stall.
-    {
-        let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
-        cohort_io::station::end_together(&mut stations, period);
-    }
+    end_all(&mut served);
     for s in served.iter_mut() {
         while let Some(e) = s.station.master().pop_event() {
             if s.events.len() < s.events.capacity() {

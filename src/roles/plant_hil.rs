@@ -175,7 +175,7 @@ impl Hil {
             out.push(serde_json::json!({
                 "agent": r.agent,
                 "drives_at_end": ends,
-                "wire": drives.as_ref().map(|h| wire_json(&h.wire)),
+                "wire": drives.as_ref().map(|h| super::devices::wire_json(&h.wire)),
                 "drives": drives.as_ref().map(|h| h.drives.iter().map(|c| serde_json::json!({"syncs": c.syncs, "rpdos_applied": c.rpdos_applied, "tpdos_sent": c.tpdos_sent, "heartbeats_sent": c.heartbeats_sent, "emcys_sent": c.emcys_sent, "malformed": c.malformed})).collect::<Vec<_>>()),
                 "can_malformed": drives.as_ref().map(|h| h.link.malformed),
                 "netft": sensor.map(|s| serde_json::json!({"records_sent": s.records_sent, "datagrams_sent": s.datagrams_sent, "starts": s.starts, "stops": s.stops})),
@@ -183,20 +183,4 @@ impl Hil {
         }
         serde_json::Value::Array(out)
     }
-}
-
-/// The master's contract as these drives received it (kernel arrival times), in ms.
-fn wire_json(w: &cohort_io::cia402::WireReport) -> serde_json::Value {
-    let ms = |ns: u64| ns as f64 * 1e-6;
-    serde_json::json!({
-        "measured_ms": w.start_ns.zip(w.end_ns).map(|(a, b)| ms(b.saturating_sub(a))),
-        "ended": w.end_ns.is_some(),
-        "syncs": w.syncs,
-        "heartbeats": w.heartbeats,
-        "sync_gap_max_ms": ms(w.sync_gap_max_ns),
-        "heartbeat_gap_max_ms": ms(w.heartbeat_gap_max_ns),
-        "sync_gap_at_ms": ms(w.sync_gap_at_ns),
-        "heartbeat_gap_at_ms": ms(w.heartbeat_gap_at_ns),
-        "unstamped_frames": w.unstamped,
-    })
 }

@@ -19,9 +19,27 @@ where
     T: CanTransport + ?Sized,
     F: FnOnce(Duration, &[CanFrame], &mut Vec<CanFrame>),
 {
+    exchange_observed(transport, now, bufs, |_, _| {}, step)
+}
+
+/// [`exchange`], handing every frame received to `observe` with the transport it came from,
+/// as it is read (to take the transport's receive time of it, say).
+pub fn exchange_observed<T, O, F>(
+    transport: &mut T,
+    now: Duration,
+    bufs: &mut LinkBuffers,
+    mut observe: O,
+    step: F,
+) -> Result<usize, TransportError>
+where
+    T: CanTransport + ?Sized,
+    O: FnMut(&T, &CanFrame),
+    F: FnOnce(Duration, &[CanFrame], &mut Vec<CanFrame>),
+{
     bufs.rx.clear();
     bufs.tx.clear();
     while let Some(f) = transport.try_recv()? {
+        observe(transport, &f);
         bufs.rx.push(f);
     }
     step(now, &bufs.rx, &mut bufs.tx);

@@ -7,7 +7,7 @@ use super::cob::{classify, parse_nmt, Cob, NmtCommand};
 use crate::can::CanFrame;
 
 /// What the tap saw.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WireReport {
     /// Arrival of the first NMT start, and of the NMT command that ended the run (pre-operational,
     /// stop or reset after the start), ns.

@@ -6,7 +6,7 @@
 //! those frames can be kept for tests that check the wire frame by frame.
 
 use crate::can::{CanFrame, CanTransport, CannelloniUdp, TransportCounters};
-use crate::cia402::link::LinkBuffers;
+use crate::cia402::link::{exchange_observed, LinkBuffers};
 use crate::cia402::sim_drive::SimDriveCounters;
 use crate::cia402::{DriveIo, Malformed, SimDrive, SimDriveConfig};
 use crate::cia402::{WireMonitor, WireReport};
@@ -81,33 +81,32 @@ impl DriveHost {
                 // Heartbeats need a step at least every millisecond even on a quiet bus.
                 let _ = link.wait_readable(Duration::from_millis(1));
                 let now = epoch.elapsed();
-                bufs.rx.clear();
-                bufs.tx.clear();
-                while let Ok(Some(f)) = link.try_recv() {
+                // Every frame timed by the kernel, into the wire monitor and the log.
+                let observe = |link: &CannelloniUdp, f: &CanFrame| {
                     let t = link.last_rx_kernel_ns();
-                    wire.on_frame(t, &f);
+                    wire.on_frame(t, f);
                     if frames.len() < log {
-                        frames.push((t.unwrap_or(0), f));
+                        frames.push((t.unwrap_or(0), *f));
                     }
-                    bufs.rx.push(f);
-                }
-                // Injections take effect at a SYNC, just before the drives see it: a fault
-                // queued ahead of SYNC k acts at SYNC k, and its EMCY goes out with the
-                // answers to SYNC k, in every run (reproducible lock-step).
-                if let Some(k) = bufs.rx.iter().position(|f| f.std_id() == Some(SYNC_COB_ID)) {
-                    while let Ok(c) = rx.try_recv() {
-                        apply(&mut sims, c);
-                        let at = frames.len().saturating_sub(bufs.rx.len()) + k;
-                        injected_at.push(at);
+                };
+                let mut injected = Vec::new();
+                let received = exchange_observed(&mut link, now, &mut bufs, observe, |now, frames, tx| {
+                    // Injections take effect at a SYNC, just before the drives see it: a fault
+                    // queued ahead of SYNC k acts at SYNC k, and its EMCY goes out with the
+                    // answers to SYNC k, in every run (reproducible lock-step).
+                    if let Some(k) = frames.iter().position(|f| f.std_id() == Some(SYNC_COB_ID)) {
+                        while let Ok(c) = rx.try_recv() {
+                            apply(&mut sims, c);
+                            injected.push(k);
+                        }
                     }
-                }
-                for d in sims.iter_mut() {
-                    d.step_into(now, &bufs.rx, &mut bufs.tx);
-                }
-                for f in &bufs.tx {
-                    let _ = link.send(f);
-                }
-                let _ = link.flush();
+                    for d in sims.iter_mut() {
+                        d.step_into(now, frames, tx);
+                    }
+                });
+                // Where in the log the SYNC of each injection is.
+                let batch_start = frames.len().saturating_sub(received.unwrap_or(0));
+                injected_at.extend(injected.into_iter().map(|k| batch_start + k));
             }
             let now_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
             HostReport {

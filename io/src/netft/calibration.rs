@@ -15,6 +15,8 @@ use std::time::{Duration, Instant};
 
 /// TCP port of the sensor's command interface.
 pub const CALINFO_PORT: u16 = 49151;
+/// TCP port of the sensor's web server (`/netftapi2.xml`).
+pub const HTTP_PORT: u16 = 80;
 /// Length of a TCP command (READCALINFO is byte 0 = 1, the rest zero).
 pub const CALINFO_REQUEST_LEN: usize = 20;
 /// Length of the READCALINFO reply.

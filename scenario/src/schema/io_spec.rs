@@ -274,24 +274,16 @@ impl DrivesSpec {
     }
 }
 
-/// The Net F/T's web port and TCP command (READCALINFO) port.
-pub const NETFT_HTTP_PORT: u16 = 80;
-pub const NETFT_CALINFO_PORT: u16 = 49151;
-
 impl NetFtSpec {
     pub fn sensor(&self, hardware: bool) -> Result<Option<SocketAddr>, ParamError> {
         address("netft.address", &self.address, hardware)
     }
 
-    /// Hardware mode: the web and TCP calibration endpoints, as given or on the sensor's
-    /// address at the standard ports.
-    pub fn calibration_endpoints(&self) -> Result<(Option<SocketAddr>, Option<SocketAddr>), ParamError> {
-        let sensor = self.sensor(false)?;
-        let or_port = |given: Option<SocketAddr>, port: u16| given.or_else(|| sensor.map(|a| SocketAddr::new(a.ip(), port)));
-        Ok((
-            or_port(address("netft.http", &self.http, false)?, NETFT_HTTP_PORT),
-            or_port(address("netft.calinfo", &self.calinfo, false)?, NETFT_CALINFO_PORT),
-        ))
+    /// The web and TCP calibration endpoints the scenario gives (`netft.http`,
+    /// `netft.calinfo`); where none is given, the sensor's own address at its standard port
+    /// applies (the io crate knows the ports).
+    pub fn calibration_addresses(&self) -> Result<(Option<SocketAddr>, Option<SocketAddr>), ParamError> {
+        Ok((address("netft.http", &self.http, false)?, address("netft.calinfo", &self.calinfo, false)?))
     }
 }
 
@@ -389,7 +381,7 @@ impl AgentIoSpec {
         check_timeout("startup_timeout", self.startup_timeout)?;
         if let Some(f) = &self.netft {
             f.sensor(hardware)?;
-            f.calibration_endpoints()?;
+            f.calibration_addresses()?;
             check_positive("netft.counts_per_force", f.counts_per_force)?;
             check_positive("netft.counts_per_torque", f.counts_per_torque)?;
             check_timeout("netft.timeout", f.timeout)?;
