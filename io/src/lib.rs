@@ -6,4 +6,6 @@ pub mod can;
 pub mod cia402;
 pub mod hil;
 pub mod netft;
+pub mod pose;
+pub mod robot;
 pub mod station;

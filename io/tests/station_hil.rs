@@ -4,16 +4,25 @@
 //! reaching the sample and quick-stopping the drives.
 
 use cohort_io::cia402::{MasterConfig, SimDriveConfig};
-use cohort_io::hil::{DriveCommand, SimArmConfig, SimArmDevices};
+use cohort_io::hil::{DriveCommand, SimRobotConfig, SimRobotDevices};
 use cohort_io::netft::{CountsPerUnit, NetFtConfig, SimClock, SimConfig};
+use cohort_io::robot::RobotCodec;
 use cohort_io::station::{
-    ArmStation, ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig, FAULT_DRIVE, FAULT_PDO,
+    ForceSensorConfig, JointMap, RobotConfig, SensorMount, Station, StationConfig, StationSample, TransportConfig, FAULT_DRIVE, FAULT_PDO,
 };
+use cohort_plant::hosted::Sensing;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 const CPR: u32 = 1 << 20;
 const RATED_MNM: u32 = 20_000;
+const MOUNT: SensorMount = SensorMount { angle: 0.3 };
+
+/// The contact force in the world, as the arm's codec reads it from the sample.
+fn world_force(s: &StationSample) -> [f64; 2] {
+    let Sensing::Arm(o) = RobotCodec::arm(MOUNT).sensing(s) else { unreachable!("an arm senses as one") };
+    [o.contact_force.x, o.contact_force.y]
+}
 
 fn free_port() -> SocketAddr {
     UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap()
@@ -23,29 +32,28 @@ fn joints() -> Vec<JointMap> {
     vec![JointMap { sign: 1.0, gear: 1.0, offset: 0.0 }, JointMap { sign: -1.0, gear: 3.0, offset: 0.2 }]
 }
 
-fn setup() -> (SimArmDevices, ArmStation) {
+fn setup() -> (SimRobotDevices, Station) {
     setup_with_tare(0)
 }
 
-fn setup_with_tare(tare: u32) -> (SimArmDevices, ArmStation) {
+fn setup_with_tare(tare: u32) -> (SimRobotDevices, Station) {
     setup_with(tare, |_| {})
 }
 
-fn setup_with(tare: u32, tune: impl FnOnce(&mut MasterConfig)) -> (SimArmDevices, ArmStation) {
+fn setup_with(tare: u32, tune: impl FnOnce(&mut MasterConfig)) -> (SimRobotDevices, Station) {
     let cal = CountsPerUnit::si(1_000_000.0, 1_000_000.0).unwrap();
     let (master_addr, drives_addr) = (free_port(), free_port());
     let mut sensor = SimConfig::loopback(cal);
     sensor.http_bind = None;
     sensor.calinfo_bind = None;
     sensor.clock = SimClock::External;
-    let mount = SensorMount { angle: 0.3 };
     let drives = [1u8, 2].map(|n| SimDriveConfig { rated_torque_mnm: RATED_MNM, counts_per_rev: CPR, ..SimDriveConfig::new(n) }).to_vec();
-    let devices = SimArmDevices::start(&SimArmConfig {
+    let devices = SimRobotDevices::start(&SimRobotConfig {
         drives,
         joints: joints(),
         can_local: drives_addr,
         can_peer: master_addr,
-        force: Some((sensor, mount)),
+        force: Some((sensor, MOUNT)),
         wire_log: 100_000,
     })
     .unwrap();
@@ -59,23 +67,20 @@ fn setup_with(tare: u32, tune: impl FnOnce(&mut MasterConfig)) -> (SimArmDevices
     tune(&mut master);
     let mut client = NetFtConfig::new(devices.netft_addr().unwrap(), cal);
     client.silence_timeout = Duration::from_millis(500);
-    let cfg = ArmStationConfig {
-        drives: DrivesConfig {
-            transport: TransportConfig::Cannelloni { local: master_addr, remote: drives_addr },
-            master,
-            joints: joints(),
-        },
-        force: Some(ForceSensorConfig { client, mount, tare }),
+    let cfg = StationConfig {
+        transport: TransportConfig::Cannelloni { local: master_addr, remote: drives_addr },
+        master,
+        robots: vec![RobotConfig { joints: joints(), force: Some(ForceSensorConfig { client, tare }) }],
         answer_timeout: Duration::from_millis(200),
     };
-    let station = ArmStation::open(&cfg).unwrap();
+    let station = Station::open(&cfg).unwrap();
     (devices, station)
 }
 
 #[test]
 fn joint_state_force_and_torque_cross_the_protocols() {
     let (devices, mut station) = setup();
-    devices.feed_joints([0.4, -0.7], [0.0, 0.0]);
+    devices.feed_joints(&[0.4, -0.7], &[0.0, 0.0]);
     station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
     assert!(devices.enabled());
     let mut torques_seen = Vec::new();
@@ -84,11 +89,12 @@ fn joint_state_force_and_torque_cross_the_protocols() {
         let q = [0.4 + 0.5 * t, -0.7 + (3.0 * t).sin()];
         let qd = [0.5, 3.0 * (3.0 * t).cos()];
         let contact = [-10.0 - t, 0.25];
-        devices.feed_joints(q, qd);
-        devices.measure_force(q, contact);
+        devices.feed_joints(&q, &qd);
+        devices.measure_force(q[0] + q[1], contact);
         let tau = [2.0 + t, -3.0 * t];
-        station.send(Instant::now(), Some(tau), true);
-        let s = station.collect(Instant::now() + Duration::from_millis(200));
+        station.command(0, Some([tau[0], tau[1], 0.0, 0.0]), true);
+        station.send(Instant::now());
+        let s = station.collect(Instant::now() + Duration::from_millis(200))[0];
         assert!(s.drives_fresh && s.force_fresh, "period {k}: {s:?}");
         assert_eq!(s.faults, 0, "period {k}");
         // Encoder resolution: one count of 2^20 per motor revolution (joint 2 geared 3:1).
@@ -99,7 +105,8 @@ fn joint_state_force_and_torque_cross_the_protocols() {
         // Force: 1e-6 N per count, rotated into the sensor frame with the true angle and back
         // with the encoders' (each within a count of 2π/2^20 rad).
         let tol = 1e-5 + contact[0].hypot(contact[1]) * 2.0 * std::f64::consts::TAU / CPR as f64;
-        assert!((s.force[0] - contact[0]).abs() < tol && (s.force[1] - contact[1]).abs() < tol, "{:?}", s.force);
+        let f = world_force(&s);
+        assert!((f[0] - contact[0]).abs() < tol && (f[1] - contact[1]).abs() < tol, "{f:?}");
         torques_seen.push((tau, devices.joint_torques()));
     }
     // The drives apply, at SYNC k, the RPDO sent after SYNC k−1: torque k−1, to 1 ‰ of rated.
@@ -111,7 +118,7 @@ fn joint_state_force_and_torque_cross_the_protocols() {
             assert!((applied[i] - sent[i]).abs() <= 0.5 * step[i] + 1e-12, "period {k} joint {i}: sent {} applied {}", sent[i], applied[i]);
         }
     }
-    let c = station.counters();
+    let c = station.counters(0);
     assert_eq!(c.late_answers, 0);
     assert_eq!(c.netft.lost + c.netft.malformed + c.can.malformed, 0, "{c:?}");
     drop(station);
@@ -129,8 +136,9 @@ fn a_drive_fault_quick_stops_both_drives() {
         if k == 20 {
             devices.inject(DriveCommand::Fault { index: 1, code: 0x2310 });
         }
-        station.send(Instant::now(), Some([5.0, 5.0]), true);
-        let s = station.collect(Instant::now() + Duration::from_millis(200));
+        station.command(0, Some([5.0, 5.0, 0.0, 0.0]), true);
+        station.send(Instant::now());
+        let s = station.collect(Instant::now() + Duration::from_millis(200))[0];
         if s.faults & FAULT_DRIVE != 0 && faulted_at.is_none() {
             faulted_at = Some(k);
         }
@@ -139,7 +147,7 @@ fn a_drive_fault_quick_stops_both_drives() {
     let at = faulted_at.expect("fault seen");
     assert!((20..=23).contains(&at), "fault seen at period {at}");
     // Both drives stopped: no torque anywhere, although 5 N·m is still asked for.
-    assert_eq!(devices.joint_torques(), [0.0, 0.0]);
+    assert_eq!(devices.joint_torques(), [0.0; 4]);
     assert!(!devices.enabled());
 }
 
@@ -148,17 +156,19 @@ fn software_tare_removes_the_start_up_reading() {
     let (devices, mut station) = setup_with_tare(50);
     // A tool weight the sensor reads before any contact: 0.7 N along its own x, 0.2 along y.
     let q = [0.4, -0.7];
-    devices.feed_joints(q, [0.0; 2]);
-    let tool = SensorMount { angle: 0.3 }.to_world(q[0] + q[1], nalgebra::Vector2::new(0.7, 0.2));
+    devices.feed_joints(&q, &[0.0; 2]);
+    let tool = MOUNT.to_world(q[0] + q[1], nalgebra::Vector2::new(0.7, 0.2));
     devices.sensor().unwrap().set_force([0.7, 0.2, 0.0, 0.0, 0.0, 0.0]);
     station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up, tare done");
     // The same tool plus a contact of (−10, 0) N in the world: only the contact remains.
     let contact = [-10.0, 0.0];
-    devices.measure_force(q, [contact[0] + tool.x, contact[1] + tool.y]);
-    station.send(Instant::now(), None, true);
-    let s = station.collect(Instant::now() + Duration::from_millis(200));
+    devices.measure_force(q[0] + q[1], [contact[0] + tool.x, contact[1] + tool.y]);
+    station.command(0, None, true);
+    station.send(Instant::now());
+    let s = station.collect(Instant::now() + Duration::from_millis(200))[0];
     assert!(s.force_fresh);
-    assert!((s.force[0] - contact[0]).abs() < 1e-4 && (s.force[1] - contact[1]).abs() < 1e-4, "{:?}", s.force);
+    let f = world_force(&s);
+    assert!((f[0] - contact[0]).abs() < 1e-4 && (f[1] - contact[1]).abs() < 1e-4, "{f:?}");
 }
 
 #[test]
@@ -166,29 +176,31 @@ fn a_latched_silent_drive_is_reported_once_not_late_every_period() {
     let (devices, mut station) = setup_with(0, |m| m.pdo_timeout = Duration::from_millis(30));
     station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
     for _ in 0..20 {
-        station.send(Instant::now(), Some([0.0, 0.0]), true);
+        station.command(0, Some([0.0; 4]), true);
+        station.send(Instant::now());
         station.collect(Instant::now() + Duration::from_millis(20));
         std::thread::sleep(Duration::from_millis(1));
     }
-    let before = station.counters().late_answers;
+    let before = station.counters(0).late_answers;
     devices.inject(DriveCommand::Silent { index: 1, silent: true });
     let mut stale_at = None;
     for k in 0..300 {
-        station.send(Instant::now(), Some([0.0, 0.0]), true);
+        station.command(0, Some([0.0; 4]), true);
+        station.send(Instant::now());
         // Long enough that the healthy drive is never late on a loaded machine; the silent one
         // is waited for that long each period until its PDOs are stale.
-        let s = station.collect(Instant::now() + Duration::from_millis(50));
+        let s = station.collect(Instant::now() + Duration::from_millis(50))[0];
         if s.faults & FAULT_PDO != 0 && stale_at.is_none() {
-            stale_at = Some((k, station.counters().late_answers));
+            stale_at = Some((k, station.counters(0).late_answers));
         }
         std::thread::sleep(Duration::from_millis(1));
     }
     let (k, late_at_latch) = stale_at.expect("the silent drive's PDOs go stale");
-    let late = station.counters().late_answers;
+    let late = station.counters(0).late_answers;
     // Late while the drive was expected to answer (until the PDO timeout latched), then not.
     assert!(late_at_latch > before && late_at_latch - before <= k as u64 + 1, "{before} {late_at_latch} {k}");
     assert!(late - late_at_latch <= 2, "late answers went on after the latch: {late_at_latch} → {late}");
-    assert_eq!(devices.joint_torques(), [0.0, 0.0]);
+    assert_eq!(devices.joint_torques(), [0.0; 4]);
 }
 
 /// The fault reaction is on the wire within the period it is seen: between the SYNC at which
@@ -204,7 +216,8 @@ fn a_drive_fault_is_quick_stopped_on_the_wire_before_the_next_sync() {
         if k == 30 {
             devices.inject(DriveCommand::Fault { index: 1, code: 0x2310 });
         }
-        station.send(Instant::now(), Some([5.0, 5.0]), true);
+        station.command(0, Some([5.0, 5.0, 0.0, 0.0]), true);
+        station.send(Instant::now());
         station.collect(Instant::now() + Duration::from_millis(200));
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -239,4 +252,26 @@ fn a_drive_fault_is_quick_stopped_on_the_wire_before_the_next_sync() {
     }
     // Kernel arrival times on every frame, in order.
     assert!(log.iter().all(|(t, _)| *t > 0) && log.windows(2).all(|w| w[0].0 <= w[1].0));
+}
+
+/// A wheel turns on and on: the drive's 32-bit position counter wraps (after 2048 motor
+/// revolutions at 2^20 counts), and the joint angle goes on through the wrap, as odometry
+/// needs it.
+#[test]
+fn a_joint_angle_goes_on_through_the_drives_counter_wrap() {
+    let (devices, mut station) = setup();
+    let wrap = f64::from(u32::MAX) / 2.0 / CPR as f64 * std::f64::consts::TAU; // rad at i32::MAX counts
+    let mut q = wrap - 0.05;
+    devices.feed_joints(&[q, 0.0], &[0.0, 0.0]);
+    station.bring_up(Duration::from_millis(1), Duration::from_secs(5)).expect("devices up");
+    for _ in 0..10 {
+        q += 0.01;
+        devices.feed_joints(&[q, 0.0], &[0.0, 0.0]);
+        station.command(0, None, true);
+        station.send(Instant::now());
+        let s = station.collect(Instant::now() + Duration::from_millis(200))[0];
+        assert!(s.drives_fresh);
+        assert!((s.q[0] - q).abs() <= 2.0 * std::f64::consts::TAU / CPR as f64, "{} vs {q}", s.q[0]);
+    }
+    assert!(q > wrap, "the counter wrapped");
 }

@@ -3,6 +3,7 @@
 //! histograms that each period met its budget. The summary compares the run against the
 //! scenario's criteria; the exit code is 0 only when it completed cleanly and they held.
 
+mod io_summary;
 mod summary;
 
 use crate::roles;

@@ -328,7 +328,7 @@ pub fn report(scenario: &Scenario, out: &Path, r: &LoopResult, wall: Duration, r
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&timing).unwrap_or_default())
         .map_err(|e| format!("timing.json: {e}"))?;
 
-    io_summary(out, mode);
+    super::io_summary::io_summary(out, mode);
     if !with_model {
         println!(
             "\ncriteria: not judged (hardware mode: no model holds the true state); the devices' readings: {}/io_agent*.csv",
@@ -411,83 +411,6 @@ fn plural(n: u64) -> &'static str {
 }
 
 /// A JSON file the run's processes wrote into `out`, if it is there and parses.
-fn run_json(out: &Path, name: &str) -> Option<serde_json::Value> {
+pub(super) fn run_json(out: &Path, name: &str) -> Option<serde_json::Value> {
     std::fs::read_to_string(out.join(name)).ok().and_then(|t| serde_json::from_str(&t).ok())
-}
-
-/// One line per robot the IO process served (from its `io.json`), if it ran.
-fn io_summary(out: &Path, mode: Mode) {
-    let Some(io) = run_json(out, "io.json") else {
-        return;
-    };
-    println!();
-    if let Some(n) = io["ticks_skipped"].as_u64().filter(|&n| n > 0) {
-        println!("io: {n} ticks skipped after a stall (only the newest tick is served to real drives)");
-    }
-    if let Some(n) = io["periods_bridged"].as_u64().filter(|&n| n > 0) {
-        let stopped = io["periods_bridged_stopped"].as_u64().unwrap_or(0);
-        println!(
-            "io: {n} periods with no tick bridged by the IO process (SYNC and heartbeat went on with the held torques{})",
-            if stopped > 0 {
-                format!("; {stopped} of them past the drives' watch time, with the robots quick-stopped")
-            } else {
-                String::new()
-            }
-        );
-    }
-    for a in io["agents"].as_array().cloned().unwrap_or_default() {
-        let faults: Vec<String> =
-            a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();
-        println!(
-            "io agent {}: {} periods, {} with late drive answers, {} with its drives not enabled while in control (zero torque), {} without a new force record; CAN malformed {}, Net F/T lost {} malformed {}; device faults: {}",
-            a["agent"],
-            a["periods"],
-            a["late_answers"],
-            a["ticks_drives_not_enabled"],
-            a["force_missing"],
-            a["can"]["malformed"],
-            a["netft"]["lost"],
-            a["netft"]["malformed"],
-            if faults.is_empty() { "none".to_string() } else { format!("{} (first at tick {})", faults.join(", "), a["first_fault_tick"]) }
-        );
-        // How each drive was left: the orderly end brings it to switch on disabled and NMT
-        // pre-operational; anything else is said.
-        let ends = a["drives_at_end"].as_array().cloned().unwrap_or_default();
-        let words: Vec<String> = ends
-            .iter()
-            .map(|d| {
-                format!("node {} {} / {}", d["node"], d["power"].as_str().unwrap_or("unknown"), d["nmt"].as_str().unwrap_or("unknown"))
-            })
-            .collect();
-        let orderly = ends.iter().all(|d| d["power"] == "switch on disabled" && d["nmt"] == "pre-operational");
-        if !ends.is_empty() {
-            println!(
-                "io agent {}: drives at the end: {}{}",
-                a["agent"],
-                words.join(", "),
-                if orderly { "" } else { " (NOT the orderly end)" }
-            );
-        }
-    }
-    if mode == Mode::Realtime {
-        wire_summary(out);
-    }
-}
-
-/// Hardware in the loop, real time: the master's contract as the simulated drives received it
-/// (kernel receive times on their socket, from the first NMT start to the end), from
-/// `devices_sim.json`. (In lock-step, ticks are not wall time: gaps say nothing there.)
-fn wire_summary(out: &Path) {
-    let Some(sim) = run_json(out, "devices_sim.json") else {
-        return;
-    };
-    for r in sim["robots"].as_array().cloned().unwrap_or_default() {
-        let w = &r["wire"];
-        let (Some(sync), Some(hb)) = (w["sync_gap_max_ms"].as_f64(), w["heartbeat_gap_max_ms"].as_f64()) else { continue };
-        println!(
-            "io agent {}: on the wire (drives' kernel timestamps, start to end{}): longest gap without SYNC {sync:.1} ms, without the master's heartbeat {hb:.1} ms",
-            r["agent"],
-            if w["ended"] == true { "" } else { "; the end never reached the drives" }
-        );
-    }
 }

@@ -5,7 +5,9 @@
 
 use cohort_io::cia402::{MasterConfig, SimDriveConfig};
 use cohort_io::netft::{CalibrationSource, CountsPerUnit, NetFtConfig, SimClock, SimConfig};
-use cohort_io::station::{ArmStationConfig, DrivesConfig, ForceSensorConfig, JointMap, SensorMount, TransportConfig};
+use cohort_io::robot::RobotCodec;
+use cohort_io::station::{ForceSensorConfig, JointMap, RobotConfig, SensorMount, StationConfig, TransportConfig};
+use cohort_plant::hosted::PlantModel;
 use cohort_scenario::{AgentIoSpec, CalibrationKind, CanTransportKind, IoMode, Scenario};
 use serde::{Deserialize, Serialize};
 use std::net::{SocketAddr, TcpListener, UdpSocket};
@@ -23,13 +25,31 @@ pub struct Endpoints {
     pub netft: Option<SocketAddr>,
     pub netft_http: Option<SocketAddr>,
     pub netft_calinfo: Option<SocketAddr>,
+    /// Where the IO process listens for the robot's external base poses.
+    #[serde(default)]
+    pub pose: Option<SocketAddr>,
+    /// The bus its drives are on (an index into [`DevicePlan::buses`]), and its place there.
+    #[serde(default)]
+    pub bus: usize,
+    #[serde(default)]
+    pub slot: usize,
 }
 
-/// Every served robot's endpoints.
+/// Every served robot's endpoints, and which robots share a bus.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DevicePlan {
     pub hardware: bool,
     pub agents: Vec<Endpoints>,
+    /// Per bus, the agents on it in slot order.
+    #[serde(default)]
+    pub buses: Vec<Vec<usize>>,
+}
+
+impl DevicePlan {
+    /// The endpoints of agent `agent`.
+    pub fn endpoints(&self, agent: usize) -> Option<&Endpoints> {
+        self.agents.iter().find(|e| e.agent == agent)
+    }
 }
 
 fn free_udp() -> Result<SocketAddr, String> {
@@ -48,6 +68,18 @@ impl DevicePlan {
             return Ok(None);
         }
         let hardware = mode == IoMode::Hardware;
+        scenario.check_buses(mode).map_err(|e| scenario.error(e).to_string())?;
+        let buses = scenario.io_buses(mode);
+        // Hardware in the loop: one pair of loopback sockets per bus, shared by its robots.
+        let mut sockets: Vec<(SocketAddr, SocketAddr)> = Vec::new();
+        if !hardware {
+            for _ in &buses {
+                sockets.push((free_udp()?, free_udp()?));
+            }
+        }
+        let place = |agent: usize| {
+            buses.iter().enumerate().find_map(|(b, on)| on.iter().position(|&a| a == agent).map(|slot| (b, slot))).unwrap_or((0, 0))
+        };
         let mut agents = Vec::new();
         for (agent, spec) in served.iter().enumerate() {
             let Some(spec) = spec else { continue };
@@ -73,22 +105,32 @@ impl DevicePlan {
                 use cohort_io::netft::calibration::{CALINFO_PORT, HTTP_PORT};
                 let on_sensor = |given: Option<SocketAddr>, port: u16| given.or_else(|| netft.map(|a| SocketAddr::new(a.ip(), port)));
                 let (netft_http, netft_calinfo) = (on_sensor(http, HTTP_PORT), on_sensor(calinfo, CALINFO_PORT));
-                Endpoints { agent, master, drives, netft, netft_http, netft_calinfo }
+                let pose = match &spec.pose {
+                    Some(p) => p.listen(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
+                    None => None,
+                };
+                let (bus, slot) = place(agent);
+                Endpoints { agent, master, drives, netft, netft_http, netft_calinfo, pose, bus, slot }
             } else {
                 let netft = spec.netft.as_ref().map(|_| free_udp()).transpose()?;
                 let tcp = |k: CalibrationKind| spec.netft.as_ref().filter(|n| n.calibration == k).map(|_| free_tcp()).transpose();
+                let (bus, slot) = place(agent);
+                let (master, drives) = sockets[bus];
                 Endpoints {
                     agent,
-                    master: Some(free_udp()?),
-                    drives: Some(free_udp()?),
+                    bus,
+                    slot,
+                    master: Some(master),
+                    drives: Some(drives),
                     netft,
                     netft_http: tcp(CalibrationKind::Http)?,
                     netft_calinfo: tcp(CalibrationKind::Tcp)?,
+                    pose: spec.pose.as_ref().map(|_| free_udp()).transpose()?,
                 }
             };
             agents.push(e);
         }
-        Ok(Some(DevicePlan { hardware, agents }))
+        Ok(Some(DevicePlan { hardware, agents, buses }))
     }
 }
 
@@ -106,10 +148,12 @@ fn counts(spec: &AgentIoSpec) -> Result<CountsPerUnit, String> {
 /// TPDO or a force record is late only after as long as the scheduler waits for an agent.
 pub const LOCKSTEP_SUPERVISION: Duration = cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT;
 
-/// The IO process's view of one robot. The sensor's calibration is read from it here when
-/// the scenario says so (bounded by a 2 s timeout). In a lock-step run (`lockstep`) the
+/// The IO process's view of one bus and the robots on it (`robots`, in slot order: each
+/// robot's devices and endpoints; the bus-wide keys are the first robot's, which the scenario
+/// checked the others agree on). Each sensor's calibration is read from it here when the
+/// scenario says so (bounded by a 2 s timeout). In a lock-step run (`lockstep`) the
 /// supervision timeouts are at least [`LOCKSTEP_SUPERVISION`].
-pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Result<ArmStationConfig, String> {
+pub fn station_config(robots: &[(&AgentIoSpec, &Endpoints)], lockstep: bool) -> Result<StationConfig, String> {
     let floor = |t: f64| {
         let t = Duration::from_secs_f64(t);
         if lockstep {
@@ -118,6 +162,7 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
             t
         }
     };
+    let &(spec, e) = robots.first().ok_or("a bus without robots")?;
     let d = &spec.drives;
     let transport = match d.transport {
         CanTransportKind::Socketcan => TransportConfig::SocketCan { interface: d.interface.clone().unwrap_or_default() },
@@ -126,11 +171,14 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
             remote: e.drives.ok_or("no remote cannelloni address")?,
         },
     };
-    let mut master = MasterConfig::new(&d.nodes);
-    for m in &mut master.drives {
-        m.counts_per_rev = d.counts_per_rev;
+    let nodes: Vec<u8> = robots.iter().flat_map(|(r, _)| r.drives.node_ids().iter().copied()).collect();
+    let mut master = MasterConfig::new(&nodes);
+    let per_drive = robots.iter().enumerate().flat_map(|(robot, (r, _))| r.drives.node_ids().iter().map(move |_| (robot, &r.drives)));
+    for (m, (robot, rd)) in master.drives.iter_mut().zip(per_drive) {
+        m.robot = robot;
+        m.counts_per_rev = rd.counts_per_rev;
         // Only for a drive without 0x6076.
-        m.rated_torque_mnm = d.rated_torque.map(|nm| (nm * 1e3).round().max(1.0) as u32);
+        m.rated_torque_mnm = rd.rated_torque.map(|nm| (nm * 1e3).round().max(1.0) as u32);
     }
     master.heartbeat_producer_ms = d.heartbeat_ms;
     master.heartbeat_timeout = floor(d.heartbeat_timeout);
@@ -139,36 +187,52 @@ pub fn station_config(spec: &AgentIoSpec, e: &Endpoints, lockstep: bool) -> Resu
     let consumer = Duration::from_millis(3 * u64::from(d.heartbeat_ms));
     master.consumer_timeout = if lockstep { consumer.max(LOCKSTEP_SUPERVISION) } else { consumer };
     master.pdo_timeout = floor(d.pdo_timeout);
-    master.torque_limit_permille = d.torque_limit;
-    let force = match &spec.netft {
-        None => None,
-        Some(n) => {
-            let sensor = e.netft.ok_or("no Net F/T address")?;
-            let source = match n.calibration {
-                CalibrationKind::Given => CalibrationSource::Configured(counts(spec)?),
-                CalibrationKind::Http => CalibrationSource::Http(e.netft_http.ok_or("no Net F/T web address")?),
-                CalibrationKind::Tcp => CalibrationSource::Tcp(e.netft_calinfo.ok_or("no Net F/T calibration address")?),
-            };
-            let calibration = source
-                .resolve(cohort_runtime::timeouts::CALIBRATION_WAIT)
-                .map_err(|e| format!("Net F/T {sensor}: calibration from {}: {e}", source.endpoint()))?;
-            let mut client = NetFtConfig::new(sensor, calibration);
-            client.silence_timeout = floor(n.timeout);
-            Some(ForceSensorConfig { client, mount: SensorMount { angle: n.mount_angle }, tare: n.tare })
+    master.torque_limit_permille = d.torque_limit();
+    let mut configs = Vec::with_capacity(robots.len());
+    for &(spec, e) in robots {
+        let force = match &spec.netft {
+            None => None,
+            Some(n) => {
+                let sensor = e.netft.ok_or("no Net F/T address")?;
+                let source = match n.calibration {
+                    CalibrationKind::Given => CalibrationSource::Configured(counts(spec)?),
+                    CalibrationKind::Http => CalibrationSource::Http(e.netft_http.ok_or("no Net F/T web address")?),
+                    CalibrationKind::Tcp => CalibrationSource::Tcp(e.netft_calinfo.ok_or("no Net F/T calibration address")?),
+                };
+                let calibration = source
+                    .resolve(cohort_runtime::timeouts::CALIBRATION_WAIT)
+                    .map_err(|e| format!("Net F/T {sensor}: calibration from {}: {e}", source.endpoint()))?;
+                let mut client = NetFtConfig::new(sensor, calibration);
+                client.silence_timeout = floor(n.timeout);
+                Some(ForceSensorConfig { client, tare: n.tare })
+            }
+        };
+        configs.push(RobotConfig { joints: joints(spec), force });
+    }
+    Ok(StationConfig { transport, master, robots: configs, answer_timeout: Duration::from_secs_f64(spec.answer_timeout) })
+}
+
+/// Agent `agent`'s codec: its kind's mapping of readings to sensing, with the sensor's mount
+/// and, for a WMM, its wheel geometry and the starting pose its odometry begins from (the
+/// scenario's: in hardware mode, the robot must start there).
+pub fn robot_codec(model: &PlantModel, agent: usize, spec: &AgentIoSpec) -> Result<RobotCodec, String> {
+    let mount = SensorMount { angle: spec.netft.as_ref().map_or(0.0, |n| n.mount_angle) };
+    match model {
+        PlantModel::Arm { .. } => Ok(RobotCodec::arm(mount)),
+        PlantModel::Collective { plant, .. } => {
+            let (params, state) = (plant.config().agents.get(agent), plant.state().agents.get(agent));
+            let (params, state) = params.zip(state).ok_or_else(|| format!("agent {agent}: no such robot"))?;
+            Ok(RobotCodec::wmm(params, nalgebra::Vector3::new(state.q[0], state.q[1], state.q[2]), mount))
         }
-    };
-    Ok(ArmStationConfig {
-        drives: DrivesConfig { transport, master, joints: joints(spec) },
-        force,
-        answer_timeout: Duration::from_secs_f64(spec.answer_timeout),
-    })
+        PlantModel::Unicycles { .. } => Err(format!("agent {agent}: a unicycle has no devices to map")),
+    }
 }
 
 /// The simulated devices the plant hosts for one robot (hardware-in-the-loop).
-pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::SimArmConfig, String> {
+pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::SimRobotConfig, String> {
     let d = &spec.drives;
     let drives = d
-        .nodes
+        .node_ids()
         .iter()
         .map(|&n| SimDriveConfig {
             rated_torque_mnm: (d.sim_rated_torque() * 1e3).round() as u32,
@@ -188,7 +252,7 @@ pub fn sim_config(spec: &AgentIoSpec, e: &Endpoints) -> Result<cohort_io::hil::S
             Some((c, SensorMount { angle: n.mount_angle }))
         }
     };
-    Ok(cohort_io::hil::SimArmConfig {
+    Ok(cohort_io::hil::SimRobotConfig {
         drives,
         joints: joints(spec),
         can_local: e.drives.ok_or("no drives address")?,
@@ -240,8 +304,11 @@ mod tests {
                 netft: Some(rdt),
                 netft_http: Some(closed),
                 netft_calinfo: Some(closed),
+                pose: None,
+                bus: 0,
+                slot: 0,
             };
-            let err = station_config(&spec, &e, false).expect_err("nothing answers there");
+            let err = station_config(&[(&spec, &e)], false).expect_err("nothing answers there");
             assert!(err.contains(&want) && err.starts_with(&format!("Net F/T {rdt}: calibration from")), "{err}");
         }
     }

@@ -154,7 +154,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                     m.faulted_mask = t.faulted_mask;
                 })?;
             }
-            if let Some(h) = &hil {
+            if let Some(h) = &mut hil {
                 h.measure(k, &plant);
             }
             plant_out.send_with(|m| {
@@ -172,7 +172,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 }
             })?;
             if let Some(h) = &mut hil {
-                h.collect(k, &mut sensing, &mut held)?;
+                h.collect(k, &plant, &mut sensing, &mut held)?;
             }
             let view = TickView {
                 tick: k,
@@ -199,7 +199,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 fault = Some(format!("plant fault at tick {k}: {e}"));
                 break 'run;
             }
-            if let Some(h) = &hil {
+            if let Some(h) = &mut hil {
                 h.feed(&plant);
             }
             ticks_done = k + 1;

@@ -5,10 +5,12 @@
 //! with the torque the drives apply, and feeds the new state to the encoders.
 
 use super::devices::{sim_config, DevicePlan};
-use cohort_io::hil::{DriveCommand, SimArmDevices};
+use cohort_io::hil::{DriveCommand, SimPoseSource, SimRobotDevices};
 use cohort_io::netft::Faults;
+use cohort_io::robot::DeviceView;
 use cohort_msgs::{unpack_sensing, SensorMsg};
-use cohort_plant::hosted::{Command, CommandKind, PlantModel, Sensing};
+use cohort_plant::hosted::{Command, PlantModel, Sensing};
+use cohort_plant::sensors::{NoiseConfig, Sensors};
 use cohort_runtime::ipc::Inlet;
 use cohort_scenario::{AgentIoSpec, Scenario};
 use std::time::{Duration, Instant};
@@ -21,7 +23,16 @@ const QUIET_WATCH: Duration = Duration::from_millis(100);
 
 struct Robot {
     agent: usize,
-    devices: SimArmDevices,
+    /// Its bus: robots on one share their drives' host (and its wire report).
+    bus: usize,
+    devices: SimRobotDevices,
+    /// Exact sensors: what the devices measure is the model's true state.
+    truth: Sensors,
+    /// How far the IO process's base pose (a WMM's odometry) was from the true one: the
+    /// largest and the last distance (m) and heading difference (rad).
+    drift: Option<Drift>,
+    /// Simulated motion capture of the base, to the IO process's pose input.
+    mocap: Option<SimPoseSource>,
     readings: Inlet<SensorMsg>,
     latest: Option<SensorMsg>,
     /// Tick at which drive `.1` faults; tick from which the sensor reports status `.1`.
@@ -38,13 +49,23 @@ pub struct Hil {
     pub late: u64,
 }
 
-fn arm_state(plant: &PlantModel) -> Option<([f64; 2], [f64; 2], [f64; 2])> {
-    match plant {
-        PlantModel::Arm { arm, .. } => {
-            let (q, qd, f) = (arm.q(), arm.qd(), arm.contact_force());
-            Some(([q.x, q.y], [qd.x, qd.y], [f.x, f.y]))
-        }
-        _ => None,
+#[derive(Debug, Clone, Copy, Default)]
+struct Drift {
+    max_m: f64,
+    max_rad: f64,
+    last_m: f64,
+    last_rad: f64,
+}
+
+impl Robot {
+    /// What this robot's devices measure of the model now, and its true base pose.
+    fn view(&mut self, plant: &PlantModel) -> Option<(DeviceView, Option<nalgebra::Vector3<f64>>)> {
+        let truth = plant.sense(self.agent, &mut self.truth);
+        let pose = match &truth {
+            Sensing::Wmm(o) => Some(nalgebra::Vector3::new(o.q[0], o.q[1], o.q[2])),
+            _ => None,
+        };
+        DeviceView::of(&truth).map(|v| (v, pose))
     }
 }
 
@@ -61,22 +82,45 @@ impl Hil {
     ) -> Result<Hil, String> {
         let period = scenario.spec.period;
         let at = |t: f64| (t / period).round() as u64;
+        let spec_of = |agent: usize| specs.get(agent).cloned().flatten().ok_or_else(|| format!("agent {agent} has no devices"));
+        // The drives of each bus on one simulated bus (one socket, one thread).
+        let mut devices_of: Vec<(usize, SimRobotDevices)> = Vec::new();
+        for bus in &plan.buses {
+            let configs = bus
+                .iter()
+                .map(|&a| sim_config(&spec_of(a)?, plan.endpoints(a).ok_or_else(|| format!("agent {a} has no endpoints"))?))
+                .collect::<Result<Vec<_>, String>>()?;
+            let started = SimRobotDevices::start_bus(&configs).map_err(|err| format!("agents {bus:?}: simulated devices: {err}"))?;
+            devices_of.extend(bus.iter().copied().zip(started));
+        }
         let mut robots = Vec::new();
         for e in &plan.agents {
-            let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
-            let devices =
-                SimArmDevices::start(&sim_config(&spec, e)?).map_err(|err| format!("agent {}: simulated devices: {err}", e.agent))?;
+            let spec = spec_of(e.agent)?;
+            let k = devices_of.iter().position(|(a, _)| *a == e.agent).ok_or_else(|| format!("agent {} is on no bus", e.agent))?;
+            let devices = devices_of.swap_remove(k).1;
             let netft = spec.netft.as_ref();
+            let mocap = match (&spec.pose, e.pose) {
+                (Some(p), Some(to)) => {
+                    let every = (1.0 / (p.rate * period)).round().max(1.0) as u64;
+                    let source = SimPoseSource::start(to, every, p.silence_at.map(at));
+                    Some(source.map_err(|err| format!("agent {}: simulated motion capture: {err}", e.agent))?)
+                }
+                _ => None,
+            };
             robots.push(Robot {
+                bus: e.bus,
+                mocap,
                 agent: e.agent,
                 devices,
+                truth: Sensors::new(NoiseConfig::default(), e.agent),
+                drift: None,
                 readings: readings(e.agent)?,
                 latest: None,
                 drive_fault: spec.drives.fault_at.map(|t| (at(t), spec.drives.fault_drive)),
                 sensor_status: netft.filter(|n| n.status != 0).map(|n| (at(n.status_at), n.status)),
             });
         }
-        let hil = Hil { robots, lockstep, period: Duration::from_secs_f64(period), late: 0 };
+        let mut hil = Hil { robots, lockstep, period: Duration::from_secs_f64(period), late: 0 };
         hil.feed(plant);
         Ok(hil)
     }
@@ -86,9 +130,12 @@ impl Hil {
     }
 
     /// The devices measure the state of tick `k` (call before announcing the tick).
-    pub fn measure(&self, k: u64, plant: &PlantModel) {
-        let Some((q, _, f)) = arm_state(plant) else { return };
-        for r in &self.robots {
+    pub fn measure(&mut self, k: u64, plant: &PlantModel) {
+        for r in self.robots.iter_mut() {
+            let Some((view, pose)) = r.view(plant) else { continue };
+            if let (Some(m), Some(pose)) = (&mut r.mocap, pose) {
+                m.step(k, pose);
+            }
             if r.drive_fault.is_some_and(|(t, _)| t == k) {
                 let index = r.drive_fault.map_or(0, |(_, d)| d);
                 r.devices.inject(DriveCommand::Fault { index, code: 0x2310 });
@@ -98,13 +145,13 @@ impl Hil {
                     sensor.set_faults(Faults { status, ..Faults::default() });
                 }
             }
-            r.devices.measure_force(q, f);
+            r.devices.measure_force(view.link2_angle, view.force_world);
         }
     }
 
     /// Waits for the IO process's reading of tick `k` of every robot (bounded), and puts it
     /// and the torque the drives now apply into the tick's view.
-    pub fn collect(&mut self, k: u64, sensing: &mut [Sensing], applied: &mut [Option<Command>]) -> Result<(), String> {
+    pub fn collect(&mut self, k: u64, plant: &PlantModel, sensing: &mut [Sensing], applied: &mut [Option<Command>]) -> Result<(), String> {
         let limit = if self.lockstep { cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT } else { self.period };
         let deadline = Instant::now() + limit;
         for r in self.robots.iter_mut() {
@@ -127,18 +174,28 @@ impl Hil {
             }
             if let Some(s) = r.latest.and_then(|m| unpack_sensing(m.kind, &m.sensed)) {
                 sensing[r.agent] = s;
+                // The base pose the robot's computer has (odometry) against the true one, on
+                // the ticks whose reading is in (a late one is of an earlier state).
+                let in_time = r.latest.is_some_and(|m| m.tick == k);
+                if let (true, Sensing::Wmm(seen), Sensing::Wmm(true_)) = (in_time, s, plant.sense(r.agent, &mut r.truth)) {
+                    let (m, rad) = ((seen.q.fixed_rows::<2>(0) - true_.q.fixed_rows::<2>(0)).norm(), seen.q[2] - true_.q[2]);
+                    let d = r.drift.get_or_insert_with(Drift::default);
+                    *d = Drift { max_m: d.max_m.max(m), max_rad: d.max_rad.max(rad.abs()), last_m: m, last_rad: rad };
+                }
             }
-            let t = r.devices.joint_torques();
-            applied[r.agent] = Some(Command { kind: CommandKind::ArmTorques, values: [t[0], t[1], 0.0, 0.0] });
+            // The drives' joint torques are the command in the model's order (wheel R, wheel
+            // L, joint 1, joint 2 for a WMM; unused values zero).
+            applied[r.agent] = Some(Command { kind: plant.command_kind(), values: r.devices.joint_torques() });
         }
         Ok(())
     }
 
     /// The encoders read the state after the step.
-    pub fn feed(&self, plant: &PlantModel) {
-        let Some((q, qd, _)) = arm_state(plant) else { return };
-        for r in &self.robots {
-            r.devices.feed_joints(q, qd);
+    pub fn feed(&mut self, plant: &PlantModel) {
+        for r in self.robots.iter_mut() {
+            if let Some((v, _)) = r.view(plant) {
+                r.devices.feed_joints(&v.q[..v.joints], &v.qd[..v.joints]);
+            }
         }
     }
 
@@ -155,6 +212,9 @@ impl Hil {
             self.robots.iter().map(|r| r.devices.drive_ios().iter().map(|io| io.emcys_sent()).collect()).collect();
         std::thread::sleep(QUIET_WATCH);
         let mut out = Vec::new();
+        // Each bus's host reports once, when its last robot lets it go: kept per bus.
+        let mut hosts: Vec<(usize, cohort_io::hil::HostReport)> = Vec::new();
+        let mut rows = Vec::new();
         for (r, emcys_before) in self.robots.into_iter().zip(emcys_at_end) {
             use cohort_io::cia402::{nmt_state_name, power_state_name};
             let ends: Vec<serde_json::Value> = r
@@ -171,13 +231,23 @@ impl Hil {
                 })
                 .collect();
             let sensor = r.devices.sensor_stats();
-            let drives = r.devices.stop();
+            let range = r.devices.drive_range();
+            if let Some(h) = r.devices.stop() {
+                hosts.push((r.bus, h));
+            }
+            rows.push((r.agent, r.bus, range, ends, sensor, r.mocap, r.drift));
+        }
+        for (agent, bus, range, ends, sensor, mocap, drift) in rows {
+            let drives = hosts.iter().find(|(b, _)| *b == bus).map(|(_, h)| h);
             out.push(serde_json::json!({
-                "agent": r.agent,
+                "agent": agent,
+                "bus": bus,
                 "drives_at_end": ends,
-                "wire": drives.as_ref().map(|h| super::devices::wire_json(&h.wire)),
-                "drives": drives.as_ref().map(|h| h.drives.iter().map(|c| serde_json::json!({"syncs": c.syncs, "rpdos_applied": c.rpdos_applied, "tpdos_sent": c.tpdos_sent, "heartbeats_sent": c.heartbeats_sent, "emcys_sent": c.emcys_sent, "malformed": c.malformed})).collect::<Vec<_>>()),
-                "can_malformed": drives.as_ref().map(|h| h.link.malformed),
+                "wire": drives.map(|h| super::devices::wire_json(&h.wire)),
+                "drives": drives.map(|h| h.drives.get(range.clone()).unwrap_or_default().iter().map(|c| serde_json::json!({"syncs": c.syncs, "rpdos_applied": c.rpdos_applied, "tpdos_sent": c.tpdos_sent, "heartbeats_sent": c.heartbeats_sent, "emcys_sent": c.emcys_sent, "malformed": c.malformed})).collect::<Vec<_>>()),
+                "can_malformed": drives.map(|h| h.link.malformed),
+                "motion_capture": mocap.as_ref().map(|m| serde_json::json!({"sent": m.counts().0, "send_errors": m.counts().1})),
+                "base_pose": drift.map(|d| serde_json::json!({"error_max_m": d.max_m, "error_end_m": d.last_m, "heading_error_max_rad": d.max_rad, "heading_error_end_rad": d.last_rad})),
                 "netft": sensor.map(|s| serde_json::json!({"records_sent": s.records_sent, "datagrams_sent": s.datagrams_sent, "starts": s.starts, "stops": s.stops})),
             }));
         }

@@ -181,6 +181,7 @@ impl fmt::Display for ConfigError {
                 write!(f, "consumer timeout {t:?}: 0x1016 takes whole ms, 1..=65535, longer than the heartbeat period")
             }
             ConfigError::BadAbortOption(o) => write!(f, "abort connection option {o} is not 0..=3 (0x6007)"),
+            ConfigError::BadRobot { node, robot } => write!(f, "node {node}: robot {robot} on a bus of fewer drives"),
             ConfigError::BadRatedTorque(n) => write!(f, "node {n}: a configured rated torque is more than 0 mN·m"),
         }
     }

@@ -51,7 +51,8 @@ pub(super) struct Node {
 pub struct Master {
     pub(super) cfg: MasterConfig,
     pub(super) nodes: Vec<Node>,
-    agent_safe: bool,
+    /// Per robot on the bus ([`DriveConfig::robot`]): `false` while the runtime holds it safe.
+    agent_safe: Vec<bool>,
     enable: bool,
     events: VecDeque<MasterEvent>,
     next_heartbeat: Option<Duration>,
@@ -83,6 +84,9 @@ impl Master {
             if d.rated_torque_mnm == Some(0) {
                 return Err(ConfigError::BadRatedTorque(d.node_id));
             }
+            if d.robot >= cfg.drives.len() {
+                return Err(ConfigError::BadRobot { node: d.node_id, robot: d.robot });
+            }
         }
         if cfg.heartbeat_producer_ms == 0 {
             return Err(ConfigError::ZeroHeartbeatPeriod);
@@ -100,11 +104,12 @@ impl Master {
             return Err(ConfigError::BadAbortOption(cfg.abort_option));
         }
         let nodes = cfg.drives.iter().map(|d| Node::new(d.clone(), &cfg)).collect();
+        let robots = cfg.drives.iter().map(|d| d.robot + 1).max().unwrap_or(1);
         Ok(Self {
             enable: cfg.auto_enable,
             cfg,
             nodes,
-            agent_safe: true,
+            agent_safe: vec![true; robots],
             events: VecDeque::with_capacity(MAX_EVENTS),
             next_heartbeat: None,
             counters: MasterCounters::default(),
@@ -189,7 +194,19 @@ impl Master {
 
     /// Whether the agent is safe; `false` quick-stops every drive until set `true` again.
     pub fn set_agent_safe(&mut self, safe: bool) {
-        self.agent_safe = safe;
+        self.agent_safe.iter_mut().for_each(|s| *s = safe);
+    }
+
+    /// [`Master::set_agent_safe`] for the drives of one robot on the bus.
+    pub fn set_robot_safe(&mut self, robot: usize, safe: bool) {
+        if let Some(s) = self.agent_safe.get_mut(robot) {
+            *s = safe;
+        }
+    }
+
+    /// Which robot drive `index` belongs to.
+    pub fn robot_of(&self, index: usize) -> usize {
+        self.nodes.get(index).map_or(0, |n| n.cfg.robot)
     }
 
     /// Drive to operation enabled (`true`) or hold ready to switch on (`false`).
@@ -239,12 +256,17 @@ impl Master {
 
     /// Every drive operational and in operation enabled.
     pub fn all_enabled(&self) -> bool {
-        self.nodes.iter().all(|n| n.status.phase == NodePhase::Operational && n.status.feedback.state == Some(PowerState::OperationEnabled))
+        self.nodes.iter().all(Node::enabled)
+    }
+
+    /// Every drive of robot `robot` operational and in operation enabled.
+    pub fn robot_enabled(&self, robot: usize) -> bool {
+        self.nodes.iter().filter(|n| n.cfg.robot == robot).all(Node::enabled)
     }
 
     /// Any drive being quick-stopped (or about to be).
     pub fn stopping(&self) -> bool {
-        !self.agent_safe || self.nodes.iter().any(|n| n.status.stop.any())
+        self.agent_safe.iter().any(|s| !s) || self.nodes.iter().any(|n| n.status.stop.any())
     }
 
     /// Counters (SDO requests summed over nodes).
@@ -322,9 +344,11 @@ impl Master {
 
     /// What drive `i` is driven to now.
     fn goal(&self, i: usize) -> PowerGoal {
-        let any_stop = self.nodes.iter().any(|n| n.status.stop.any());
         let n = &self.nodes[i];
-        let quick = !self.agent_safe || n.status.stop.any() || (self.cfg.stop_all_on_fault && any_stop);
+        let robot = n.cfg.robot;
+        let any_stop = self.nodes.iter().any(|m| m.cfg.robot == robot && m.status.stop.any());
+        let safe = self.agent_safe.get(robot).copied().unwrap_or(true);
+        let quick = !safe || n.status.stop.any() || (self.cfg.stop_all_on_fault && any_stop);
         if let Some(goal) = self.ending.as_ref().map(|e| e.goal()) {
             goal
         } else if quick {
@@ -359,6 +383,10 @@ impl Master {
     /// takes effect at the next SYNC, so it replaces the one already sent: the torque of the
     /// period in which the fault was seen is never applied. Returns how many were sent.
     pub fn react(&mut self, out: &mut Vec<CanFrame>) -> usize {
+        // The orderly end's quick stop is not a fault: its own RPDOs go out period by period.
+        if self.ending.is_some() {
+            return 0;
+        }
         let mut sent = 0;
         for i in 0..self.nodes.len() {
             let n = &self.nodes[i];
@@ -407,6 +435,10 @@ pub fn to_permille(nm: f64, rated_mnm: Option<u32>, limit: i16) -> i16 {
 impl Node {
     fn running(&self) -> bool {
         matches!(self.status.phase, NodePhase::Starting | NodePhase::Operational)
+    }
+
+    fn enabled(&self) -> bool {
+        self.status.phase == NodePhase::Operational && self.status.feedback.state == Some(PowerState::OperationEnabled)
     }
 
     fn new(cfg: DriveConfig, m: &MasterConfig) -> Self {

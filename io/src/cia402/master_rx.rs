@@ -90,8 +90,14 @@ impl Master {
             let was = fb.state;
             fb.statusword = p.statusword;
             fb.state = PowerState::from_statusword(p.statusword);
+            // The drive's 32-bit counter wraps (a wheel turns on and on): its increments are
+            // summed, so the angle goes on through the wrap.
+            fb.position_unwrapped = match fb.tpdo1_at {
+                Some(_) => fb.position_unwrapped + i64::from(p.position.wrapping_sub(fb.position_counts)),
+                None => i64::from(p.position),
+            };
             fb.position_counts = p.position;
-            fb.position_rad = p.position as f64 / cpr * TAU;
+            fb.position_rad = fb.position_unwrapped as f64 / cpr * TAU;
             fb.torque_permille = p.torque;
             fb.torque_nm = p.torque as f64 * n.status.rated_torque_mnm.unwrap_or(0) as f64 * 1e-6;
             fb.tpdo1_at = Some(now);

@@ -17,6 +17,9 @@ pub struct DriveConfig {
     /// Rated torque to use when the drive has no 0x6076 (mN·m); `None`: such a drive fails
     /// start-up. A drive that has 0x6076 is always taken at its word.
     pub rated_torque_mnm: Option<u32>,
+    /// Which robot on the bus the drive belongs to (0 for a bus of one robot): a fault, or
+    /// the runtime holding a robot safe, quick-stops that robot's drives, not another's.
+    pub robot: usize,
 }
 
 /// The master's configuration.
@@ -51,7 +54,8 @@ pub struct MasterConfig {
     pub start_timeout: Duration,
     /// Commanded torque saturates at ± this (per mille of rated torque).
     pub torque_limit_permille: i16,
-    /// A fault on any drive quick-stops every drive of this master (one robot).
+    /// A fault on any drive quick-stops every drive of its robot (every drive with its
+    /// [`DriveConfig::robot`]).
     pub stop_all_on_fault: bool,
     /// Drive every drive to operation enabled once started (else: until `enable(true)`).
     pub auto_enable: bool,
@@ -65,7 +69,10 @@ impl MasterConfig {
     /// its loss, PDO timeout 30 ms, SDO 50 ms × 3 tries, start timeout 500 ms, limit ±1000 ‰.
     pub fn new(node_ids: &[u8]) -> Self {
         Self {
-            drives: node_ids.iter().map(|&node_id| DriveConfig { node_id, counts_per_rev: 4096, rated_torque_mnm: None }).collect(),
+            drives: node_ids
+                .iter()
+                .map(|&node_id| DriveConfig { node_id, counts_per_rev: 4096, rated_torque_mnm: None, robot: 0 })
+                .collect(),
             heartbeat_producer_ms: 10,
             heartbeat_timeout: Duration::from_millis(30),
             master_node_id: DEFAULT_MASTER_NODE_ID,
@@ -107,6 +114,11 @@ pub enum ConfigError {
     BadAbortOption(i16),
     /// A drive's configured `rated_torque_mnm` is 0.
     BadRatedTorque(u8),
+    /// A drive's `robot` is not below the number of drives (robots on a bus have drives).
+    BadRobot {
+        node: u8,
+        robot: usize,
+    },
 }
 
 /// Where a node is in its life.
@@ -172,6 +184,8 @@ pub struct Feedback {
     pub statusword: u16,
     pub state: Option<PowerState>,
     pub position_counts: i32,
+    /// The position counts summed over the counter's wraps since the first TPDO1.
+    pub position_unwrapped: i64,
     pub position_rad: f64,
     pub velocity_counts_s: i32,
     pub velocity_rad_s: f64,
@@ -270,6 +284,23 @@ pub enum MasterEvent {
 }
 
 impl MasterEvent {
+    /// The node it is about.
+    pub fn node(&self) -> u8 {
+        match *self {
+            MasterEvent::Configured { node }
+            | MasterEvent::Operational { node }
+            | MasterEvent::Enabled { node }
+            | MasterEvent::Failed { node, .. }
+            | MasterEvent::Emcy { node, .. }
+            | MasterEvent::DriveFault { node, .. }
+            | MasterEvent::HeartbeatLost { node, .. }
+            | MasterEvent::PdoStale { node, .. }
+            | MasterEvent::TorqueRefused { node }
+            | MasterEvent::OptionalMissing { node, .. }
+            | MasterEvent::Ended { node, .. } => node,
+        }
+    }
+
     /// A step of a drive's normal life (configured, operational, enabled, ended), not news.
     pub fn is_routine(&self) -> bool {
         matches!(

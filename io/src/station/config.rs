@@ -1,6 +1,6 @@
-//! How the IO process reaches one robot's devices: plain values, filled from the scenario.
+//! How the IO process reaches one bus's devices: plain values, filled from the scenario.
 
-use super::mapping::{JointMap, SensorMount};
+use super::mapping::JointMap;
 use crate::cia402::MasterConfig;
 use crate::netft::NetFtConfig;
 use std::net::SocketAddr;
@@ -15,13 +15,12 @@ pub enum TransportConfig {
     Cannelloni { local: SocketAddr, remote: SocketAddr },
 }
 
-/// The drives of one robot, one per joint, in joint order.
+/// One robot on the bus: its drives' joint conventions, one per drive in joint order (a WMM:
+/// wheel R, wheel L, joint 1, joint 2), and its wrist sensor.
 #[derive(Debug, Clone, PartialEq)]
-pub struct DrivesConfig {
-    pub transport: TransportConfig,
-    /// Node ids, counts per revolution, heartbeat and PDO supervision.
-    pub master: MasterConfig,
+pub struct RobotConfig {
     pub joints: Vec<JointMap>,
+    pub force: Option<ForceSensorConfig>,
 }
 
 /// The wrist force sensor.
@@ -29,17 +28,20 @@ pub struct DrivesConfig {
 pub struct ForceSensorConfig {
     /// Address, calibration (already resolved), silence timeout.
     pub client: NetFtConfig,
-    pub mount: SensorMount,
     /// Software tare at start-up over this many healthy records (0: none): the sensor must
     /// be free of contact then.
     pub tare: u32,
 }
 
-/// Everything the station needs.
+/// Everything the station of one bus needs.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ArmStationConfig {
-    pub drives: DrivesConfig,
-    pub force: Option<ForceSensorConfig>,
+pub struct StationConfig {
+    pub transport: TransportConfig,
+    /// Every drive on the bus, robot by robot (`DriveConfig::robot` 0, 1, …): node ids,
+    /// counts per revolution, heartbeat and PDO supervision.
+    pub master: MasterConfig,
+    /// The robots on the bus, in the order of their `DriveConfig::robot`.
+    pub robots: Vec<RobotConfig>,
     /// How long, after SYNC, to wait for the drives' answers before using what is there.
     pub answer_timeout: Duration,
 }

@@ -1,21 +1,24 @@
-//! What the IO process does for one robot: its drives (CiA 402 over a CAN transport) and its
-//! wrist force sensor (Net F/T over UDP), turned into the same joint state and contact force
-//! the plant would publish, and its torque commands turned into drive frames.
+//! What the IO process does for one CAN bus and the robots on it: their drives (CiA 402 over
+//! a CAN transport) and each robot's wrist force sensor (Net F/T over UDP), read as joint
+//! states and a sensor-frame force (the robot's codec, [`crate::robot`], makes them the
+//! readings the plant would publish), and their joint torques turned into drive frames.
 //!
-//! One period of [`ArmStation`]: [`ArmStation::send`] (SYNC and the RPDOs of the command),
-//! then [`ArmStation::collect`] (waits, until a deadline, for the TPDOs answering that SYNC,
-//! reads the newest force record) → [`ArmSample`]. Device faults are flags in the sample; the
-//! drives are quick-stopped by the master on any of them.
+//! One period of [`Station`]: [`Station::command`] per robot, [`Station::send`] (SYNC and the
+//! RPDOs), then [`Station::collect`] (waits, until a deadline, for the TPDOs answering that
+//! SYNC, reads the newest force records) → a [`StationSample`] per robot. Device faults are
+//! flags in the sample; the robot's drives are quick-stopped by the master on any of them.
 
-mod arm;
 mod config;
+mod devices;
 mod mapping;
+mod slot;
 mod together;
 mod wait;
 
-pub use arm::{ArmSample, ArmStation, DriveEnd, StationCounters, StationError};
-pub use config::{ArmStationConfig, DrivesConfig, ForceSensorConfig, TransportConfig};
+pub use config::{ForceSensorConfig, RobotConfig, StationConfig, TransportConfig};
+pub use devices::{DriveEnd, Station, StationCounters, StationError};
 pub use mapping::{JointMap, SensorMount};
+pub use slot::{StationSample, MAX_JOINTS, REENABLE_GRACE, REENABLE_SYNCS};
 pub use together::{bring_up_together, end_together};
 pub use wait::wait_readable;
 

@@ -2,13 +2,13 @@
 //! SYNC and RPDOs go out, so no robot's drives see a gap while another robot is brought up
 //! or ended (one after another, the first robot's drives would wait out the others').
 
-use super::arm::{ArmStation, StationError};
+use super::devices::{Station, StationError};
 use std::time::{Duration, Instant};
 
 /// Brings every station up together, one period at a time; a station that is up keeps
 /// exchanging zero-torque periods (its SYNC and heartbeat go on) until all are up. On a
 /// failure: the index of the station and why.
-pub fn bring_up_together(stations: &mut [&mut ArmStation], period: Duration, timeout: Duration) -> Result<(), (usize, StationError)> {
+pub fn bring_up_together(stations: &mut [&mut Station], period: Duration, timeout: Duration) -> Result<(), (usize, StationError)> {
     let begin = Instant::now();
     for s in stations.iter_mut() {
         s.begin_bring_up(begin);
@@ -30,9 +30,9 @@ pub fn bring_up_together(stations: &mut [&mut ArmStation], period: Duration, tim
     }
 }
 
-/// Ends every station together ([`ArmStation::shut_down`]), one period at a time, until each
+/// Ends every station together ([`Station::shut_down`]), one period at a time, until each
 /// one's orderly end is over (bounded by the master's stage timeouts).
-pub fn end_together(stations: &mut [&mut ArmStation], period: Duration) {
+pub fn end_together(stations: &mut [&mut Station], period: Duration) {
     for s in stations.iter_mut() {
         s.begin_end();
     }

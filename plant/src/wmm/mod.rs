@@ -5,10 +5,12 @@
 mod dynamics;
 mod inverse;
 mod kinematics;
+mod odometry;
 
 pub use dynamics::{dynamics, friction_torque, WmmDynamics};
 pub use inverse::{arm_inverse_kinematics, Elbow};
 pub use kinematics::{constraint_matrix, motion, positions, s_matrix, PointMotion, WmmMotion, WmmPoints};
+pub use odometry::Odometry;
 
 use nalgebra::{SVector, Vector4};
 

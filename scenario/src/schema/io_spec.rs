@@ -43,6 +43,47 @@ pub struct AgentIoSpec {
     /// Longest device start-up (SDO configuration, enabling, first force record), s.
     #[serde(default = "default_startup_timeout")]
     pub startup_timeout: f64,
+    /// A WMM's external base-pose input (e.g. motion capture); absent: odometry alone.
+    #[serde(default)]
+    pub pose: Option<PoseSpec>,
+}
+
+/// `[agents.io.pose]`: base poses measured from outside, one UDP datagram each
+/// (docs/protocols.md, "Pose input"); odometry is re-anchored on every one.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Where the IO process listens, `ip:port` (hardware mode; hil: a loopback port).
+    #[serde(default)]
+    pub address: Option<String>,
+    /// No pose for this long: the robot runs on odometry alone (counted and reported), s.
+    #[serde(default = "default_pose_timeout")]
+    pub timeout: f64,
+    /// Simulated motion capture only (hil): poses per second, and when it falls silent (s).
+    #[serde(default = "default_pose_rate")]
+    pub rate: f64,
+    #[serde(default)]
+    pub silence_at: Option<f64>,
+}
+
+impl Default for PoseSpec {
+    fn default() -> Self {
+        PoseSpec { address: None, timeout: default_pose_timeout(), rate: default_pose_rate(), silence_at: None }
+    }
+}
+
+fn default_pose_timeout() -> f64 {
+    0.1
+}
+fn default_pose_rate() -> f64 {
+    100.0
+}
+
+impl PoseSpec {
+    /// The listening address (hardware mode needs one).
+    pub fn listen(&self, hardware: bool) -> Result<Option<SocketAddr>, ParamError> {
+        address("pose.address", &self.address, hardware)
+    }
 }
 
 impl Default for AgentIoSpec {
@@ -52,6 +93,7 @@ impl Default for AgentIoSpec {
             netft: None,
             answer_timeout: default_answer_timeout(),
             startup_timeout: default_startup_timeout(),
+            pose: None,
         }
     }
 }
@@ -83,12 +125,19 @@ pub struct DrivesSpec {
     /// SocketCAN interface, e.g. `can0`.
     #[serde(default)]
     pub interface: Option<String>,
+    /// Robots whose drives name the same bus share it: one master (one SYNC, one heartbeat)
+    /// for all their drives, node ids distinct across it. Unnamed: in hardware mode, robots
+    /// on the same interface (SocketCAN) or local socket (cannelloni) share it; otherwise each
+    /// robot has a bus of its own.
+    #[serde(default)]
+    pub bus: Option<String>,
     /// cannelloni: our UDP socket and the gateway's (`host:port`).
     #[serde(default)]
     pub local: Option<String>,
     #[serde(default)]
     pub remote: Option<String>,
-    pub nodes: Vec<u8>,
+    /// CANopen node ids, in joint order (default: 1, 2, … one per joint).
+    pub nodes: Option<Vec<u8>>,
     /// Encoder counts per motor revolution.
     pub counts_per_rev: u32,
     /// Per joint: `q = sign · θ_motor / gear + offset`, `τ_motor = sign · τ / gear`.
@@ -103,8 +152,9 @@ pub struct DrivesSpec {
     /// Heartbeat consumer and TPDO supervision timeouts, s.
     pub heartbeat_timeout: f64,
     pub pdo_timeout: f64,
-    /// Torque command saturation, ‰ of rated torque.
-    pub torque_limit: i16,
+    /// Torque command saturation, ‰ of rated torque (default: 1000 for an arm; 2000 for a
+    /// WMM, so that simulated 20 N·m drives give its ±40 N·m).
+    pub torque_limit: Option<i16>,
     /// Rated torque, N·m: what simulated drives report in 0x6076 (default 20), and for real
     /// drives the value used only by a drive without 0x6076 (a drive that has it is taken at
     /// its word; without either, that drive fails start-up).
@@ -122,9 +172,10 @@ impl Default for DrivesSpec {
         DrivesSpec {
             transport: CanTransportKind::Cannelloni,
             interface: None,
+            bus: None,
             local: None,
             remote: None,
-            nodes: vec![1, 2],
+            nodes: None,
             counts_per_rev: 1 << 20,
             sign: None,
             gear: None,
@@ -132,7 +183,7 @@ impl Default for DrivesSpec {
             heartbeat_ms: 10,
             heartbeat_timeout: 0.03,
             pdo_timeout: 0.03,
-            torque_limit: 1000,
+            torque_limit: None,
             rated_torque: None,
             fault_at: None,
             fault_drive: 0,
@@ -210,7 +261,18 @@ impl AgentIoSpec {
     /// An arm's devices when the scenario names none: two drives (nodes 1, 2) over
     /// cannelloni and a wrist Net F/T, every key at its default.
     pub fn arm_defaults() -> Self {
-        AgentIoSpec { netft: Some(NetFtSpec::default()), ..AgentIoSpec::default() }
+        let mut spec = AgentIoSpec { netft: Some(NetFtSpec::default()), ..AgentIoSpec::default() };
+        spec.drives.fill_defaults(2);
+        spec
+    }
+
+    /// A WMM's devices when the scenario names none: four drives (nodes 1–4: wheel R, wheel
+    /// L, joint 1, joint 2) over cannelloni, able to give ±40 N·m (2000 ‰ of the simulated
+    /// drives' 20 N·m), and a wrist Net F/T.
+    pub fn wmm_defaults() -> Self {
+        let mut spec = AgentIoSpec { netft: Some(NetFtSpec::default()), ..AgentIoSpec::default() };
+        spec.drives.fill_defaults(4);
+        spec
     }
 }
 
@@ -259,14 +321,35 @@ impl DrivesSpec {
         self.rated_torque.unwrap_or(SIM_RATED_TORQUE)
     }
 
+    /// The keys left out, for a robot with `joints` drives: nodes 1, 2, … and the torque
+    /// limit of its kind (a WMM's wheels and arm need ±40 N·m of 20 N·m drives).
+    pub fn fill_defaults(&mut self, joints: usize) {
+        if self.nodes.is_none() {
+            self.nodes = Some((1..=joints as u8).collect());
+        }
+        if self.torque_limit.is_none() {
+            self.torque_limit = Some(if joints == 4 { 2000 } else { 1000 });
+        }
+    }
+
+    /// Node ids in joint order (after [`DrivesSpec::fill_defaults`]).
+    pub fn node_ids(&self) -> &[u8] {
+        self.nodes.as_deref().unwrap_or(&[])
+    }
+
+    /// The torque saturation, ‰ (after [`DrivesSpec::fill_defaults`]; 1000 before).
+    pub fn torque_limit(&self) -> i16 {
+        self.torque_limit.unwrap_or(1000)
+    }
+
     pub fn signs(&self) -> Vec<f64> {
-        self.sign.clone().unwrap_or_else(|| vec![1.0; self.nodes.len()])
+        self.sign.clone().unwrap_or_else(|| vec![1.0; self.node_ids().len()])
     }
     pub fn gears(&self) -> Vec<f64> {
-        self.gear.clone().unwrap_or_else(|| vec![1.0; self.nodes.len()])
+        self.gear.clone().unwrap_or_else(|| vec![1.0; self.node_ids().len()])
     }
     pub fn offsets(&self) -> Vec<f64> {
-        self.offset.clone().unwrap_or_else(|| vec![0.0; self.nodes.len()])
+        self.offset.clone().unwrap_or_else(|| vec![0.0; self.node_ids().len()])
     }
     /// The cannelloni sockets (hardware mode needs both).
     pub fn cannelloni(&self, hardware: bool) -> Result<(Option<SocketAddr>, Option<SocketAddr>), ParamError> {
@@ -292,14 +375,23 @@ impl AgentIoSpec {
     /// device addresses too. Field names are relative to `[agents.io]`.
     pub fn validate(&self, joints: usize, hardware: bool) -> Result<(), ParamError> {
         let d = &self.drives;
-        if d.nodes.len() != joints {
+        if let Some(b) = &d.bus {
+            if b.is_empty() || b.len() > 64 || !b.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
+                return Err(ParamError {
+                    field: "drives.bus".into(),
+                    message: format!("a bus name is 1 to 64 of A–Z, a–z, 0–9, '-', '_', '.'; got {b:?}"),
+                });
+            }
+        }
+        let nodes = d.node_ids();
+        if nodes.len() != joints {
             return Err(ParamError {
                 field: "drives.nodes".into(),
-                message: format!("needs one node id per joint ({joints}), got {}", d.nodes.len()),
+                message: format!("needs one node id per joint ({joints}), got {}", nodes.len()),
             });
         }
-        for (k, &n) in d.nodes.iter().enumerate() {
-            if !(1..=127).contains(&n) || d.nodes[..k].contains(&n) {
+        for (k, &n) in nodes.iter().enumerate() {
+            if !(1..=127).contains(&n) || nodes[..k].contains(&n) {
                 return Err(ParamError {
                     field: format!("drives.nodes[{k}]"),
                     message: format!("node ids are distinct, 1..=127; got {n}"),
@@ -347,10 +439,10 @@ impl AgentIoSpec {
                 message: format!("must be 1..=20000 ms and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout),
             });
         }
-        if !(1..=i16::MAX).contains(&d.torque_limit) {
+        if !(1..=i16::MAX).contains(&d.torque_limit()) {
             return Err(ParamError {
                 field: "drives.torque_limit".into(),
-                message: format!("must be 1..=32767 ‰, got {}", d.torque_limit),
+                message: format!("must be 1..=32767 ‰, got {}", d.torque_limit()),
             });
         }
         if d.fault_drive >= joints {
@@ -379,6 +471,17 @@ impl AgentIoSpec {
         }
         check_timeout("answer_timeout", self.answer_timeout)?;
         check_timeout("startup_timeout", self.startup_timeout)?;
+        if let Some(p) = &self.pose {
+            p.listen(hardware)?;
+            check_timeout("pose.timeout", p.timeout)?;
+            check_positive("pose.rate", p.rate)?;
+            if p.rate > 10_000.0 {
+                return Err(ParamError { field: "pose.rate".into(), message: format!("poses per second, at most 10000; got {}", p.rate) });
+            }
+            if let Some(t) = p.silence_at {
+                cohort_plant::params::check_non_negative("pose.silence_at", t)?;
+            }
+        }
         if let Some(f) = &self.netft {
             f.sensor(hardware)?;
             f.calibration_addresses()?;

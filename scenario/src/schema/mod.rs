@@ -1,11 +1,13 @@
 //! Scenario files: parse, validate, build the plant and the agents. Every error names the
 //! file, the line and the field, whether serde or a physical check found it.
 
+mod io_bus;
 mod io_spec;
 mod locate;
 mod runtime_spec;
 mod spec;
 
+pub use io_bus::check_shared_bus;
 pub use io_spec::*;
 pub use locate::locate;
 pub use runtime_spec::*;
@@ -125,6 +127,14 @@ impl Scenario {
                 .filter(|k| !k.is_empty() && !k.starts_with('['));
             ScenarioError { file: file.to_string(), line, field, message }
         })?;
+        let mut spec = spec;
+        // Drive keys left out take the robot kind's defaults (an arm has 2 drives, a WMM 4).
+        let joints = if spec.plant.kind == PlantKind::Collective { 4 } else { 2 };
+        for a in &mut spec.agents {
+            if let Some(io) = &mut a.io {
+                io.drives.fill_defaults(joints);
+            }
+        }
         Ok(Scenario { spec, file: file.to_string(), text: text.to_string() })
     }
 
@@ -251,29 +261,73 @@ impl Scenario {
         }
         for (i, a) in s.agents.iter().enumerate() {
             if let Some(io) = &a.io {
-                if s.plant.kind != PlantKind::Arm {
-                    return Err(ParamError {
+                // An arm: joint 1, joint 2; a WMM: wheel R, wheel L, joint 1, joint 2.
+                let joints = match s.plant.kind {
+                    PlantKind::Arm => 2,
+                    PlantKind::Collective => 4,
+                    PlantKind::Unicycles => return Err(ParamError {
                         field: format!("agents[{i}].io"),
-                        message: "devices can be mapped for the fixed-base arm only (plant kind \"arm\")".into(),
+                        message:
+                            "devices can be mapped for a WMM (plant kind \"collective\") or the fixed-base arm (\"arm\"), not a unicycle"
+                                .into(),
+                    }),
+                };
+                io.validate(joints, s.io.mode == IoMode::Hardware).map_err(|e| e.under(&format!("agents[{i}].io")))?;
+                if io.pose.is_some() && s.plant.kind != PlantKind::Collective {
+                    return Err(ParamError {
+                        field: format!("agents[{i}].io.pose"),
+                        message: "a pose input is for a WMM's base; this robot has none".into(),
                     });
                 }
-                io.validate(2, s.io.mode == IoMode::Hardware).map_err(|e| e.under(&format!("agents[{i}].io")))?;
             }
         }
+        self.check_buses(s.io.mode)?;
         Ok(Setup { plant, agents, sensors })
     }
 
-    /// Each agent's devices under IO mode `mode`: its `[agents.io]` table, or, for an arm
-    /// without one, the defaults (so `--io hil` runs any arm scenario through the devices).
-    /// All `None` when `mode` is off.
+    /// Robots sharing a bus under IO mode `mode` share its master: they must agree on it
+    /// (checked when the file is loaded for its own mode, and for `--io` by the launcher).
+    pub fn check_buses(&self, mode: IoMode) -> Result<(), ParamError> {
+        let plan = self.io_plan(mode);
+        for bus in self.io_buses(mode) {
+            let robots: Vec<(usize, &AgentIoSpec)> = bus.iter().filter_map(|&i| plan[i].as_ref().map(|io| (i, io))).collect();
+            check_shared_bus(&robots).map_err(|(i, e)| e.under(&format!("agents[{i}].io")))?;
+        }
+        Ok(())
+    }
+
+    /// The CAN buses of the robots with devices under IO mode `mode`: each a list of agent
+    /// indices (in agent order) whose drives share one bus and its master.
+    pub fn io_buses(&self, mode: IoMode) -> Vec<Vec<usize>> {
+        let hardware = mode == IoMode::Hardware;
+        let mut buses: Vec<(Option<String>, Vec<usize>)> = Vec::new();
+        for (i, spec) in self.io_plan(mode).iter().enumerate() {
+            let Some(spec) = spec else { continue };
+            match spec.drives.bus_key(hardware) {
+                Some(key) => match buses.iter_mut().find(|(k, _)| k.as_ref() == Some(&key)) {
+                    Some((_, agents)) => agents.push(i),
+                    None => buses.push((Some(key), vec![i])),
+                },
+                None => buses.push((None, vec![i])),
+            }
+        }
+        buses.into_iter().map(|(_, agents)| agents).collect()
+    }
+
+    /// Each agent's devices under IO mode `mode`: its `[agents.io]` table, or, for an arm or a
+    /// WMM without one, the defaults (so `--io hil` runs any arm or WMM scenario through the
+    /// devices). All `None` when `mode` is off, and for unicycles.
     pub fn io_plan(&self, mode: IoMode) -> Vec<Option<AgentIoSpec>> {
         self.spec
             .agents
             .iter()
             .map(|a| match mode {
                 IoMode::Off => None,
-                _ if self.spec.plant.kind == PlantKind::Arm => Some(a.io.clone().unwrap_or_else(AgentIoSpec::arm_defaults)),
-                _ => a.io.clone(),
+                _ => match self.spec.plant.kind {
+                    PlantKind::Arm => Some(a.io.clone().unwrap_or_else(AgentIoSpec::arm_defaults)),
+                    PlantKind::Collective => Some(a.io.clone().unwrap_or_else(AgentIoSpec::wmm_defaults)),
+                    PlantKind::Unicycles => None,
+                },
             })
             .collect()
     }

@@ -5,19 +5,20 @@
 //! state into the simulated devices. Device faults quick-stop the robot's drives at once
 //! and travel to its agent as flags.
 
-use super::devices::station_config;
+mod pose;
+mod report;
+
+use super::devices::{robot_codec, station_config};
 use cohort_io::cia402::MasterEvent;
-use cohort_io::station::{fault_names, ArmSample, ArmStation};
+use cohort_io::robot::RobotCodec;
+use cohort_io::station::{Station, StationSample, MAX_JOINTS};
 use cohort_msgs::{pack_sensing, CommandMsg, PlantMsg, SensorMsg, TickMsg};
-use cohort_plant::hosted::CommandKind;
-use cohort_plant::hosted::Sensing;
-use cohort_plant::sensors::ArmObservation;
+use cohort_plant::hosted::MAX_SENSING_LEN;
 use cohort_runtime::clock::now_ns;
 use cohort_runtime::ipc::{names, Inlet, Outlet, RunIpc};
 use cohort_runtime::tick::{AgentSet, Applied, Intake};
 use cohort_scenario::IoMode;
-use nalgebra::Vector2;
-use std::io::Write;
+use pose::BasePose;
 use std::time::{Duration, Instant};
 
 /// Lock-step waits for devices and the plant are bounded by this, not by the period.
@@ -26,9 +27,15 @@ use cohort_runtime::timeouts::LOCKSTEP_DEVICE_WAIT;
 /// One served robot.
 struct Served {
     agent: usize,
-    station: ArmStation,
+    /// Its bus (an index into the stations) and its place on it.
+    bus: usize,
+    slot: usize,
+    /// The robot kind's codec: readings → sensing (a WMM's odometry), command → torques.
+    codec: RobotCodec,
+    /// A WMM's external base-pose input, if it has one.
+    pose: Option<BasePose>,
     out: Outlet<SensorMsg>,
-    held: Option<[f64; 2]>,
+    held: Option<[f64; MAX_JOINTS]>,
     /// The drives may be enabled: `false` while the agent is held in its safe state.
     enabled: bool,
     fresh: Option<CommandMsg>,
@@ -37,11 +44,22 @@ struct Served {
     /// stop, or stopped by a device fault): zero torque, whatever the command.
     not_enabled_in: u64,
     faults_seen: u32,
-    /// Per tick: q, qd, force, torque sent, fault flags (preallocated; written at the end).
-    record: Vec<(u64, ArmSample, [f64; 2])>,
+    /// Per tick: the sensing published, the sample it came from, the torques sent
+    /// (preallocated; written at the end).
+    record: Vec<Row>,
     /// The master's events (EMCY, faults, state changes) with their tick, the first few.
     events: Vec<(u64, MasterEvent)>,
     events_dropped: u64,
+}
+
+/// One tick of `io_agent<i>.csv`: the sensing published, the sample it came from, the
+/// torques sent, and whether an external pose was taken.
+struct Row {
+    tick: u64,
+    sensed: [f64; MAX_SENSING_LEN],
+    sample: StationSample,
+    torques: [f64; MAX_JOINTS],
+    pose_fresh: bool,
 }
 
 /// Ticks of `io_agent<i>.csv` kept at most (10 minutes at 1 kHz, about 50 MB).
@@ -63,19 +81,35 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let plant: Option<Inlet<PlantMsg>> = if hil { Some(ipc.inlet(&node, names::PLANT)?) } else { None };
     let ready = ipc.notifier(&node, names::READY)?;
     let capacity = (args.ticks as usize + 2).min(MAX_RECORD_TICKS);
+    // The model, only for each robot's geometry and starting pose (a WMM's odometry).
+    let (model, _) = scenario.build_plant().map_err(|e| e.to_string())?;
     // Everything that can stall — shared memory, memory locking, the real-time priority,
     // sockets, preallocation — happens before any drive leaves pre-operational: from the
     // first NMT start on, SYNC and the master heartbeat must never pause.
+    let spec_of = |agent: usize| specs.get(agent).cloned().flatten().ok_or_else(|| format!("agent {agent} has no devices"));
+    // One station per bus, with its robots in slot order.
+    let mut stations = Vec::with_capacity(plan.buses.len());
+    for bus in &plan.buses {
+        let robots: Vec<(cohort_scenario::AgentIoSpec, &super::devices::Endpoints)> = bus
+            .iter()
+            .map(|&a| Ok((spec_of(a)?, plan.endpoints(a).ok_or_else(|| format!("agent {a} has no endpoints"))?)))
+            .collect::<Result<_, String>>()?;
+        let refs: Vec<_> = robots.iter().map(|(s, e)| (s, *e)).collect();
+        let cfg = station_config(&refs, args.lockstep)?;
+        let names: Vec<String> = bus.iter().map(|a| format!("agent {a}")).collect();
+        stations.push(Station::open(&cfg).map_err(|why| format!("{}: {why}", names.join(", ")))?);
+    }
     let mut served = Vec::new();
     let mut startup = Duration::ZERO;
     for e in &plan.agents {
-        let spec = specs.get(e.agent).cloned().flatten().ok_or_else(|| format!("agent {} has no devices", e.agent))?;
-        let cfg = station_config(&spec, e, args.lockstep)?;
-        let station = ArmStation::open(&cfg).map_err(|why| format!("agent {}: {why}", e.agent))?;
+        let spec = spec_of(e.agent)?;
         startup = startup.max(Duration::from_secs_f64(spec.startup_timeout));
         served.push(Served {
             agent: e.agent,
-            station,
+            bus: e.bus,
+            slot: e.slot,
+            codec: robot_codec(&model, e.agent, &spec)?,
+            pose: BasePose::open(&spec, e)?,
             out: ipc.outlet(&node, &names::sensor(e.agent))?,
             held: None,
             enabled: true,
@@ -94,28 +128,29 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     }
     // Every robot comes up together: no robot's drives wait out another's start-up.
     // A failure ends every robot's drives that did come up, in order, before it is reported.
-    let end_all = |served: &mut Vec<Served>| {
-        let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
-        cohort_io::station::end_together(&mut stations, period);
+    let end_all = |stations: &mut Vec<Station>| {
+        let mut all: Vec<&mut Station> = stations.iter_mut().collect();
+        cohort_io::station::end_together(&mut all, period);
     };
     let up = {
-        let mut stations: Vec<&mut ArmStation> = served.iter_mut().map(|s| &mut s.station).collect();
-        cohort_io::station::bring_up_together(&mut stations, period, startup)
+        let mut all: Vec<&mut Station> = stations.iter_mut().collect();
+        cohort_io::station::bring_up_together(&mut all, period, startup)
     };
-    if let Err((i, why)) = up {
-        end_all(&mut served);
-        return Err(format!("agent {}: {why}", plan.agents[i].agent));
+    if let Err((b, why)) = up {
+        end_all(&mut stations);
+        let names: Vec<String> = plan.buses.get(b).into_iter().flatten().map(|a| format!("agent {a}")).collect();
+        return Err(format!("{}: {why}", names.join(", ")));
     }
-    for s in served.iter_mut() {
+    for st in stations.iter_mut() {
         if args.lockstep {
-            s.station.set_answer_timeout(LOCKSTEP_DEVICE_WAIT);
+            st.set_answer_timeout(LOCKSTEP_DEVICE_WAIT);
             // Lock-step hardware in the loop: each tick brings exactly one answer per drive and
             // one force record; a missing one is a fault at once (no wall-clock timeout).
-            s.station.set_strict(hil);
+            st.set_strict(hil);
         }
     }
     if let Err(e) = ready.notify() {
-        end_all(&mut served);
+        end_all(&mut stations);
         return Err(format!("ready: {e:?}"));
     }
     // Torques are held through periods with no tick for at most the drives' own watch on
@@ -138,6 +173,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     let mut last_tick = 0u64;
     // When SYNC last went out, and the periods the IO process ran on its own between ticks.
     let mut last_sent = Instant::now();
+    // Lock-step's clock for the pose input: tick k is at epoch + k periods.
+    let epoch = Instant::now();
     let mut last_tick_at = Instant::now();
     let (mut bridged, mut bridged_stopped, mut after_last) = (0u64, 0u64, 0u64);
     // Whatever ends the loop (the stop tick, or an error), the drives are quick-stopped and
@@ -183,52 +220,66 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 }
                 take_commands(&commands, &t, &mut served, command_wait)?;
                 let now = Instant::now();
-                for s in served.iter_mut() {
-                    s.station.send(now, s.held, s.enabled);
+                for s in served.iter() {
+                    stations[s.bus].command(s.slot, s.held, s.enabled);
+                }
+                for st in stations.iter_mut() {
+                    st.send(now);
                 }
                 last_sent = now;
                 last_tick_at = now;
                 let answers_by = now + if args.lockstep { LOCKSTEP_DEVICE_WAIT } else { period };
+                for st in stations.iter_mut() {
+                    st.collect(answers_by);
+                }
                 for s in served.iter_mut() {
-                    let sample = s.station.collect(answers_by);
+                    let sample = stations[s.bus].sample(s.slot);
                     if sample.faults != 0 && s.first_fault.is_none() {
                         s.first_fault = Some((k, sample.faults));
                     }
                     s.faults_seen |= sample.faults;
                     s.not_enabled_in += u64::from(s.enabled && !sample.enabled);
+                    // The robot kind's one codec, as the plant's own readings would be sent; a
+                    // pose measured from outside this period re-anchors a WMM's odometry.
+                    // (Lock-step: the pose input's silence is timed in ticks, not wall time.)
+                    let at = if args.lockstep {
+                        epoch + Duration::from_nanos((period.as_nanos() as u64).saturating_mul(k))
+                    } else {
+                        Instant::now()
+                    };
+                    let external = s.pose.as_mut().and_then(|p| p.poll(at));
+                    let (sensing, off) = s.codec.sensing_with(&sample, external);
+                    if let (Some(p), Some(off)) = (&mut s.pose, off) {
+                        p.note(off);
+                    }
                     s.out.send_with(|m| {
                         m.tick = k;
                         m.stamp_ns = now_ns();
                         m.agent = s.agent as u32;
-                        // The arm's one sensing codec, as the plant's own readings would be sent.
-                        (m.kind, m.sensed) = pack_sensing(&Sensing::Arm(ArmObservation {
-                            q: Vector2::from(sample.q),
-                            qd: Vector2::from(sample.qd),
-                            contact_force: Vector2::from(sample.force),
-                        }));
+                        (m.kind, m.sensed) = pack_sensing(&sensing);
                         m.fresh_mask = t.apply_mask;
                         m.out_mask = t.out_mask;
                         m.faulted_mask = t.faulted_mask;
                         m.faults = sample.faults;
                     })?;
                     if s.record.len() < s.record.capacity() {
-                        s.record.push((k, sample, s.held.unwrap_or([0.0; 2])));
-                    }
-                    while let Some(e) = s.station.master().pop_event() {
-                        if s.events.len() < s.events.capacity() {
-                            s.events.push((k, e));
-                        } else {
-                            s.events_dropped += 1;
-                        }
+                        s.record.push(Row {
+                            tick: k,
+                            sensed: sensing.values().0,
+                            sample,
+                            torques: s.held.unwrap_or([0.0; MAX_JOINTS]),
+                            pose_fresh: external.is_some(),
+                        });
                     }
                 }
+                take_events(&mut stations, &mut served, k);
             }
             let now = Instant::now();
             if !got && !ticking {
                 // Before the first tick: keep SYNC going, or the drives' PDO and heartbeat
                 // supervision would run out while the agents start.
-                for s in served.iter_mut() {
-                    s.station.keep_alive(now);
+                for st in stations.iter_mut() {
+                    st.keep_alive(now);
                 }
                 last_sent = now;
             } else if !got && !args.lockstep && now >= last_sent + bridge_after {
@@ -239,12 +290,15 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 // the robots are quick-stopped at once, and it is not a stall.
                 let ended = last_tick + 1 >= args.ticks;
                 let stopped = ended || now.saturating_duration_since(last_tick_at) > bridge_hold;
-                for s in served.iter_mut() {
+                for s in served.iter() {
                     if stopped {
-                        s.station.keep_alive_holding(now, None, false);
+                        stations[s.bus].command(s.slot, None, false);
                     } else {
-                        s.station.keep_alive_holding(now, s.held, s.enabled);
+                        stations[s.bus].command(s.slot, s.held, s.enabled);
                     }
+                }
+                for st in stations.iter_mut() {
+                    st.keep_alive_holding(now);
                 }
                 last_sent = now;
                 if ended {
@@ -262,19 +316,25 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let _ = s.out.send_with(|m| m.stop = 1);
     }
     // The orderly end of every robot's drives, together, before anything else can stall.
-    end_all(&mut served);
-    for s in served.iter_mut() {
-        while let Some(e) = s.station.master().pop_event() {
+    end_all(&mut stations);
+    take_events(&mut stations, &mut served, last_tick);
+    window.write(&args.out, "io");
+    let written = report::write_report(args, &stations, &served, (plant_late, skipped, [bridged, bridged_stopped, after_last]));
+    result.and(written)
+}
+
+/// The master events of every bus, each to the robot whose drive it is about, at tick `k`.
+fn take_events(stations: &mut [Station], served: &mut [Served], k: u64) {
+    for (b, st) in stations.iter_mut().enumerate() {
+        while let Some((slot, e)) = st.pop_event() {
+            let Some(s) = served.iter_mut().find(|s| s.bus == b && s.slot == slot) else { continue };
             if s.events.len() < s.events.capacity() {
-                s.events.push((last_tick, e));
+                s.events.push((k, e));
             } else {
                 s.events_dropped += 1;
             }
         }
     }
-    window.write(&args.out, "io");
-    let written = write_report(args, &served, (plant_late, skipped, [bridged, bridged_stopped, after_last]));
-    result.and(written)
 }
 
 /// Waits until the plant has published tick `k` (or `deadline`); false when it did not.
@@ -319,7 +379,7 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
             // command after the safe state (the agent was re-admitted) enables them again.
             Applied::Fresh(c) => {
                 s.enabled = true;
-                s.held = c.command().filter(|c| c.kind == CommandKind::ArmTorques).map(|c| [c.values[0], c.values[1]]);
+                s.held = c.command().and_then(|c| s.codec.joint_torques(&c));
             }
             Applied::Held => {}
             Applied::Safe => {
@@ -329,111 +389,4 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
         }
     }
     Ok(())
-}
-
-fn drive_end_words(d: &cohort_io::station::DriveEnd) -> String {
-    use cohort_io::cia402::{nmt_state_name, power_state_name};
-    format!(
-        "node {} was left in {} / NMT {} (the orderly end did not finish)",
-        d.node,
-        d.power.map_or("an unknown power state", power_state_name),
-        d.nmt.map_or("unknown", nmt_state_name)
-    )
-}
-
-/// How one drive was left: after the orderly end, switch on disabled and pre-operational.
-fn drive_end_json(d: &cohort_io::station::DriveEnd) -> serde_json::Value {
-    use cohort_io::cia402::{nmt_state_name, power_state_name};
-    serde_json::json!({
-        "node": d.node,
-        "power": d.power.map(power_state_name),
-        "nmt": d.nmt.map(nmt_state_name),
-        "phase": d.phase.to_string(),
-        "watches_master": d.watches_master,
-        "consumer_off": d.consumer_off,
-    })
-}
-
-/// `late`: ticks the plant's state came late for (HIL), ticks skipped after a stall, and the
-/// periods the IO process ran on its own while no tick came: bridged (all, and those past the
-/// drives' watch time, quick-stopped), and after the run's last tick.
-fn write_report(args: &super::RoleArgs, served: &[Served], late: (u64, u64, [u64; 3])) -> Result<(), String> {
-    let (plant_late, skipped, [bridged, bridged_stopped, after_last]) = late;
-    let mut agents = Vec::new();
-    for s in served {
-        let c = s.station.counters();
-        let path = args.out.join(format!("io_agent{}.csv", s.agent));
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
-        let _ = writeln!(f, "tick,q1,q2,qd1,qd2,fx,fy,tau1,tau2,drives_fresh,force_fresh,faults");
-        for (k, x, tau) in &s.record {
-            let _ = writeln!(
-                f,
-                "{k},{},{},{},{},{},{},{},{},{},{},{}",
-                x.q[0],
-                x.q[1],
-                x.qd[0],
-                x.qd[1],
-                x.force[0],
-                x.force[1],
-                tau[0],
-                tau[1],
-                u8::from(x.drives_fresh),
-                u8::from(x.force_fresh),
-                x.faults
-            );
-        }
-        for (k, e) in &s.events {
-            if e.is_routine() {
-                log::info!("io: agent {}: tick {k}: {e}", s.agent);
-            } else {
-                log::warn!("io: agent {}: tick {k}: {e}", s.agent);
-            }
-        }
-        for d in s.station.drive_states() {
-            let left_defined = d.power == Some(cohort_io::cia402::PowerState::SwitchOnDisabled)
-                && d.nmt == Some(cohort_io::cia402::cob::NmtState::PreOperational);
-            if !left_defined && !matches!(d.phase, cohort_io::cia402::NodePhase::Failed(_)) {
-                log::warn!("io: agent {}: {}", s.agent, drive_end_words(&d));
-            }
-            if d.consumer_off == Some(false) {
-                log::warn!(
-                    "io: agent {}: node {} did not acknowledge 0x1016:01 = 0: it may still watch the master's heartbeat",
-                    s.agent,
-                    d.node
-                );
-            }
-        }
-        if s.events_dropped > 0 {
-            log::warn!("io: agent {}: {} more device events not kept", s.agent, s.events_dropped);
-        }
-        if s.record.len() == s.record.capacity() && s.record.capacity() == MAX_RECORD_TICKS {
-            log::warn!("io: agent {}: io_agent{}.csv keeps the first {MAX_RECORD_TICKS} ticks only", s.agent, s.agent);
-        }
-        if s.faults_seen != 0 {
-            log::warn!(
-                "io: agent {}: device faults {:?} (first at tick {:?}); its drives were quick-stopped",
-                s.agent,
-                fault_names(s.faults_seen),
-                s.first_fault.map(|f| f.0)
-            );
-        }
-        agents.push(serde_json::json!({
-            "agent": s.agent,
-            "periods": c.periods,
-            "late_answers": c.late_answers,
-            "ticks_drives_not_enabled": s.not_enabled_in,
-            "force_missing": c.force_missing,
-            "faults": fault_names(s.faults_seen),
-            "first_fault_tick": s.first_fault.map(|f| f.0),
-            "events": s.events.iter().map(|(k, e)| format!("tick {k}: {e}")).collect::<Vec<_>>(),
-            "events_dropped": s.events_dropped,
-            "drives_at_end": s.station.drive_states().iter().map(drive_end_json).collect::<Vec<_>>(),
-            "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "packets_sent": c.can.packets_sent, "packets_received": c.can.packets_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "seq_gaps": c.can.seq_gaps, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors, "dropped": c.can.dropped},
-            "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped, "fault_reactions": c.master.fault_reactions},
-            "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
-        }));
-    }
-    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "periods_bridged_stopped": bridged_stopped, "periods_after_last_tick": after_last, "agents": agents});
-    let path = args.out.join("io.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }
