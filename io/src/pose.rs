@@ -8,7 +8,7 @@
 //! base CM's pose in the world frame.
 
 use nalgebra::Vector3;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{IpAddr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 pub const POSE_MAGIC: [u8; 4] = *b"CPOS";
@@ -78,8 +78,13 @@ impl PoseDatagram {
 pub struct PoseCounters {
     pub received: u64,
     pub malformed: u64,
-    /// Older than (or the same as) one already taken: not used.
+    /// Older than (or the same as) one already taken, by less than [`RESTART_GAP`]: not used.
     pub out_of_order: u64,
+    /// A sequence number far behind the last one (the sender started over), or any after a
+    /// silence: taken, and counted.
+    pub restarts: u64,
+    /// From another address than the configured source: not used.
+    pub foreign: u64,
     /// Newer datagrams that arrived in the same read as a later one: superseded.
     pub superseded: u64,
     /// Times the stream went silent past its timeout (the robot then ran on odometry alone).
@@ -90,11 +95,29 @@ pub struct PoseCounters {
 /// Datagrams read per poll at most (a flood cannot hold the loop).
 const MAX_PER_POLL: usize = 64;
 
+/// A sequence number this far behind the last one taken is a sender that started over (a
+/// restarted motion-capture node), not a late datagram.
+pub const RESTART_GAP: u32 = 1024;
+
+/// Who may send poses: an address, and a port if given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PoseSource {
+    pub ip: IpAddr,
+    pub port: Option<u16>,
+}
+
+impl PoseSource {
+    fn admits(&self, from: SocketAddr) -> bool {
+        from.ip() == self.ip && self.port.is_none_or(|p| p == from.port())
+    }
+}
+
 /// The receiving end: a non-blocking socket, the newest pose per poll.
 #[derive(Debug)]
 pub struct PoseInput {
     socket: UdpSocket,
     timeout: Duration,
+    source: Option<PoseSource>,
     last_seq: Option<u32>,
     last_at: Option<Instant>,
     silent: bool,
@@ -102,11 +125,12 @@ pub struct PoseInput {
 }
 
 impl PoseInput {
-    /// Listens on `bind`; silence for longer than `timeout` counts as the stream lost.
-    pub fn bind(bind: SocketAddr, timeout: Duration) -> std::io::Result<PoseInput> {
+    /// Listens on `bind` for poses from `source` (any sender if `None`); silence for longer
+    /// than `timeout` counts as the stream lost.
+    pub fn bind(bind: SocketAddr, timeout: Duration, source: Option<PoseSource>) -> std::io::Result<PoseInput> {
         let socket = UdpSocket::bind(bind)?;
         socket.set_nonblocking(true)?;
-        Ok(PoseInput { socket, timeout, last_seq: None, last_at: None, silent: false, counters: PoseCounters::default() })
+        Ok(PoseInput { socket, timeout, source, last_seq: None, last_at: None, silent: false, counters: PoseCounters::default() })
     }
 
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
@@ -114,20 +138,32 @@ impl PoseInput {
     }
 
     /// The newest pose that arrived since the last poll, if any. A sequence number at or
-    /// behind the last one taken (modulo wrap) is out of order and dropped.
+    /// up to [`RESTART_GAP`] behind the last one taken (modulo wrap) is out of order and
+    /// dropped; further behind, or after a silence, the sender started over: taken.
     pub fn poll(&mut self, now: Instant) -> Option<PoseDatagram> {
         let mut buf = [0u8; 128];
         let mut newest: Option<PoseDatagram> = None;
+        let mut restarted = false;
         for _ in 0..MAX_PER_POLL {
-            match self.socket.recv(&mut buf) {
-                Ok(n) => match PoseDatagram::decode(&buf[..n]) {
+            match self.socket.recv_from(&mut buf) {
+                Ok((_, from)) if self.source.is_some_and(|s| !s.admits(from)) => self.counters.foreign += 1,
+                Ok((n, _)) => match PoseDatagram::decode(&buf[..n]) {
                     Ok(d) => {
-                        let behind = |s: u32| (d.seq.wrapping_sub(s) as i32) <= 0;
-                        if self.last_seq.is_some_and(behind) || newest.is_some_and(|p| behind(p.seq)) {
-                            self.counters.out_of_order += 1;
-                        } else {
-                            self.counters.superseded += u64::from(newest.is_some());
-                            newest = Some(d);
+                        // Behind `s` by 0..RESTART_GAP: late (or a duplicate).
+                        let late = |s: u32| s.wrapping_sub(d.seq) < RESTART_GAP;
+                        let reference = newest.map(|p| p.seq).or(self.last_seq.filter(|_| !self.silent));
+                        match reference {
+                            Some(s) if late(s) => self.counters.out_of_order += 1,
+                            Some(s) => {
+                                // Far behind: the sender started over (ahead is just newer).
+                                restarted |= s.wrapping_sub(d.seq) <= u32::MAX / 2;
+                                self.counters.superseded += u64::from(newest.is_some());
+                                newest = Some(d);
+                            }
+                            None => {
+                                restarted |= self.last_seq.is_some();
+                                newest = Some(d);
+                            }
                         }
                     }
                     Err(_) => self.counters.malformed += 1,
@@ -141,6 +177,7 @@ impl PoseInput {
         }
         if let Some(d) = newest {
             self.counters.received += 1;
+            self.counters.restarts += u64::from(restarted);
             self.last_seq = Some(d.seq);
             self.last_at = Some(now);
             self.silent = false;
@@ -164,6 +201,21 @@ impl PoseInput {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_the_configured_source_is_heard() {
+        let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let source = PoseSource { ip: "127.0.0.1".parse().unwrap(), port: Some(tx.local_addr().unwrap().port()) };
+        let mut input = PoseInput::bind("127.0.0.1:0".parse().unwrap(), Duration::from_secs(1), Some(source)).unwrap();
+        let to = input.local_addr().unwrap();
+        let d = |seq: u32, x: f64| PoseDatagram { seq, stamp_ns: 0, pose: Vector3::new(x, 0.0, 0.0) }.encode();
+        stranger.send_to(&d(50, 7.0), to).unwrap();
+        tx.send_to(&d(1, 1.0), to).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(input.poll(Instant::now()).map(|p| p.pose.x), Some(1.0));
+        assert_eq!(input.counters().foreign, 1);
+    }
 
     #[test]
     fn a_datagram_round_trips_and_bad_ones_say_why() {
@@ -197,7 +249,7 @@ mod tests {
 
     #[test]
     fn the_newest_in_order_pose_is_taken_and_silence_is_counted_once() {
-        let mut input = PoseInput::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(50)).unwrap();
+        let mut input = PoseInput::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(50), None).unwrap();
         let to = input.local_addr().unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let send = |seq: u32, x: f64| tx.send_to(&PoseDatagram { seq, stamp_ns: 0, pose: Vector3::new(x, 0.0, 0.0) }.encode(), to).unwrap();
@@ -222,13 +274,25 @@ mod tests {
         }
         assert!(input.silent());
         assert_eq!(input.counters().silences, 1, "one silence, however long");
-        // Wrapping sequence numbers are in order.
+        // After the silence the sender starts over at 0: taken, counted as a restart.
+        send(0, 4.0);
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(input.poll(t0 + Duration::from_millis(300)).map(|d| d.seq), Some(0));
+        assert_eq!(input.counters().restarts, 1);
+        // Wrapping sequence numbers are in order: u32::MAX is 1 behind 0, late.
         send(u32::MAX, 1.0);
         std::thread::sleep(Duration::from_millis(20));
-        assert!(input.poll(t0).is_none(), "u32::MAX is behind 11 by wrap");
-        send(12, 3.0);
+        assert!(input.poll(t0 + Duration::from_millis(300)).is_none());
+        // A sender restarted without a silence in between: far behind is a restart too.
+        for seq in [1, 2, 5000] {
+            send(seq, 1.0);
+            std::thread::sleep(Duration::from_millis(5));
+            assert!(input.poll(t0 + Duration::from_millis(300)).is_some());
+        }
+        send(3, 9.0);
         std::thread::sleep(Duration::from_millis(20));
-        assert_eq!(input.poll(t0 + Duration::from_millis(300)).map(|d| d.seq), Some(12));
+        assert_eq!(input.poll(t0 + Duration::from_millis(300)).map(|d| d.pose.x), Some(9.0), "4997 behind: started over");
+        assert_eq!(input.counters().restarts, 2);
         assert!(!input.silent());
     }
 }

@@ -112,6 +112,14 @@ impl RobotCodec {
         (self.sensing_at(s), off)
     }
 
+    /// A period's readings that are not published (start-up, periods the IO process runs on
+    /// its own): a WMM's odometry still follows its wheels, so no motion is lost.
+    pub fn observe(&mut self, s: &StationSample) {
+        if let RobotCodec::Wmm { odometry, .. } = self {
+            odometry.update(s.q[0], s.q[1]);
+        }
+    }
+
     /// [`RobotCodec::sensing_with`] without an external pose.
     pub fn sensing(&mut self, s: &StationSample) -> Sensing {
         self.sensing_with(s, None).0
@@ -141,14 +149,18 @@ impl RobotCodec {
     }
 
     /// An external measurement of the base pose `(x_c, y_c, φ)`: odometry goes on from it.
-    /// Returns how far odometry was from it (m, rad); `None` for a robot without a base.
+    /// The heading may come on any branch (motion capture gives (−π, π]): it is taken as the
+    /// same direction nearest odometry's, so the published φ stays continuous. Returns how far
+    /// odometry was from it (m, and rad in (−π, π]); `None` for a robot without a base.
     pub fn external_pose(&mut self, pose: Vector3<f64>) -> Option<(f64, f64)> {
         match self {
             RobotCodec::Arm { .. } => None,
             RobotCodec::Wmm { odometry, .. } => {
                 let was = odometry.pose();
-                odometry.reset(pose);
-                Some((Vector2::new(was.x - pose.x, was.y - pose.y).norm(), was.z - pose.z))
+                let turns = ((was.z - pose.z) / std::f64::consts::TAU).round();
+                let phi = pose.z + turns * std::f64::consts::TAU;
+                odometry.reset(Vector3::new(pose.x, pose.y, phi));
+                Some((Vector2::new(was.x - pose.x, was.y - pose.y).norm(), cohort_plant::geometry::wrap_angle(was.z - phi)))
             }
         }
     }
@@ -217,6 +229,18 @@ mod tests {
         assert!((dist - 0.5).abs() < 1e-15 && (dphi + std::f64::consts::FRAC_PI_2).abs() < 1e-15);
         assert_eq!((o.q[0], o.q[2]), (0.5, std::f64::consts::FRAC_PI_2));
         assert!((o.pin_force_world - Vector2::new(0.0, 1.0)).norm() < 1e-15, "{:?}", o.pin_force_world);
+    }
+
+    /// A robot that has turned 1.9 turns (φ ≈ 11.9 rad) measured by motion capture at the
+    /// same heading wrapped to (−π, π]: φ stays on odometry's branch, the offset is small.
+    #[test]
+    fn an_external_heading_on_another_branch_keeps_phi_continuous() {
+        let tau = std::f64::consts::TAU;
+        let mut c = RobotCodec::wmm(&WmmParams::default(), Vector3::new(0.0, 0.0, 1.9 * tau), SensorMount::default());
+        let wrapped = cohort_plant::geometry::wrap_angle(1.9 * tau + 0.01);
+        let (_, dphi) = c.external_pose(Vector3::new(0.0, 0.0, wrapped)).unwrap();
+        assert!((dphi + 0.01).abs() < 1e-12, "{dphi}");
+        assert!((c.pose().unwrap().z - (1.9 * tau + 0.01)).abs() < 1e-12, "{:?}", c.pose());
     }
 
     #[test]

@@ -27,8 +27,8 @@ fn a_wmm_without_an_io_table_gets_four_drives_that_reach_its_limits() {
     let plan = s.io_plan(IoMode::Hil);
     for spec in plan.iter().map(|p| p.as_ref().expect("every WMM has devices under --io hil")) {
         assert_eq!(spec.drives.node_ids(), &[1, 2, 3, 4]);
-        // ±40 N·m (S5's limits) from 20 N·m drives.
-        assert_eq!(spec.drives.torque_limit(), 2000);
+        // ±40 N·m (S5's limits) from simulated 20 N·m drives; real drives: their rating.
+        assert_eq!((spec.drives.torque_limit(false), spec.drives.torque_limit(true)), (2000, 1000));
         assert!(spec.netft.is_some());
     }
     assert_eq!(s.io_buses(IoMode::Hil), vec![vec![0], vec![1]], "a bus each");
@@ -36,7 +36,7 @@ fn a_wmm_without_an_io_table_gets_four_drives_that_reach_its_limits() {
     // A drives table that names none of them takes the same defaults.
     let s = Scenario::parse(&s5_with("[agents.io.drives]\nheartbeat_ms = 5", "[agents.io]\nstartup_timeout = 2.0"), "s.toml").unwrap();
     for spec in s.io_plan(IoMode::Hil).iter().flatten() {
-        assert_eq!((spec.drives.node_ids(), spec.drives.torque_limit()), (&[1u8, 2, 3, 4][..], 2000));
+        assert_eq!((spec.drives.node_ids(), spec.drives.torque_limit(false)), (&[1u8, 2, 3, 4][..], 2000));
     }
 }
 
@@ -55,6 +55,9 @@ fn robots_naming_one_bus_share_it_and_must_agree_on_it() {
     assert!(msg.contains("agent 0's too"), "{msg}");
     let (field, _, msg) = refusal(&s5_with("[agents.io.drives]\nbus = \"two words\"", ""));
     assert_eq!(field, "agents[0].io.drives.bus", "{msg}");
+    // A file whose mode is off is checked as `--io hil` would run it.
+    let (field, _, msg) = refusal(&s5_with(&on("[1, 2, 3, 4]", ""), &on("[4, 5, 6, 7]", "")));
+    assert_eq!(field, "agents[1].io.drives.nodes[0]", "{msg}");
 }
 
 #[test]
@@ -66,15 +69,30 @@ fn in_hardware_mode_robots_on_one_interface_are_on_one_bus() {
     let s = Scenario::parse(&text, "s.toml").unwrap();
     assert_eq!(s.io_buses(IoMode::Hardware), vec![vec![0, 1]]);
     // The same node ids on one interface would be two drives answering as one: refused.
-    let clash = s5_with(&can0("[1, 2, 3, 4]"), &can0("[1, 2, 3, 4]")).replace("[plant]", "[io]\nmode = \"hardware\"\n\n[plant]");
-    assert_eq!(refusal(&clash).0, "agents[1].io.drives.nodes[0]");
+    let hw = |t: String| t.replace("[plant]", "[io]\nmode = \"hardware\"\n\n[plant]");
+    let (field, _, msg) = refusal(&hw(s5_with(&can0("[1, 2, 3, 4]"), &can0("[1, 2, 3, 4]"))));
+    assert_eq!(field, "agents[1].io.drives.nodes[0]", "{msg}");
+    assert!(msg.contains("on the same interface can0"), "{msg}");
+    // Two bus names on one wire would be two masters on it: refused, whatever the names say.
+    let named =
+        |name: &str, nodes: &str| can0(nodes).replacen("interface = \"can0\"", &format!("interface = \"can0\"\nbus = \"{name}\""), 1);
+    let (field, _, msg) = refusal(&hw(s5_with(&named("a", "[1, 2, 3, 4]"), &named("b", "[5, 6, 7, 8]"))));
+    assert_eq!(field, "agents[1].io.drives.bus", "{msg}");
+    assert!(msg.contains("one wire is one bus"), "{msg}");
+    // One name on two wires: refused too.
+    let other = named("a", "[5, 6, 7, 8]").replace("can0", "can1");
+    let (field, _, msg) = refusal(&hw(s5_with(&named("a", "[1, 2, 3, 4]"), &other)));
+    assert_eq!(field, "agents[1].io.drives.bus", "{msg}");
+    // A name and no name on one wire: one bus.
+    let s = Scenario::parse(&hw(s5_with(&named("a", "[1, 2, 3, 4]"), &can0("[5, 6, 7, 8]"))), "s.toml").unwrap();
+    assert_eq!(s.io_buses(IoMode::Hardware), vec![vec![0, 1]]);
 }
 
 #[test]
 fn a_pose_input_is_for_a_wmm_and_its_keys_are_checked() {
     let s = Scenario::parse(&s5_with("[agents.io.pose]\nrate = 120.0\ntimeout = 0.05", ""), "s.toml").unwrap();
     let p = s.io_plan(IoMode::Hil)[0].as_ref().unwrap().pose.clone().expect("a pose input");
-    assert_eq!((p.rate, p.timeout, p.silence_at), (120.0, 0.05, None));
+    assert_eq!((p.rate(), p.timeout, p.silence_at), (120.0, 0.05, None));
     for (keys, field) in [
         ("rate = 0.0", "agents[0].io.pose.rate"),
         ("rate = 1e9", "agents[0].io.pose.rate"),

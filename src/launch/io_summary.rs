@@ -41,6 +41,22 @@ pub(super) fn io_summary(out: &Path, mode: Mode) {
             a["netft"]["malformed"],
             if faults.is_empty() { "none".to_string() } else { format!("{} (first at tick {})", faults.join(", "), a["first_fault_tick"]) }
         );
+        // States a robot was in besides control: held safe, commands not applicable, torque at
+        // its limit.
+        let count = |k: &str| a[k].as_u64().unwrap_or(0);
+        let mut held = Vec::new();
+        if count("ticks_held_safe") > 0 {
+            held.push(format!("held safe (quick stop) {} ticks", count("ticks_held_safe")));
+        }
+        if count("commands_unusable") > 0 {
+            held.push(format!("{} commands not applicable (zero torque held)", count("commands_unusable")));
+        }
+        if count("rpdos_saturated") > 0 {
+            held.push(format!("{} drive commands saturated at the torque limit", count("rpdos_saturated")));
+        }
+        if !held.is_empty() {
+            println!("io agent {}: {}", a["agent"], held.join("; "));
+        }
         if a["force_sensor"] == false {
             println!("io agent {}: no wrist force sensor configured ([agents.io.netft]): the force it publishes is zero", a["agent"]);
         }

@@ -106,7 +106,12 @@ impl DevicePlan {
                 let on_sensor = |given: Option<SocketAddr>, port: u16| given.or_else(|| netft.map(|a| SocketAddr::new(a.ip(), port)));
                 let (netft_http, netft_calinfo) = (on_sensor(http, HTTP_PORT), on_sensor(calinfo, CALINFO_PORT));
                 let pose = match &spec.pose {
-                    Some(p) => p.listen(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?,
+                    Some(p) => {
+                        if p.rate.is_some() || p.silence_at.is_some() {
+                            log::warn!("agents[{agent}].io.pose: rate and silence_at are for simulated motion capture (--io hil); ignored in hardware mode");
+                        }
+                        p.listen(true).map_err(|e| scenario.error(e.under(&format!("agents[{agent}].io"))).to_string())?
+                    }
                     None => None,
                 };
                 let (bus, slot) = place(agent);
@@ -152,8 +157,9 @@ pub const LOCKSTEP_SUPERVISION: Duration = cohort_runtime::timeouts::LOCKSTEP_DE
 /// robot's devices and endpoints; the bus-wide keys are the first robot's, which the scenario
 /// checked the others agree on). Each sensor's calibration is read from it here when the
 /// scenario says so (bounded by a 2 s timeout). In a lock-step run (`lockstep`) the
-/// supervision timeouts are at least [`LOCKSTEP_SUPERVISION`].
-pub fn station_config(robots: &[(&AgentIoSpec, &Endpoints)], lockstep: bool) -> Result<StationConfig, String> {
+/// supervision timeouts are at least [`LOCKSTEP_SUPERVISION`]; `hardware`: real drives (their
+/// default torque limit is their rated torque).
+pub fn station_config(robots: &[(&AgentIoSpec, &Endpoints)], lockstep: bool, hardware: bool) -> Result<StationConfig, String> {
     let floor = |t: f64| {
         let t = Duration::from_secs_f64(t);
         if lockstep {
@@ -187,7 +193,7 @@ pub fn station_config(robots: &[(&AgentIoSpec, &Endpoints)], lockstep: bool) -> 
     let consumer = Duration::from_millis(3 * u64::from(d.heartbeat_ms));
     master.consumer_timeout = if lockstep { consumer.max(LOCKSTEP_SUPERVISION) } else { consumer };
     master.pdo_timeout = floor(d.pdo_timeout);
-    master.torque_limit_permille = d.torque_limit();
+    master.torque_limit_permille = d.torque_limit(hardware);
     let mut configs = Vec::with_capacity(robots.len());
     for &(spec, e) in robots {
         let force = match &spec.netft {
@@ -308,7 +314,7 @@ mod tests {
                 bus: 0,
                 slot: 0,
             };
-            let err = station_config(&[(&spec, &e)], false).expect_err("nothing answers there");
+            let err = station_config(&[(&spec, &e)], false, false).expect_err("nothing answers there");
             assert!(err.contains(&want) && err.starts_with(&format!("Net F/T {rdt}: calibration from")), "{err}");
         }
     }

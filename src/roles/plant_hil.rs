@@ -101,7 +101,7 @@ impl Hil {
             let netft = spec.netft.as_ref();
             let mocap = match (&spec.pose, e.pose) {
                 (Some(p), Some(to)) => {
-                    let every = (1.0 / (p.rate * period)).round().max(1.0) as u64;
+                    let every = (1.0 / (p.rate() * period)).round().max(1.0) as u64;
                     let source = SimPoseSource::start(to, every, p.silence_at.map(at));
                     Some(source.map_err(|err| format!("agent {}: simulated motion capture: {err}", e.agent))?)
                 }

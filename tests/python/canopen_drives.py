@@ -10,8 +10,9 @@ Usage: canopen_drives.py --bind HOST:PORT --peer HOST:PORT [--nodes 1,2] [--dura
                          [--inertia kg·m²] [--damping N·m·s/rad]
 Prints `canopen drives ready ...` once booted (boot-up sent, pre-operational), runs until
 --duration, SIGTERM or Ctrl-C, then writes the report (JSON: per node the final NMT and power
-state, SYNCs, RPDOs, TPDOs and EMCYs counted, whether 0x1016:01 was cleared) to --report, or
-to stdout without one.
+state, SYNCs, RPDOs, TPDOs and EMCYs counted, whether 0x1016:01 was cleared; the longest a
+packet waited in the socket before the drives took it, `lag_max_ms`: Python answering more
+nodes than it keeps up with shows there) to --report, or to stdout without one.
 """
 import argparse
 import json
@@ -41,6 +42,10 @@ def main():
     a = ap.parse_args()
     nodes = [int(n) for n in a.nodes.split(",")]
 
+    # The package produces each node's heartbeat from a thread of its own; with the main thread
+    # busy answering SYNCs, each would wait out the interpreter's 5 ms switch interval for the
+    # GIL, one after the other: eight nodes' heartbeats came 40 ms late, past the master's 30 ms.
+    sys.setswitchinterval(0.0002)
     bus = CannelloniBus(bind=a.bind, peer=a.peer)
     network = canopen.Network(bus)
     drives = [Drive(network, n, round(a.rated_torque * 1000), a.counts_per_rev, a.inertia, a.damping) for n in nodes]
@@ -54,6 +59,7 @@ def main():
     print(f"canopen drives ready: nodes {a.nodes} on {a.bind}, master at {a.peer}", flush=True)
     t0 = time.time()
     end = t0 + a.duration if a.duration else float("inf")
+    stamp, lag_max = None, 0.0
     while not stop and time.time() < end:
         msg = bus.recv(timeout=0.002)
         if msg is None:  # the socket is empty: nothing queued can still refresh a heartbeat
@@ -61,19 +67,22 @@ def main():
             for d in drives:
                 d.check_consumer(now)
             continue
-        with bus.batch():  # what answers one packet leaves as one packet
-            while msg is not None:
-                try:
-                    dispatch(network, drives, msg)
-                except Exception as e:  # a bug in the drive application: reported, not hidden
-                    if len(errors) < 10:
-                        errors.append(f"{type(e).__name__}: {e}")
-                msg = bus.recv(timeout=0)
+        if msg.timestamp != stamp:  # the next packet: the drives' clock is its arrival time
+            stamp = msg.timestamp
+            lag_max = max(lag_max, time.time() - stamp)
+            for d in drives:
+                d.check_consumer(stamp)
+        try:
+            with bus.batch():  # what answers one frame (every node's TPDOs at SYNC) is one packet
+                dispatch(network, drives, msg)
+        except Exception as e:  # a bug in the drive application: reported, not hidden
+            if len(errors) < 10:
+                errors.append(f"{type(e).__name__}: {e}")
     for d in drives:
         d.node.nmt.stop_heartbeat()
     report = dict(
         device="canopen drives", canopen=version("canopen"), python_can=version("python-can"),
-        bind=a.bind, peer=a.peer, ran_s=round(time.time() - t0, 3),
+        bind=a.bind, peer=a.peer, ran_s=round(time.time() - t0, 3), lag_max_ms=round(lag_max * 1000.0, 3),
         packets_received=bus.packets_received, packets_sent=bus.packets_sent,
         frames_received=bus.frames_received, frames_sent=bus.frames_sent,
         malformed=bus.malformed, foreign=bus.foreign, send_errors=bus.send_errors,
@@ -96,8 +105,6 @@ def dispatch(network, drives, msg):
         for d in drives:
             d.on_heartbeat(msg.arbitration_id - 0x700, msg.timestamp)
     network.notify(msg.arbitration_id, msg.data, msg.timestamp)
-    for d in drives:
-        d.check_consumer(msg.timestamp)
 
 
 if __name__ == "__main__":

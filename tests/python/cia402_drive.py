@@ -4,8 +4,9 @@ producer, PDO maps); this module adds what a drive's firmware adds. Written from
 CiA 402 and docs/protocols.md, importing nothing of Cohort's.
 
 - The PDO maps are re-read from the dictionary (the package's PdoMap.read, through the local
-  SDO server) whenever the master changed a PDO object, so whatever mapping it wrote by SDO is
-  what the package's PDO objects pack and unpack. The CiA 301 rules a drive enforces on those
+  SDO server) after the master changed a PDO object, before they are next used (in NMT
+  operational; a re-read takes ~1 ms, too long for every SYNC of the configuration), so
+  whatever mapping it wrote by SDO is what the package's PDO objects pack and unpack. The CiA 301 rules a drive enforces on those
   writes are checked here (the package accepts anything).
 - At SYNC: the motor model advances, buffered synchronous RPDOs are applied, the power state
   machine takes the controlword, and the synchronous TPDOs go out.
@@ -61,8 +62,8 @@ class Drive:
         self.counts = {k: 0 for k in ("syncs", "rpdos_received", "rpdos_applied", "rpdos_short", "tpdos_sent",
                                       "emcys_sent", "heartbeat_losses", "sdo_writes", "sdo_refused")}
         self.emcys = {}
+        self.vars = {}  # (index, sub) → the dictionary's variable and its struct
         self.consumer_ever_set = False
-        self.applying_pdo = False
         self.node.add_write_callback(self.on_write)
         for m in self.node.rpdo.map.values():
             m.add_callback(self.on_rpdo)
@@ -70,13 +71,30 @@ class Drive:
         network.subscribe(0x000, self.on_nmt)
 
     # -- dictionary access (the drive's own side, bypassing SDO access rights) --
+    # What LocalNode.get_data / set_data do for this dictionary's numbers (stored bytes, else
+    # the default; this drive has no read callbacks), without their lookups: eight drives
+    # answering SYNC at 1 kHz from one Python process leave no time for them.
+    def var(self, index, sub=0):
+        """The entry's variable and its struct, looked up once."""
+        key = (index, sub)
+        e = self.vars.get(key)
+        if e is None:
+            v = self.node.object_dictionary.get_variable(index, sub)
+            e = self.vars[key] = (v, v.STRUCT_TYPES[v.data_type])
+        return e
+
+    def raw(self, index, sub=0):
+        try:
+            return self.node.data_store[index][sub]
+        except KeyError:
+            v, st = self.var(index, sub)
+            return st.pack(v.default)
+
     def get(self, index, sub=0):
-        obj = self.node.object_dictionary.get_variable(index, sub)
-        return obj.decode_raw(self.node.get_data(index, sub))
+        return self.var(index, sub)[1].unpack(self.raw(index, sub))[0]
 
     def put(self, index, value, sub=0):
-        obj = self.node.object_dictionary.get_variable(index, sub)
-        self.node.data_store.setdefault(index, {})[sub] = obj.encode_raw(value)
+        self.node.data_store.setdefault(index, {})[sub] = self.var(index, sub)[1].pack(value)
 
     def boot(self):
         """Power-up: boot-up message, then pre-operational (CiA 301)."""
@@ -95,8 +113,6 @@ class Drive:
 
     # -- SDO writes: the CiA 301 / CiA 402 rules the package leaves to the application --
     def on_write(self, index, subindex, od, data, **_):
-        if self.applying_pdo:
-            return
         try:
             self.check_write(index, subindex, od.decode_raw(data))
         except SdoAbortedError:
@@ -188,7 +204,9 @@ class Drive:
         if self.nmt == "OPERATIONAL" and state != "OPERATIONAL" and self.power == OE:
             self.power = QSA  # leaving operational while enabled stops the motor
         if state != self.nmt:
-            self.reload_pdos()
+            self.pending.clear()
+            if state == "OPERATIONAL" and self.dirty:
+                self.reload_pdos()
         self.nmt = state
         self.publish()
 
@@ -213,8 +231,11 @@ class Drive:
                 self.emcy(0x0000)
 
     def check_consumer(self, now):
-        c, e = self.consumer, self.consumer_entry()
-        if e is None or not c["armed"] or c["lost"] or self.nmt not in ("PRE-OPERATIONAL", "OPERATIONAL"):
+        c = self.consumer
+        if not c["armed"] or c["lost"] or self.nmt not in ("PRE-OPERATIONAL", "OPERATIONAL"):
+            return
+        e = self.consumer_entry()
+        if e is None:
             return
         if now - c["last"] > e[1] / 1000.0:
             c["lost"] = True
@@ -246,20 +267,19 @@ class Drive:
             self.apply(m, bytes(m.data))
 
     def apply(self, m, data):
+        """The package unpacks the RPDO; its values go into the dictionary as SDO writes'
+        bytes do, without the write callbacks (they check SDO access, not PDOs)."""
         m.data = bytearray(data)
-        self.applying_pdo = True
-        try:
-            for v in m.map:
-                self.node.set_data(v.index, v.subindex, v.get_data())
-        finally:
-            self.applying_pdo = False
+        store = self.node.data_store
+        for v in m.map:
+            store.setdefault(v.index, {})[v.subindex] = bytes(v.get_data())
         self.counts["rpdos_applied"] += 1
 
     def on_sync(self, can_id, data, timestamp):
         if len(data) > 1 or (data and not 1 <= data[0] <= 240):
             return
         self.counts["syncs"] += 1
-        if self.dirty:
+        if self.dirty and self.nmt == "OPERATIONAL":
             self.reload_pdos()
         dt = 0.0 if self.last_sync is None else min(max(timestamp - self.last_sync, 0.0), 0.05)
         self.last_sync = timestamp
@@ -282,7 +302,7 @@ class Drive:
             if t > 1 and n % t:
                 continue
             for v in m.map:
-                v.set_data(self.node.get_data(v.index, v.subindex))
+                v.set_data(self.raw(v.index, v.subindex))
             m.transmit()
             self.counts["tpdos_sent"] += 1
 
@@ -343,6 +363,8 @@ class Drive:
         self.put(0x6077, max(-32768, min(32767, round(self.torque_nm / rated * 1000.0))))
 
     def report(self):
+        if self.dirty:
+            self.reload_pdos()  # what the dictionary holds, as the package reads it
         e = self.consumer_entry()
         maps = {}
         for kind, pdo in (("rpdo", self.node.rpdo), ("tpdo", self.node.tpdo)):

@@ -371,6 +371,8 @@ impl Master {
             && fb.state == Some(PowerState::OperationEnabled)
             && fb.mode_display == od::MODE_CST;
         let permille = if torque_ok { to_permille(n.status.commanded_nm, n.status.rated_torque_mnm, limit) } else { 0 };
+        let asked = n.status.rated_torque_mnm.filter(|&r| r > 0).map_or(0.0, |r| (n.status.commanded_nm * 1e6 / r as f64).round());
+        n.status.rpdos_saturated += u64::from(torque_ok && asked.abs() > f64::from(limit));
         out.push(Rpdo1 { controlword: cw, target_torque: permille }.to_frame(n.cfg.node_id));
         n.status.last_controlword = cw;
         n.status.last_target_permille = permille;
@@ -453,6 +455,7 @@ impl Node {
             last_emcy: None,
             last_controlword: 0,
             last_target_permille: 0,
+            rpdos_saturated: 0,
             commanded_nm: 0.0,
             watches_master: true,
             consumer_off: None,

@@ -213,6 +213,9 @@ pub struct NodeStatus {
     /// Controlword and target torque (‰) in the last RPDO1 sent.
     pub last_controlword: u16,
     pub last_target_permille: i16,
+    /// RPDOs whose torque was saturated at the torque limit (as a drive saturates: at the
+    /// limit, with its sign).
+    pub rpdos_saturated: u64,
     /// Torque asked for by `set_torque`, N·m.
     pub commanded_nm: f64,
     /// The drive watches the master's heartbeat itself (it accepted 0x1016): if the master

@@ -30,6 +30,8 @@ impl SimPoseSource {
         if !k.is_multiple_of(self.every) || self.silent_from.is_some_and(|s| k >= s) {
             return;
         }
+        // As motion capture gives it: the heading in (−π, π], whatever turns the robot made.
+        let pose = Vector3::new(pose.x, pose.y, cohort_plant::geometry::wrap_angle(pose.z));
         let d = PoseDatagram { seq: self.seq, stamp_ns: k, pose };
         self.seq = self.seq.wrapping_add(1);
         match self.socket.send_to(&d.encode(), self.to) {

@@ -256,13 +256,16 @@ impl Station {
     /// until a new RPDO, or quick stops), and the answers — so the drives' watch on the master
     /// never sees the scheduler's stall. Not counted as a period.
     pub fn keep_alive_holding(&mut self, now: Instant) {
-        let counters: Vec<SlotCounters> = self.slots.iter().map(|s| s.counters).collect();
+        // Kept in each slot, not in a fresh list: this runs in the steady state (stalls).
+        for s in &mut self.slots {
+            s.parked = s.counters;
+        }
         let strict = self.strict;
         self.strict = false;
         self.send(now);
         self.collect(now + self.answer_timeout);
-        for (s, c) in self.slots.iter_mut().zip(counters) {
-            s.counters = c;
+        for s in &mut self.slots {
+            s.counters = s.parked;
         }
         self.strict = strict;
     }
@@ -429,6 +432,7 @@ impl Station {
                 phase: n.phase,
                 watches_master: n.watches_master,
                 consumer_off: n.consumer_off,
+                rpdos_saturated: n.rpdos_saturated,
             })
             .collect()
     }
@@ -445,4 +449,6 @@ pub struct DriveEnd {
     pub watches_master: bool,
     /// The end's 0x1016:01 = 0 was acknowledged (`None`: not sent).
     pub consumer_off: Option<bool>,
+    /// RPDOs whose torque was saturated at the torque limit during the run.
+    pub rpdos_saturated: u64,
 }

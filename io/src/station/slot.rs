@@ -56,6 +56,8 @@ pub(super) struct Slot {
     pub safe: bool,
     pub last: StationSample,
     pub counters: SlotCounters,
+    /// The counters kept aside while the station runs a period of its own.
+    pub parked: SlotCounters,
     /// Latched: the force sensor faulted (silent, fault status, or a missing record when
     /// strict); the drives stay stopped for the rest of the run.
     pub force_fault: bool,
@@ -80,6 +82,7 @@ impl Slot {
             safe: true,
             last: StationSample::default(),
             counters: SlotCounters::default(),
+            parked: SlotCounters::default(),
             force_fault: false,
             answer_fault: false,
             wants_enabled: true,

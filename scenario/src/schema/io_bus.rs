@@ -5,24 +5,58 @@ use super::io_spec::{AgentIoSpec, CanTransportKind, DrivesSpec};
 use cohort_plant::params::ParamError;
 
 impl DrivesSpec {
-    /// Which bus the drives are on, as a key: the `bus` name; unnamed, in hardware mode the
-    /// interface or local socket; otherwise `None` (a bus of the robot's own).
+    /// Which bus the drives are on, as a key. In hardware mode the physical one, the
+    /// interface (SocketCAN) or local socket (cannelloni): two masters must never share a
+    /// wire, whatever the robots' `bus` names say (those must then agree, see
+    /// [`check_bus_names`]). Otherwise the `bus` name, or `None`: a bus of the robot's own.
     pub fn bus_key(&self, hardware: bool) -> Option<String> {
-        if let Some(b) = &self.bus {
-            return Some(format!("bus {b}"));
-        }
-        match (hardware, self.transport) {
-            (true, CanTransportKind::Socketcan) => self.interface.as_ref().map(|i| format!("interface {i}")),
-            (true, CanTransportKind::Cannelloni) => self.local.as_ref().map(|l| format!("local {l}")),
-            _ => None,
+        let physical = match self.transport {
+            CanTransportKind::Socketcan => self.interface.as_ref().map(|i| format!("interface {i}")),
+            CanTransportKind::Cannelloni => self.local.as_ref().map(|l| format!("local socket {l}")),
+        };
+        match (hardware, &self.bus) {
+            (true, _) => physical.or_else(|| self.bus.as_ref().map(|b| format!("bus {b:?}"))),
+            (false, Some(b)) => Some(format!("bus {b:?}")),
+            (false, None) => None,
         }
     }
+}
+
+/// In hardware mode, robots on one wire are on one bus: their `bus` names, where given, must
+/// be the same, and one name must not span two wires. `robots`: (agent index, its devices, its
+/// bus key); the error's field is relative to `agents[i].io`.
+pub fn check_bus_names(robots: &[(usize, &AgentIoSpec, Option<String>)]) -> Result<(), (usize, ParamError)> {
+    for (k, &(i, r, ref key)) in robots.iter().enumerate() {
+        for &(j, o, ref other) in &robots[..k] {
+            let (a, b) = (r.drives.bus.as_ref(), o.drives.bus.as_ref());
+            let same_wire = key.is_some() && key == other;
+            let clash = if same_wire { a.is_some() && b.is_some() && a != b } else { a.is_some() && a == b };
+            if clash {
+                let message = if same_wire {
+                    format!(
+                        "agent {j}'s drives are on the same {} but on bus {:?}: one wire is one bus",
+                        key.as_deref().unwrap_or(""),
+                        b.map_or("", |s| s.as_str())
+                    )
+                } else {
+                    format!(
+                        "bus {:?} is agent {j}'s on {}, this robot's is on {}: one bus is one wire",
+                        a.map_or("", |s| s.as_str()),
+                        other.as_deref().unwrap_or("another wire"),
+                        key.as_deref().unwrap_or("another wire")
+                    )
+                };
+                return Err((i, ParamError { field: "drives.bus".into(), message }));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Robots on one bus share its master: they must agree on how it is reached and run, and
 /// their node ids must differ. `robots`: (agent index, its devices), on one bus; the error's
 /// field is relative to `agents[i].io` of the robot that disagrees.
-pub fn check_shared_bus(robots: &[(usize, &AgentIoSpec)]) -> Result<(), (usize, ParamError)> {
+pub fn check_shared_bus(robots: &[(usize, &AgentIoSpec)], bus: &str, hardware: bool) -> Result<(), (usize, ParamError)> {
     let Some(&(_, first)) = robots.first() else { return Ok(()) };
     let (a, d) = (first, &first.drives);
     for &(i, r) in &robots[1..] {
@@ -49,7 +83,7 @@ pub fn check_shared_bus(robots: &[(usize, &AgentIoSpec)]) -> Result<(), (usize, 
             differs("drives.heartbeat_ms", e.heartbeat_ms == d.heartbeat_ms),
             differs("drives.heartbeat_timeout", e.heartbeat_timeout == d.heartbeat_timeout),
             differs("drives.pdo_timeout", e.pdo_timeout == d.pdo_timeout),
-            differs("drives.torque_limit", e.torque_limit() == d.torque_limit()),
+            differs("drives.torque_limit", e.torque_limit(hardware) == d.torque_limit(hardware)),
             differs("answer_timeout", r.answer_timeout == a.answer_timeout),
         ];
         if let Some(err) = checks.into_iter().flatten().next() {
@@ -64,7 +98,7 @@ pub fn check_shared_bus(robots: &[(usize, &AgentIoSpec)]) -> Result<(), (usize, 
                     i,
                     ParamError {
                         field: format!("drives.nodes[{k}]"),
-                        message: format!("node id {n} is agent {other}'s too, on the same bus"),
+                        message: format!("node id {n} is agent {other}'s too, on the same {bus}"),
                     },
                 ));
             }

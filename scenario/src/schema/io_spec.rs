@@ -56,33 +56,50 @@ pub struct PoseSpec {
     /// Where the IO process listens, `ip:port` (hardware mode; hil: a loopback port).
     #[serde(default)]
     pub address: Option<String>,
+    /// The only sender taken, `ip` or `ip:port` (others are counted as foreign); absent: any.
+    #[serde(default)]
+    pub source: Option<String>,
     /// No pose for this long: the robot runs on odometry alone (counted and reported), s.
     #[serde(default = "default_pose_timeout")]
     pub timeout: f64,
-    /// Simulated motion capture only (hil): poses per second, and when it falls silent (s).
-    #[serde(default = "default_pose_rate")]
-    pub rate: f64,
+    /// Simulated motion capture only (hil): poses per second (default 100), and when it
+    /// falls silent (s). Given in hardware mode, they are ignored, with a warning.
+    #[serde(default)]
+    pub rate: Option<f64>,
     #[serde(default)]
     pub silence_at: Option<f64>,
 }
 
 impl Default for PoseSpec {
     fn default() -> Self {
-        PoseSpec { address: None, timeout: default_pose_timeout(), rate: default_pose_rate(), silence_at: None }
+        PoseSpec { address: None, source: None, timeout: default_pose_timeout(), rate: None, silence_at: None }
     }
 }
 
 fn default_pose_timeout() -> f64 {
     0.1
 }
-fn default_pose_rate() -> f64 {
-    100.0
-}
 
 impl PoseSpec {
     /// The listening address (hardware mode needs one).
     pub fn listen(&self, hardware: bool) -> Result<Option<SocketAddr>, ParamError> {
         address("pose.address", &self.address, hardware)
+    }
+
+    /// The simulated motion capture's rate, poses per second.
+    pub fn rate(&self) -> f64 {
+        self.rate.unwrap_or(100.0)
+    }
+
+    /// The sender poses are taken from: its address and, if given, its port.
+    pub fn sender(&self) -> Result<Option<(std::net::IpAddr, Option<u16>)>, ParamError> {
+        let Some(s) = &self.source else { return Ok(None) };
+        if let Ok(a) = s.parse::<SocketAddr>() {
+            return Ok(Some((a.ip(), Some(a.port()))));
+        }
+        s.parse::<std::net::IpAddr>()
+            .map(|ip| Some((ip, None)))
+            .map_err(|_| ParamError { field: "pose.source".into(), message: format!("{s:?} is not an address `ip` or `ip:port`") })
     }
 }
 
@@ -152,9 +169,13 @@ pub struct DrivesSpec {
     /// Heartbeat consumer and TPDO supervision timeouts, s.
     pub heartbeat_timeout: f64,
     pub pdo_timeout: f64,
-    /// Torque command saturation, ‰ of rated torque (default: 1000 for an arm; 2000 for a
-    /// WMM, so that simulated 20 N·m drives give its ±40 N·m).
+    /// Torque command saturation, ‰ of rated torque (default: 1000, the drive's rated torque;
+    /// a WMM's simulated drives 2000, so that their 20 N·m give its ±40 N·m).
     pub torque_limit: Option<i16>,
+    /// Set by [`DrivesSpec::fill_defaults`]: the robot is a WMM (its simulated drives' default
+    /// torque limit differs).
+    #[serde(skip)]
+    pub wmm: bool,
     /// Rated torque, N·m: what simulated drives report in 0x6076 (default 20), and for real
     /// drives the value used only by a drive without 0x6076 (a drive that has it is taken at
     /// its word; without either, that drive fails start-up).
@@ -184,6 +205,7 @@ impl Default for DrivesSpec {
             heartbeat_timeout: 0.03,
             pdo_timeout: 0.03,
             torque_limit: None,
+            wmm: false,
             rated_torque: None,
             fault_at: None,
             fault_drive: 0,
@@ -321,15 +343,12 @@ impl DrivesSpec {
         self.rated_torque.unwrap_or(SIM_RATED_TORQUE)
     }
 
-    /// The keys left out, for a robot with `joints` drives: nodes 1, 2, … and the torque
-    /// limit of its kind (a WMM's wheels and arm need ±40 N·m of 20 N·m drives).
+    /// The keys left out, for a robot with `joints` drives (4: a WMM): nodes 1, 2, ….
     pub fn fill_defaults(&mut self, joints: usize) {
         if self.nodes.is_none() {
             self.nodes = Some((1..=joints as u8).collect());
         }
-        if self.torque_limit.is_none() {
-            self.torque_limit = Some(if joints == 4 { 2000 } else { 1000 });
-        }
+        self.wmm = joints == 4;
     }
 
     /// Node ids in joint order (after [`DrivesSpec::fill_defaults`]).
@@ -337,9 +356,10 @@ impl DrivesSpec {
         self.nodes.as_deref().unwrap_or(&[])
     }
 
-    /// The torque saturation, ‰ (after [`DrivesSpec::fill_defaults`]; 1000 before).
-    pub fn torque_limit(&self) -> i16 {
-        self.torque_limit.unwrap_or(1000)
+    /// The torque saturation, ‰: as given; else for real drives (`hardware`) their rated
+    /// torque, 1000; for a WMM's simulated 20 N·m drives 2000 (its ±40 N·m), else 1000.
+    pub fn torque_limit(&self, hardware: bool) -> i16 {
+        self.torque_limit.unwrap_or(if self.wmm && !hardware { 2000 } else { 1000 })
     }
 
     pub fn signs(&self) -> Vec<f64> {
@@ -439,10 +459,10 @@ impl AgentIoSpec {
                 message: format!("must be 1..=20000 ms and shorter than heartbeat_timeout ({} s)", d.heartbeat_timeout),
             });
         }
-        if !(1..=i16::MAX).contains(&d.torque_limit()) {
+        if d.torque_limit.is_some_and(|l| !(1..=i16::MAX).contains(&l)) {
             return Err(ParamError {
                 field: "drives.torque_limit".into(),
-                message: format!("must be 1..=32767 ‰, got {}", d.torque_limit()),
+                message: format!("must be 1..=32767 ‰, got {}", d.torque_limit(hardware)),
             });
         }
         if d.fault_drive >= joints {
@@ -473,10 +493,14 @@ impl AgentIoSpec {
         check_timeout("startup_timeout", self.startup_timeout)?;
         if let Some(p) = &self.pose {
             p.listen(hardware)?;
+            p.sender()?;
             check_timeout("pose.timeout", p.timeout)?;
-            check_positive("pose.rate", p.rate)?;
-            if p.rate > 10_000.0 {
-                return Err(ParamError { field: "pose.rate".into(), message: format!("poses per second, at most 10000; got {}", p.rate) });
+            check_positive("pose.rate", p.rate())?;
+            if p.rate() > 10_000.0 {
+                return Err(ParamError {
+                    field: "pose.rate".into(),
+                    message: format!("poses per second, at most 10000; got {}", p.rate()),
+                });
             }
             if let Some(t) = p.silence_at {
                 cohort_plant::params::check_non_negative("pose.silence_at", t)?;

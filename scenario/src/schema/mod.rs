@@ -7,7 +7,7 @@ mod locate;
 mod runtime_spec;
 mod spec;
 
-pub use io_bus::check_shared_bus;
+pub use io_bus::{check_bus_names, check_shared_bus};
 pub use io_spec::*;
 pub use locate::locate;
 pub use runtime_spec::*;
@@ -282,6 +282,10 @@ impl Scenario {
             }
         }
         self.check_buses(s.io.mode)?;
+        // A file whose own mode is off is checked as `--io hil` would run it, too.
+        if s.io.mode == IoMode::Off {
+            self.check_buses(IoMode::Hil)?;
+        }
         Ok(Setup { plant, agents, sensors })
     }
 
@@ -289,9 +293,16 @@ impl Scenario {
     /// (checked when the file is loaded for its own mode, and for `--io` by the launcher).
     pub fn check_buses(&self, mode: IoMode) -> Result<(), ParamError> {
         let plan = self.io_plan(mode);
+        let hardware = mode == IoMode::Hardware;
+        let keyed: Vec<(usize, &AgentIoSpec, Option<String>)> =
+            plan.iter().enumerate().filter_map(|(i, p)| p.as_ref().map(|io| (i, io, io.drives.bus_key(hardware)))).collect();
+        if hardware {
+            check_bus_names(&keyed).map_err(|(i, e)| e.under(&format!("agents[{i}].io")))?;
+        }
         for bus in self.io_buses(mode) {
             let robots: Vec<(usize, &AgentIoSpec)> = bus.iter().filter_map(|&i| plan[i].as_ref().map(|io| (i, io))).collect();
-            check_shared_bus(&robots).map_err(|(i, e)| e.under(&format!("agents[{i}].io")))?;
+            let name = bus.first().and_then(|&i| keyed.iter().find(|k| k.0 == i)).and_then(|k| k.2.clone()).unwrap_or_else(|| "bus".into());
+            check_shared_bus(&robots, &name, hardware).map_err(|(i, e)| e.under(&format!("agents[{i}].io")))?;
         }
         Ok(())
     }

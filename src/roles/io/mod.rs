@@ -44,6 +44,10 @@ struct Served {
     /// stop, or stopped by a device fault): zero torque, whatever the command.
     not_enabled_in: u64,
     faults_seen: u32,
+    /// Ticks the runtime held the robot safe (quick stop), and commands that could not be
+    /// applied (refused by the agent's guard, or of another kind): zero torque held.
+    ticks_held_safe: u64,
+    commands_unusable: u64,
     /// Per tick: the sensing published, the sample it came from, the torques sent
     /// (preallocated; written at the end).
     record: Vec<Row>,
@@ -95,7 +99,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             .map(|&a| Ok((spec_of(a)?, plan.endpoints(a).ok_or_else(|| format!("agent {a} has no endpoints"))?)))
             .collect::<Result<_, String>>()?;
         let refs: Vec<_> = robots.iter().map(|(s, e)| (s, *e)).collect();
-        let cfg = station_config(&refs, args.lockstep)?;
+        let cfg = station_config(&refs, args.lockstep, plan.hardware)?;
         let names: Vec<String> = bus.iter().map(|a| format!("agent {a}")).collect();
         stations.push(Station::open(&cfg).map_err(|why| format!("{}: {why}", names.join(", ")))?);
     }
@@ -117,6 +121,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             first_fault: None,
             not_enabled_in: 0,
             faults_seen: 0,
+            ticks_held_safe: 0,
+            commands_unusable: 0,
             record: Vec::with_capacity(capacity),
             events: Vec::with_capacity(MAX_EVENTS_KEPT),
             events_dropped: 0,
@@ -141,6 +147,8 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
         let names: Vec<String> = plan.buses.get(b).into_iter().flatten().map(|a| format!("agent {a}")).collect();
         return Err(format!("{}: {why}", names.join(", ")));
     }
+    // Odometry's reference: the wheels as start-up left them.
+    observe(&stations, &mut served);
     for st in stations.iter_mut() {
         if args.lockstep {
             st.set_answer_timeout(LOCKSTEP_DEVICE_WAIT);
@@ -281,6 +289,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 for st in stations.iter_mut() {
                     st.keep_alive(now);
                 }
+                observe(&stations, &mut served);
                 last_sent = now;
             } else if !got && !args.lockstep && now >= last_sent + bridge_after {
                 // Real time, and no tick for a period and a half (the scheduler stalled, or the
@@ -300,6 +309,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 for st in stations.iter_mut() {
                     st.keep_alive_holding(now);
                 }
+                observe(&stations, &mut served);
                 last_sent = now;
                 if ended {
                     after_last += 1;
@@ -321,6 +331,14 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
     window.write(&args.out, "io");
     let written = report::write_report(args, &stations, &served, (plant_late, skipped, [bridged, bridged_stopped, after_last]));
     result.and(written)
+}
+
+/// The readings of a period not published (before the first tick, bridged): each robot's
+/// codec follows them (a WMM's odometry its wheels).
+fn observe(stations: &[Station], served: &mut [Served]) {
+    for s in served.iter_mut() {
+        s.codec.observe(&stations[s.bus].sample(s.slot));
+    }
 }
 
 /// The master events of every bus, each to the robot whose drive it is about, at tick `k`.
@@ -380,6 +398,7 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
             Applied::Fresh(c) => {
                 s.enabled = true;
                 s.held = c.command().and_then(|c| s.codec.joint_torques(&c));
+                s.commands_unusable += u64::from(s.held.is_none());
             }
             Applied::Held => {}
             Applied::Safe => {
@@ -387,6 +406,7 @@ fn take_commands(commands: &Inlet<CommandMsg>, t: &TickMsg, served: &mut [Served
                 s.held = None;
             }
         }
+        s.ticks_held_safe += u64::from(!s.enabled);
     }
     Ok(())
 }

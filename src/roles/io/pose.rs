@@ -3,7 +3,7 @@
 //! had drifted from each, the periods on odometry alone — goes to io.json and the summary.
 
 use crate::roles::devices::Endpoints;
-use cohort_io::pose::PoseInput;
+use cohort_io::pose::{PoseInput, PoseSource};
 use cohort_scenario::AgentIoSpec;
 use nalgebra::Vector3;
 use std::net::SocketAddr;
@@ -28,7 +28,10 @@ impl BasePose {
         let Some(p) = &spec.pose else { return Ok(None) };
         let address = e.pose.ok_or("no pose input address")?;
         let timeout = Duration::from_secs_f64(p.timeout);
-        let input = PoseInput::bind(address, timeout).map_err(|err| format!("pose input {address}: {err}"))?;
+        // Checked when the scenario was loaded; an error here names the key all the same.
+        let source = p.sender().map_err(|err| format!("agents[{}].io.{}: {}", e.agent, err.field, err.message))?;
+        let source = source.map(|(ip, port)| PoseSource { ip, port });
+        let input = PoseInput::bind(address, timeout, source).map_err(|err| format!("pose input {address}: {err}"))?;
         Ok(Some(BasePose { input, address, off_max: (0.0, 0.0), off_last: None, ticks_alone: 0 }))
     }
 
@@ -53,6 +56,8 @@ impl BasePose {
             "received": c.received,
             "malformed": c.malformed,
             "out_of_order": c.out_of_order,
+            "restarts": c.restarts,
+            "foreign": c.foreign,
             "superseded": c.superseded,
             "silences": c.silences,
             "socket_errors": c.socket_errors,

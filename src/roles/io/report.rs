@@ -28,6 +28,7 @@ fn drive_end_json(d: &cohort_io::station::DriveEnd) -> serde_json::Value {
         "phase": d.phase.to_string(),
         "watches_master": d.watches_master,
         "consumer_off": d.consumer_off,
+        "rpdos_saturated": d.rpdos_saturated,
     })
 }
 
@@ -108,6 +109,9 @@ pub(super) fn write_report(
             "periods": c.periods,
             "late_answers": c.late_answers,
             "ticks_drives_not_enabled": s.not_enabled_in,
+            "ticks_held_safe": s.ticks_held_safe,
+            "commands_unusable": s.commands_unusable,
+            "rpdos_saturated": st.drive_states(s.slot).iter().map(|d| d.rpdos_saturated).sum::<u64>(),
             "force_missing": c.force_missing,
             "faults": fault_names(s.faults_seen),
             "first_fault_tick": s.first_fault.map(|f| f.0),
@@ -124,7 +128,21 @@ pub(super) fn write_report(
             "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
-    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "periods_bridged_stopped": bridged_stopped, "periods_after_last_tick": after_last, "agents": agents});
+    // The bus-wide counters once per bus (each agent's `can` and `master` are its bus's).
+    let buses: Vec<serde_json::Value> = stations
+        .iter()
+        .enumerate()
+        .map(|(b, st)| {
+            let c = st.counters(0);
+            serde_json::json!({
+                "bus": b,
+                "agents": served.iter().filter(|s| s.bus == b).map(|s| s.agent).collect::<Vec<_>>(),
+                "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "malformed": c.can.malformed, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors},
+                "master": {"syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "emcys": c.master.emcys_received, "malformed": c.master.malformed, "fault_reactions": c.master.fault_reactions},
+            })
+        })
+        .collect();
+    let report = serde_json::json!({"mode": format!("{:?}", args.io).to_lowercase(), "buses": buses, "plant_late": plant_late, "ticks_skipped": skipped, "periods_bridged": bridged, "periods_bridged_stopped": bridged_stopped, "periods_after_last_tick": after_last, "agents": agents});
     let path = args.out.join("io.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()).map_err(|e| format!("{}: {e}", path.display()))
 }
