@@ -36,6 +36,17 @@ fn launch(file: &str, run: &Path, extra: &[&str]) -> Output {
     cohort(&args)
 }
 
+/// The run's only device trouble was a simulated Net F/T's watchdog (a robot's force sensor
+/// fault, nothing malformed on any device link): the machine held it silent, not a defect.
+fn sensor_stalled(run: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(run.join("io.json")) else { return false };
+    let Ok(io) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
+    let agents = io["agents"].as_array().cloned().unwrap_or_default();
+    let faulted = agents.iter().any(|a| a["faults"].as_array().is_some_and(|f| f.iter().any(|f| f == "force sensor fault")));
+    let clean = agents.iter().all(|a| a["can"]["malformed"] == 0 && a["netft"]["malformed"] == 0 && a["master"]["malformed"] == 0);
+    faulted && clean
+}
+
 /// A lock-step run through the simulated devices, tried up to three times while the only
 /// trouble is the machine: the Net F/T's watchdog is 5 ms of wall-clock silence, which a
 /// stalled VM can exceed even in lock-step (each retry says so); any other failure, or three
@@ -44,8 +55,7 @@ fn launch_devices(file: &str, run: &Path, extra: &[&str]) -> Output {
     for attempt in 1..=3 {
         let _ = std::fs::remove_dir_all(run);
         let o = launch(file, run, extra);
-        let out = text(&o);
-        let stalled = !o.status.success() && out.contains("force sensor fault") && !out.contains("malformed");
+        let stalled = !o.status.success() && sensor_stalled(run) && !text(&o).contains("panicked");
         if !stalled || attempt == 3 {
             return o;
         }
@@ -324,16 +334,17 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
 
 /// The master's contract on the wire, in real time, as the simulated drives received it
 /// (kernel arrival times on their socket): from the first NMT start to the NMT command of the
-/// orderly end, SYNC and the master heartbeat never paused as long as the drives' heartbeat
-/// consumer time (3 × 10 ms), so no drive ever lost the master — start-up and end included.
-/// A machine that stalls the IO process that long makes a run fail the contract; the run is
-/// tried again, at most three times.
+/// orderly end — start-up and end included — SYNC never paused for a heartbeat period (10
+/// ms), and the master's heartbeat came every heartbeat period, at most two control periods
+/// late (it goes out with a period's step); far inside the drives' consumer time (3 × 10 ms),
+/// so no drive ever lost the master. A machine that stalls the IO process longer makes a run
+/// fail the contract; the run is tried again, at most three times.
 #[test]
 fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
     let _serial = serial();
     let dir = tmp("wire");
     let run = dir.join("run");
-    let consumer_ms = 30.0;
+    let (heartbeat_ms, period_ms) = (10.0, 1.0);
     let mut last = String::new();
     for attempt in 1..=3 {
         let _ = std::fs::remove_dir_all(&run);
@@ -357,7 +368,7 @@ fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
         assert_eq!(wire["ended"], true, "the orderly end reached the wire: {wire}");
         assert_eq!(wire["unstamped_frames"], 0, "every frame has a kernel timestamp: {wire}");
         let emcys: u64 = sim["robots"][0]["drives"].as_array().unwrap().iter().map(|d| d["emcys_sent"].as_u64().unwrap()).sum();
-        if sync_gap < consumer_ms && hb_gap < consumer_ms {
+        if sync_gap < heartbeat_ms && hb_gap <= heartbeat_ms + 2.0 * period_ms {
             // Held on the wire: and so no drive raised anything, and both ended as they should.
             assert!(wire["syncs"].as_u64().unwrap() >= 2000 && wire["heartbeats"].as_u64().unwrap() >= 190, "{wire}");
             assert_eq!(emcys, 0, "{sim}");

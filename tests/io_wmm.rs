@@ -24,6 +24,17 @@ fn launch(file: &str, run: &Path, extra: &[&str]) -> Output {
     cohort(&args)
 }
 
+/// The run's only device trouble was a simulated Net F/T's watchdog (a robot's force sensor
+/// fault, nothing malformed on any device link): the machine held it silent, not a defect.
+fn sensor_stalled(run: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(run.join("io.json")) else { return false };
+    let Ok(io) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
+    let agents = io["agents"].as_array().cloned().unwrap_or_default();
+    let faulted = agents.iter().any(|a| a["faults"].as_array().is_some_and(|f| f.iter().any(|f| f == "force sensor fault")));
+    let clean = agents.iter().all(|a| a["can"]["malformed"] == 0 && a["netft"]["malformed"] == 0 && a["master"]["malformed"] == 0);
+    faulted && clean
+}
+
 /// A lock-step run through the devices, tried up to three times while the only trouble is the
 /// machine (a stall past the simulated Net F/T's 5 ms watchdog; each retry says so).
 fn launch_lockstep(file: &str, run: &Path, extra: &[&str]) -> Output {
@@ -32,8 +43,7 @@ fn launch_lockstep(file: &str, run: &Path, extra: &[&str]) -> Output {
         let mut args = vec!["--mode", "lockstep"];
         args.extend_from_slice(extra);
         let o = launch(file, run, &args);
-        let out = text(&o);
-        let stalled = !o.status.success() && out.contains("force sensor fault") && !out.contains("malformed");
+        let stalled = !o.status.success() && sensor_stalled(run) && !text(&o).contains("panicked");
         if !stalled || attempt == 3 {
             return o;
         }
@@ -189,9 +199,10 @@ fn a_pose_input_re_anchors_odometry_and_its_silence_is_reported() {
 }
 
 /// In real time, the master's contract holds on the wire for each of the eight drives (the
-/// drives' kernel receive times): SYNC and heartbeat never paused as long as their 30 ms
-/// consumer time, no EMCY, and every drive ended in its defined state. A machine that stalls
-/// the IO process that long breaks it; the run is tried again, at most three times.
+/// drives' kernel receive times), start-up and end included: SYNC never paused for a
+/// heartbeat period (10 ms), the master's heartbeat came every period of its own, at most two
+/// control periods late; no EMCY, and every drive ended in its defined state. A machine that
+/// stalls the IO process longer breaks it; the run is tried again, at most three times.
 #[test]
 fn real_time_s5_keeps_the_wire_contract_for_every_drive() {
     let _serial = SERIAL.lock();
@@ -205,22 +216,28 @@ fn real_time_s5_keeps_the_wire_contract_for_every_drive() {
         let sim = json(&run.join("devices_sim.json"));
         let robots = sim["robots"].as_array().unwrap();
         assert_eq!(robots.len(), 2, "{sim}");
-        let worst = robots
-            .iter()
-            .map(|r| {
-                let w = &r["wire"];
-                assert_eq!((w["ended"].as_bool(), w["unstamped_frames"].as_u64()), (Some(true), Some(0)), "{w}");
-                w["sync_gap_max_ms"].as_f64().unwrap().max(w["heartbeat_gap_max_ms"].as_f64().unwrap())
-            })
-            .fold(0.0, f64::max);
+        let gaps = |key: &str| {
+            robots
+                .iter()
+                .map(|r| {
+                    let w = &r["wire"];
+                    assert_eq!((w["ended"].as_bool(), w["unstamped_frames"].as_u64()), (Some(true), Some(0)), "{w}");
+                    w[key].as_f64().unwrap()
+                })
+                .fold(0.0, f64::max)
+        };
+        let (sync, heartbeat) = (gaps("sync_gap_max_ms"), gaps("heartbeat_gap_max_ms"));
         let emcys: u64 = robots.iter().flat_map(|r| r["drives"].as_array().unwrap()).map(|d| d["emcys_sent"].as_u64().unwrap()).sum();
-        if worst < 30.0 && o.status.success() {
+        if sync < 10.0 && heartbeat <= 12.0 && o.status.success() {
             assert_eq!(emcys, 0, "{sim}");
             assert_orderly_end(&run, 2, 4);
             assert!(out.contains("io agent 1: on the wire (drives' kernel timestamps, start to end)"), "{out}");
             return;
         }
-        last = format!("attempt {attempt}: longest gap {worst:.1} ms, EMCYs {emcys}, exit {:?}", o.status.code());
+        last = format!(
+            "attempt {attempt}: longest gaps SYNC {sync:.1} ms, heartbeat {heartbeat:.1} ms, EMCYs {emcys}, exit {:?}",
+            o.status.code()
+        );
         eprintln!("{last}; the machine stalled the run, trying again");
     }
     panic!("three real-time runs broke the contract; {last}");

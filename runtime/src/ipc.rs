@@ -229,22 +229,39 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
     /// short by a signal (a stop and continue, or the supervisor's Ctrl-C handler) is resumed
     /// to the same deadline: a signal never ends a role.
     pub fn wait(&self, timeout: Option<Duration>) -> Result<(), IpcError> {
-        let deadline = timeout.map(|t| std::time::Instant::now() + t);
-        loop {
-            let woke = match deadline {
-                Some(d) => {
-                    let left = d.saturating_duration_since(std::time::Instant::now());
-                    if left.is_zero() {
-                        return Ok(());
-                    }
-                    self.listener.timed_wait(|_| {}, left)
+        let Some(timeout) = timeout else {
+            loop {
+                match self.listener.blocking_wait(|_| {}) {
+                    Ok(_) => return Ok(()),
+                    Err(ListenerWaitError::InterruptSignal) => continue,
+                    Err(e) => return Err(err("wait", e)),
                 }
-                None => self.listener.blocking_wait(|_| {}),
-            };
-            match woke {
-                Ok(_) => return Ok(()),
-                Err(ListenerWaitError::InterruptSignal) => continue,
-                Err(e) => return Err(err("wait", e)),
+            }
+        };
+        // Not the listener's own timed wait: it sleeps whole kernel ticks (measured 8 ms for
+        // any timeout up to 3 ms at HZ = 250), which stalled the IO process's SYNC between
+        // ticks. `ppoll` on its descriptor keeps the timeout to the nanosecond.
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(());
+            }
+            // SAFETY: the descriptor lives as long as the listener and is only polled here.
+            let fd = unsafe { self.listener.file_descriptor().native_handle() };
+            let mut p = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+            let ts = libc::timespec { tv_sec: left.as_secs() as libc::time_t, tv_nsec: left.subsec_nanos() as libc::c_long };
+            // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+            let r = unsafe { libc::ppoll(&mut p, 1, &ts, std::ptr::null()) };
+            if r < 0 {
+                if std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
+                    continue;
+                }
+                return Err(IpcError { what: "wait".into(), detail: std::io::Error::last_os_error().to_string() });
+            }
+            if r > 0 {
+                // Woken: take the notifications (the caller reads the samples).
+                return self.clear();
             }
         }
     }

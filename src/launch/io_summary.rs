@@ -26,6 +26,22 @@ pub(super) fn io_summary(out: &Path, mode: Mode) {
             }
         );
     }
+    // A real CAN bus has a bitrate: what the cyclic traffic needs of a 1 Mbit/s one.
+    if io["mode"] == "hardware" {
+        for b in io["buses"].as_array().cloned().unwrap_or_default() {
+            let load = b["load_of_1_mbit"].as_f64().unwrap_or(0.0);
+            if load > 0.8 {
+                println!(
+                    "io bus {}: {} drives need up to {} bits a period: {:.0} % of a 1 Mbit/s CAN bus at this period{}",
+                    b["bus"],
+                    b["drives"],
+                    b["cyclic_bits_per_period"],
+                    load * 100.0,
+                    if load > 1.0 { " — more than it carries (docs/hardware.md, Bus load)" } else { "" }
+                );
+            }
+        }
+    }
     for a in io["agents"].as_array().cloned().unwrap_or_default() {
         let faults: Vec<String> =
             a["faults"].as_array().cloned().unwrap_or_default().iter().filter_map(|f| f.as_str().map(String::from)).collect();

@@ -74,7 +74,7 @@ pub struct LaunchArgs {
     /// scenario's `[runtime] hold_limit` (default 0.05); past it the robot is made safe.
     #[arg(long, allow_negative_numbers = true)]
     pub hold_limit: Option<f64>,
-    /// SCHED_FIFO priority of the scheduler (plant and IO 10 below, agents 20 below); 0 leaves
+    /// SCHED_FIFO priority of the scheduler (IO 5 below, plant 10 below, agents 20 below); 0 leaves
     /// normal scheduling. Default: 80 in real time; 0 in lock-step, which has no deadlines to
     /// meet, and where a polling process at a fixed priority would starve the others on a
     /// machine with fewer cores than processes.
@@ -275,7 +275,9 @@ fn supervise(
         io,
         devices,
         plant: Placement { priority: prio(10), cpu: cpu(1) },
-        io_process: Placement { priority: prio(10), cpu: cpu(1) },
+        // Above the plant: the IO process keeps the devices' contract (SYNC, heartbeat, the
+        // orderly end); in hardware in the loop the plant is a simulation.
+        io_process: Placement { priority: prio(5), cpu: cpu(1) },
         agents: Placement { priority: prio(20), cpu: cpu(2) },
         live: args.live.as_ref().map(|addr| LivePlan { addr: addr.clone(), rate_hz: args.live_rate }),
         stop_on_record_failure: args.on_record_failure == RecordFailureArg::Stop,

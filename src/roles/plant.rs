@@ -205,6 +205,9 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             ticks_done = k + 1;
         }
     }
+    // What follows (the devices' end, the record's last chunks) is not real time: the IO
+    // process's orderly end of the drives is, and must not wait for this process's CPU.
+    let _ = cohort_runtime::realtime::leave_realtime();
     window.write(&args.out, "plant");
     for o in sensor_out.iter().flatten() {
         let _ = o.send_with(|m| m.stop = 1);

@@ -75,6 +75,12 @@ impl Master {
 
     fn on_tpdo(&mut self, i: usize, now: Duration, kind: u8, data: &[u8]) {
         let n = &mut self.nodes[i];
+        if n.status.phase == NodePhase::Ended {
+            // Answers to the end's last SYNCs, arriving after the drive was told to leave
+            // operational: late, not unasked for.
+            self.counters.tpdos_after_end += 1;
+            return;
+        }
         if !matches!(n.status.phase, NodePhase::Starting | NodePhase::Operational) {
             self.counters.unexpected += 1;
             return;

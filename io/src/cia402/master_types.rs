@@ -329,6 +329,9 @@ pub struct MasterCounters {
     pub malformed: u64,
     /// Well-formed frames nobody asked for (other nodes, other masters, PDOs before start).
     pub unexpected: u64,
+    /// TPDOs that answered the orderly end's last SYNCs after their drive had ended (late
+    /// answers on a slow or buffered bus; ignored).
+    pub tpdos_after_end: u64,
     /// Extended, remote, error or FD frames (CANopen here is 11-bit classic only).
     pub foreign: u64,
     /// Events dropped because nobody drained them.

@@ -45,6 +45,19 @@ pub struct Rpdo1 {
     pub target_torque: i16,
 }
 
+/// Bits of one classic CAN data frame with an 11-bit identifier and `dlc` data bytes, with
+/// worst-case bit stuffing (one stuff bit per 4 bits of the stuffed part, SOF to CRC).
+pub const fn can_frame_bits(dlc: usize) -> usize {
+    47 + 8 * dlc + (34 + 8 * dlc - 1) / 4
+}
+
+/// Bits on the bus per control period for `drives` drives in the CST mapping, worst case: one
+/// SYNC, and per drive RPDO1, TPDO1 and TPDO2 (heartbeats, a byte every 10 ms per node, left
+/// out). At 1 kHz four drives need 1.4 Mbit/s: more than a classic 1 Mbit/s bus carries.
+pub const fn cyclic_bits_per_period(drives: usize) -> usize {
+    can_frame_bits(0) + drives * (can_frame_bits(Rpdo1::LEN) + can_frame_bits(Tpdo1::LEN) + can_frame_bits(Tpdo2::LEN))
+}
+
 impl Rpdo1 {
     /// Payload length.
     pub const LEN: usize = 4;
@@ -170,4 +183,17 @@ pub fn disable_unused_jobs(node: u8) -> Vec<SdoJob> {
         jobs.push(SdoJob::write_u32(od::TPDO_COMM + k as u16, 1, PDO_INVALID | (base + n) as u32));
     }
     jobs
+}
+
+#[cfg(test)]
+mod bus_load_tests {
+    use super::*;
+
+    /// The textbook worst cases: 135 bits for 8 data bytes, 55 for none (CAN 2.0A).
+    #[test]
+    fn frame_bits_are_the_standard_worst_case() {
+        assert_eq!((can_frame_bits(8), can_frame_bits(0)), (135, 55));
+        // SYNC + 4 × (95 + 135 + 105).
+        assert_eq!(cyclic_bits_per_period(4), 55 + 4 * 335);
+    }
 }

@@ -42,6 +42,8 @@ pub struct Station {
     strict: bool,
     /// Start-up is over: faults latch.
     armed: bool,
+    /// `false` while the station runs a period of its own (not counted).
+    counting: bool,
     /// Counters and strictness kept aside while the orderly end runs.
     saved: Option<(Vec<SlotCounters>, bool)>,
 }
@@ -116,8 +118,14 @@ impl Station {
             sync_at: Duration::ZERO,
             strict: false,
             armed: false,
+            counting: true,
             saved: None,
         })
+    }
+
+    /// How many drives the bus carries.
+    pub fn drives(&self) -> usize {
+        self.master.nodes().count()
     }
 
     /// How many robots the bus carries.
@@ -262,8 +270,10 @@ impl Station {
         }
         let strict = self.strict;
         self.strict = false;
+        self.counting = false;
         self.send(now);
         self.collect(now + self.answer_timeout);
+        self.counting = true;
         for s in &mut self.slots {
             s.counters = s.parked;
         }
@@ -324,7 +334,7 @@ impl Station {
         let mut newly_latched = false;
         for (i, s) in self.slots.iter_mut().enumerate() {
             let before = s.latched();
-            self.samples[i] = s.read(&self.master, self.sync_at, self.strict, self.armed);
+            self.samples[i] = s.read(&self.master, self.sync_at, self.strict, self.armed, self.counting);
             if !before && s.latched() {
                 // A fault this station latched stops the robot within this period.
                 self.master.set_robot_safe(i, false);

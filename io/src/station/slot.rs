@@ -58,6 +58,11 @@ pub(super) struct Slot {
     pub counters: SlotCounters,
     /// The counters kept aside while the station runs a period of its own.
     pub parked: SlotCounters,
+    /// A force record taken in a period of the station's own (before the first tick, a
+    /// stall): it arrived since the last counted period, so that period may use it. Without
+    /// it a lock-step run could lose its first record to a keep-alive that read it just as
+    /// the plant sent it.
+    pub carried: Option<[f64; 2]>,
     /// Latched: the force sensor faulted (silent, fault status, or a missing record when
     /// strict); the drives stay stopped for the rest of the run.
     pub force_fault: bool,
@@ -83,6 +88,7 @@ impl Slot {
             last: StationSample::default(),
             counters: SlotCounters::default(),
             parked: SlotCounters::default(),
+            carried: None,
             force_fault: false,
             answer_fault: false,
             wants_enabled: true,
@@ -118,8 +124,9 @@ impl Slot {
     }
 
     /// The period's reading of this robot's drives (their answers to the SYNC at `sync_at`)
-    /// and sensor; faults the station latches are latched here.
-    pub fn read(&mut self, master: &Master, sync_at: Duration, strict: bool, armed: bool) -> StationSample {
+    /// and sensor; faults the station latches are latched here. `counted`: a period of the
+    /// run (not one the station runs on its own).
+    pub fn read(&mut self, master: &Master, sync_at: Duration, strict: bool, armed: bool, counted: bool) -> StationSample {
         self.counters.periods += 1;
         let fresh = self.nodes(master).all(|n| answered(n, sync_at));
         // A drive already known silent (PDOs stale, heartbeat lost, failed: latched, its
@@ -162,11 +169,21 @@ impl Slot {
         }
         if let Some(client) = &mut self.force {
             let now = Instant::now();
-            match client.poll(now) {
-                Some(r) => {
+            // A counted period takes the newest record since the last counted one: read now,
+            // or carried from a period of the station's own in between.
+            let got = client.poll(now).map(|r| [r.wrench[0], r.wrench[1]]);
+            let got = if counted { got.or(self.carried.take()) } else { got.or(self.carried) };
+            if counted {
+                self.carried = None;
+            } else {
+                self.carried = got;
+            }
+            match got {
+                Some(f) => {
                     s.force_fresh = true;
-                    s.force_sensor = [r.wrench[0], r.wrench[1]];
+                    s.force_sensor = f;
                 }
+                None if !counted => {}
                 None => {
                     self.counters.force_missing += 1;
                     if strict && armed {

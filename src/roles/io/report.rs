@@ -124,7 +124,7 @@ pub(super) fn write_report(
             "robot": match s.codec { RobotCodec::Arm { .. } => "arm", RobotCodec::Wmm { .. } => "wmm" },
             "pose_input": s.pose.as_ref().map(super::pose::BasePose::json),
             "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "packets_sent": c.can.packets_sent, "packets_received": c.can.packets_received, "malformed": c.can.malformed, "foreign": c.can.foreign, "seq_gaps": c.can.seq_gaps, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors, "dropped": c.can.dropped},
-            "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped, "fault_reactions": c.master.fault_reactions},
+            "master": {"steps": c.master.steps, "syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "heartbeats": c.master.heartbeats_received, "emcys": c.master.emcys_received, "sdo_requests": c.master.sdo_requests, "malformed": c.master.malformed, "unexpected": c.master.unexpected, "tpdos_after_end": c.master.tpdos_after_end, "foreign": c.master.foreign, "events_dropped": c.master.events_dropped, "fault_reactions": c.master.fault_reactions},
             "netft": {"datagrams": c.netft.datagrams, "received": c.netft.received, "lost": c.netft.lost, "duplicate": c.netft.duplicate, "out_of_order": c.netft.out_of_order, "resyncs": c.netft.resyncs, "warnings": c.netft.warnings, "faults": c.netft.faults, "malformed": c.netft.malformed, "foreign": c.netft.foreign, "socket_errors": c.netft.socket_errors, "send_errors": c.netft.send_errors, "starts_sent": c.netft.starts_sent},
         }));
     }
@@ -134,8 +134,13 @@ pub(super) fn write_report(
         .enumerate()
         .map(|(b, st)| {
             let c = st.counters(0);
+            // What this bus's cyclic traffic would load a classic CAN bus with, worst case.
+            let bits = cohort_io::cia402::pdo::cyclic_bits_per_period(st.drives());
             serde_json::json!({
                 "bus": b,
+                "drives": st.drives(),
+                "cyclic_bits_per_period": bits,
+                "load_of_1_mbit": bits as f64 / (args.scenario.spec.period * 1e6),
                 "agents": served.iter().filter(|s| s.bus == b).map(|s| s.agent).collect::<Vec<_>>(),
                 "can": {"frames_sent": c.can.frames_sent, "frames_received": c.can.frames_received, "malformed": c.can.malformed, "send_errors": c.can.send_errors, "recv_errors": c.can.recv_errors},
                 "master": {"syncs": c.master.syncs_sent, "rpdos": c.master.rpdos_sent, "tpdos": c.master.tpdos_received, "emcys": c.master.emcys_received, "malformed": c.master.malformed, "fault_reactions": c.master.fault_reactions},
