@@ -455,8 +455,8 @@ fn run_wmm_once(dir: &Path, attempt: u32) -> Result<(), String> {
         assert!(d["position_rad"].as_f64().unwrap().abs() > 1e-3, "wheel node {} did not turn: {drv}", d["node"]);
     }
     println!(
-        "attempt {attempt}: clean; late answers {} / {}, unexpected frames {} (TPDOs answering SYNCs before the master's NMT pre-operational), python lag up to {} ms",
-        agents[0]["late_answers"], agents[0]["periods"], agents[0]["master"]["unexpected"], drv["lag_max_ms"]
+        "attempt {attempt}: clean; late answers {} / {}, TPDOs after the end {} (answers to the end's last SYNCs), python lag up to {} ms",
+        agents[0]["late_answers"], agents[0]["periods"], agents[0]["master"]["tpdos_after_end"], drv["lag_max_ms"]
     );
     Ok(())
 }

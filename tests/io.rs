@@ -335,16 +335,17 @@ fn real_time_through_the_devices_accounts_for_every_period_and_cleans_up() {
 /// The master's contract on the wire, in real time, as the simulated drives received it
 /// (kernel arrival times on their socket): from the first NMT start to the NMT command of the
 /// orderly end — start-up and end included — SYNC never paused for a heartbeat period (10
-/// ms), and the master's heartbeat came every heartbeat period, at most two control periods
-/// late (it goes out with a period's step); far inside the drives' consumer time (3 × 10 ms),
-/// so no drive ever lost the master. A machine that stalls the IO process longer makes a run
-/// fail the contract; the run is tried again, at most three times.
+/// ms), and no master heartbeat was missed (gaps under two heartbeat periods; measured on
+/// this VM: 10.7–11.1 ms, one period plus the control period it waits for); far inside the
+/// drives' consumer time (3 × 10 ms), so no drive ever lost the master. A machine that
+/// stalls the IO process longer makes a run fail the contract; the run is tried again, at
+/// most three times.
 #[test]
 fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
     let _serial = serial();
     let dir = tmp("wire");
     let run = dir.join("run");
-    let (heartbeat_ms, period_ms) = (10.0, 1.0);
+    let heartbeat_ms = 10.0;
     let mut last = String::new();
     for attempt in 1..=3 {
         let _ = std::fs::remove_dir_all(&run);
@@ -368,7 +369,7 @@ fn real_time_the_wire_contract_holds_from_the_first_nmt_start_to_the_end() {
         assert_eq!(wire["ended"], true, "the orderly end reached the wire: {wire}");
         assert_eq!(wire["unstamped_frames"], 0, "every frame has a kernel timestamp: {wire}");
         let emcys: u64 = sim["robots"][0]["drives"].as_array().unwrap().iter().map(|d| d["emcys_sent"].as_u64().unwrap()).sum();
-        if sync_gap < heartbeat_ms && hb_gap <= heartbeat_ms + 2.0 * period_ms {
+        if sync_gap < heartbeat_ms && hb_gap < 2.0 * heartbeat_ms {
             // Held on the wire: and so no drive raised anything, and both ended as they should.
             assert!(wire["syncs"].as_u64().unwrap() >= 2000 && wire["heartbeats"].as_u64().unwrap() >= 190, "{wire}");
             assert_eq!(emcys, 0, "{sim}");

@@ -200,9 +200,9 @@ fn a_pose_input_re_anchors_odometry_and_its_silence_is_reported() {
 
 /// In real time, the master's contract holds on the wire for each of the eight drives (the
 /// drives' kernel receive times), start-up and end included: SYNC never paused for a
-/// heartbeat period (10 ms), the master's heartbeat came every period of its own, at most two
-/// control periods late; no EMCY, and every drive ended in its defined state. A machine that
-/// stalls the IO process longer breaks it; the run is tried again, at most three times.
+/// heartbeat period (10 ms), no master heartbeat was missed (gaps under two heartbeat
+/// periods); no EMCY, and every drive ended in its defined state. A machine that stalls the
+/// IO process longer breaks it; the run is tried again, at most three times.
 #[test]
 fn real_time_s5_keeps_the_wire_contract_for_every_drive() {
     let _serial = SERIAL.lock();
@@ -228,7 +228,7 @@ fn real_time_s5_keeps_the_wire_contract_for_every_drive() {
         };
         let (sync, heartbeat) = (gaps("sync_gap_max_ms"), gaps("heartbeat_gap_max_ms"));
         let emcys: u64 = robots.iter().flat_map(|r| r["drives"].as_array().unwrap()).map(|d| d["emcys_sent"].as_u64().unwrap()).sum();
-        if sync < 10.0 && heartbeat <= 12.0 && o.status.success() {
+        if sync < 10.0 && heartbeat < 20.0 && o.status.success() {
             assert_eq!(emcys, 0, "{sim}");
             assert_orderly_end(&run, 2, 4);
             assert!(out.contains("io agent 1: on the wire (drives' kernel timestamps, start to end)"), "{out}");

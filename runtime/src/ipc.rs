@@ -238,9 +238,9 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
                 }
             }
         };
-        // Not the listener's own timed wait: it sleeps whole kernel ticks (measured 8 ms for
-        // any timeout up to 3 ms at HZ = 250), which stalled the IO process's SYNC between
-        // ticks. `ppoll` on its descriptor keeps the timeout to the nanosecond.
+        // Not the listener's own timed wait: it sleeps to a kernel-tick boundary (measured 4 to
+        // 8 ms for a timeout of 0.2 to 3 ms at HZ = 250), which stalled the IO process's SYNC
+        // between ticks. `ppoll` on its descriptor keeps the timeout to the microsecond.
         let deadline = std::time::Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
@@ -260,6 +260,9 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
                 return Err(IpcError { what: "wait".into(), detail: std::io::Error::last_os_error().to_string() });
             }
             if r > 0 {
+                if p.revents & (libc::POLLNVAL | libc::POLLERR) != 0 {
+                    return Err(IpcError { what: "wait".into(), detail: format!("the event descriptor reports {:#x}", p.revents) });
+                }
                 // Woken: take the notifications (the caller reads the samples).
                 return self.clear();
             }

@@ -98,9 +98,6 @@ impl RealtimeReport {
     }
 }
 
-/// Asks the kernel to keep CPUs out of deep idle states while the returned file stays open
-/// (PM QoS: `/dev/cpu_dma_latency` = 0 µs), as cyclictest does: waking an idle core from a
-/// deep C-state costs tens of microseconds. `Err` says why it was not possible.
 /// The calling thread back to normal scheduling: for a process's work after its real-time
 /// loop (finishing a record, reports), which must not hold a CPU at a real-time priority
 /// while others still have deadlines (the IO process's orderly end). Other threads keep
@@ -115,6 +112,9 @@ pub fn leave_realtime() -> Result<(), i32> {
     }
 }
 
+/// Asks the kernel to keep CPUs out of deep idle states while the returned file stays open
+/// (PM QoS: `/dev/cpu_dma_latency` = 0 µs), as cyclictest does: waking an idle core from a
+/// deep C-state costs tens of microseconds. `Err` says why it was not possible.
 pub fn hold_low_wake_latency() -> Result<std::fs::File, Refusal> {
     use std::io::Write;
     let why = |e: std::io::Error| Refusal::WakeLatency(e.to_string());

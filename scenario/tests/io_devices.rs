@@ -83,6 +83,29 @@ fn in_hardware_mode_robots_on_one_interface_are_on_one_bus() {
     let other = named("a", "[5, 6, 7, 8]").replace("can0", "can1");
     let (field, _, msg) = refusal(&hw(s5_with(&named("a", "[1, 2, 3, 4]"), &other)));
     assert_eq!(field, "agents[1].io.drives.bus", "{msg}");
+    // Over cannelloni the gateway is the wire: one gateway from two local sockets would be
+    // two masters; one local socket for two gateways cannot be.
+    let gw = |local: &str, remote: &str, nodes: &str| {
+        format!("[agents.io.drives]\nlocal = \"{local}\"\nremote = \"{remote}\"\nnodes = {nodes}\n[agents.io.netft]\naddress = \"192.168.1.1:49152\"")
+    };
+    let (field, _, msg) = refusal(&hw(s5_with(
+        &gw("10.0.0.1:20000", "10.0.0.9:20000", "[1, 2, 3, 4]"),
+        &gw("10.0.0.1:20001", "10.0.0.9:20000", "[5, 6, 7, 8]"),
+    )));
+    assert_eq!(field, "agents[1].io.drives.local", "{msg}");
+    assert!(msg.contains("robots on gateway 10.0.0.9:20000 must agree"), "{msg}");
+    let (field, _, msg) = refusal(&hw(s5_with(
+        &gw("10.0.0.1:20000", "10.0.0.9:20000", "[1, 2, 3, 4]"),
+        &gw("10.0.0.1:20000", "10.0.0.8:20000", "[5, 6, 7, 8]"),
+    )));
+    assert_eq!(field, "agents[1].io.drives.local", "{msg}");
+    assert!(msg.contains("one socket is one master"), "{msg}");
+    let (field, _, msg) = refusal(&hw(s5_with(
+        &can0("[1, 2, 3, 4]"),
+        &can0("[5, 6, 7, 8]").replace("[agents.io.drives]", "[agents.io.drives]\nheartbeat_ms = 5"),
+    )));
+    assert_eq!(field, "agents[1].io.drives.heartbeat_ms", "{msg}");
+    assert!(msg.contains("robots on interface can0 must agree"), "{msg}");
     // A name and no name on one wire: one bus.
     let s = Scenario::parse(&hw(s5_with(&named("a", "[1, 2, 3, 4]"), &can0("[5, 6, 7, 8]"))), "s.toml").unwrap();
     assert_eq!(s.io_buses(IoMode::Hardware), vec![vec![0, 1]]);

@@ -126,6 +126,12 @@ fn pose_summary(io: &serde_json::Value, sim: Option<&serde_json::Value>) {
                 if p["silences"] == 1 { "" } else { "s" },
                 p["ticks_on_odometry_alone"],
             );
+            if p["foreign"].as_u64().unwrap_or(0) > 0 || p["malformed"].as_u64().unwrap_or(0) > 0 {
+                println!(
+                    "io agent {}: the pose input dropped {} datagrams from other senders than its source and {} malformed ones",
+                    a["agent"], p["foreign"], p["malformed"]
+                );
+            }
         } else {
             println!("io agent {}: base pose from wheel odometry alone (no pose input)", a["agent"]);
         }

@@ -75,9 +75,10 @@ impl Master {
 
     fn on_tpdo(&mut self, i: usize, now: Duration, kind: u8, data: &[u8]) {
         let n = &mut self.nodes[i];
-        if n.status.phase == NodePhase::Ended {
+        if n.status.phase == NodePhase::Ended && n.status.nmt_state != Some(NmtState::PreOperational) {
             // Answers to the end's last SYNCs, arriving after the drive was told to leave
-            // operational: late, not unasked for.
+            // operational (before its heartbeat confirmed it): late, not unasked for. Once
+            // pre-operational, a drive sending PDOs is unexpected.
             self.counters.tpdos_after_end += 1;
             return;
         }

@@ -58,8 +58,8 @@ pub(super) struct Slot {
     pub counters: SlotCounters,
     /// The counters kept aside while the station runs a period of its own.
     pub parked: SlotCounters,
-    /// A force record taken in a period of the station's own (before the first tick, a
-    /// stall): it arrived since the last counted period, so that period may use it. Without
+    /// A force record taken in the last period of the station's own (before the first tick,
+    /// in a stall): it arrived since the last counted period, so that period may use it. Without
     /// it a lock-step run could lose its first record to a keep-alive that read it just as
     /// the plant sent it.
     pub carried: Option<[f64; 2]>,
@@ -172,7 +172,9 @@ impl Slot {
             // A counted period takes the newest record since the last counted one: read now,
             // or carried from a period of the station's own in between.
             let got = client.poll(now).map(|r| [r.wrench[0], r.wrench[1]]);
-            let got = if counted { got.or(self.carried.take()) } else { got.or(self.carried) };
+            // Carried from the last period of the station's own only (never older: a record
+            // read early in a long stall is not passed off as this period's).
+            let got = if counted { got.or(self.carried.take()) } else { got };
             if counted {
                 self.carried = None;
             } else {

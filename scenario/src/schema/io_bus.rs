@@ -6,13 +6,15 @@ use cohort_plant::params::ParamError;
 
 impl DrivesSpec {
     /// Which bus the drives are on, as a key. In hardware mode the physical one, the
-    /// interface (SocketCAN) or local socket (cannelloni): two masters must never share a
+    /// interface (SocketCAN) or gateway (cannelloni `remote`): two masters must never share a
     /// wire, whatever the robots' `bus` names say (those must then agree, see
     /// [`check_bus_names`]). Otherwise the `bus` name, or `None`: a bus of the robot's own.
     pub fn bus_key(&self, hardware: bool) -> Option<String> {
+        // Over cannelloni the wire is the gateway's: robots reaching one gateway are on one
+        // bus (and so must share the local socket too).
         let physical = match self.transport {
             CanTransportKind::Socketcan => self.interface.as_ref().map(|i| format!("interface {i}")),
-            CanTransportKind::Cannelloni => self.local.as_ref().map(|l| format!("local socket {l}")),
+            CanTransportKind::Cannelloni => self.remote.as_ref().map(|r| format!("gateway {r}")),
         };
         match (hardware, &self.bus) {
             (true, _) => physical.or_else(|| self.bus.as_ref().map(|b| format!("bus {b:?}"))),
@@ -28,6 +30,16 @@ impl DrivesSpec {
 pub fn check_bus_names(robots: &[(usize, &AgentIoSpec, Option<String>)]) -> Result<(), (usize, ParamError)> {
     for (k, &(i, r, ref key)) in robots.iter().enumerate() {
         for &(j, o, ref other) in &robots[..k] {
+            // One local socket is one master: it cannot serve two gateways.
+            let (l, m) = (&r.drives, &o.drives);
+            let cannelloni = l.transport == CanTransportKind::Cannelloni && m.transport == CanTransportKind::Cannelloni;
+            if cannelloni && l.local.is_some() && l.local == m.local && l.remote != m.remote {
+                let message = format!(
+                    "agent {j}'s drives use the local socket {} for another gateway: one socket is one master, on one bus",
+                    l.local.as_deref().unwrap_or("")
+                );
+                return Err((i, ParamError { field: "drives.local".into(), message }));
+            }
             let (a, b) = (r.drives.bus.as_ref(), o.drives.bus.as_ref());
             let same_wire = key.is_some() && key == other;
             let clash = if same_wire { a.is_some() && b.is_some() && a != b } else { a.is_some() && a == b };
@@ -63,16 +75,7 @@ pub fn check_shared_bus(robots: &[(usize, &AgentIoSpec)], bus: &str, hardware: b
         let e = &r.drives;
         let differs = |field: &str, same: bool| {
             (!same).then(|| {
-                (
-                    i,
-                    ParamError {
-                        field: field.into(),
-                        message: format!(
-                            "robots on bus {:?} must agree on {field} (the bus has one master)",
-                            d.bus.as_deref().unwrap_or("")
-                        ),
-                    },
-                )
+                (i, ParamError { field: field.into(), message: format!("robots on {bus} must agree on {field} (the bus has one master)") })
             })
         };
         let checks = [

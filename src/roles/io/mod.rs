@@ -113,7 +113,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
             bus: e.bus,
             slot: e.slot,
             codec: robot_codec(&model, e.agent, &spec)?,
-            pose: BasePose::open(&spec, e)?,
+            pose: BasePose::open(&spec, e, plan.hardware)?,
             out: ipc.outlet(&node, &names::sensor(e.agent))?,
             held: None,
             enabled: true,

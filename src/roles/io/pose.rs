@@ -24,13 +24,21 @@ impl BasePose {
     /// The robot's pose input, if its scenario has one (bound now: nothing can stall later).
     /// Its silence timeout is on the clock [`BasePose::poll`] is given: in lock-step, the
     /// ticks' time.
-    pub fn open(spec: &AgentIoSpec, e: &Endpoints) -> Result<Option<BasePose>, String> {
+    /// `hardware`: real devices; in hardware in the loop the simulated motion capture sends
+    /// from this machine, so `source` (a real rig's sender) is not applied, with a warning.
+    pub fn open(spec: &AgentIoSpec, e: &Endpoints, hardware: bool) -> Result<Option<BasePose>, String> {
         let Some(p) = &spec.pose else { return Ok(None) };
         let address = e.pose.ok_or("no pose input address")?;
         let timeout = Duration::from_secs_f64(p.timeout);
         // Checked when the scenario was loaded; an error here names the key all the same.
         let source = p.sender().map_err(|err| format!("agents[{}].io.{}: {}", e.agent, err.field, err.message))?;
-        let source = source.map(|(ip, port)| PoseSource { ip, port });
+        if source.is_some() && !hardware {
+            log::warn!(
+                "agents[{}].io.pose.source: the simulated motion capture sends from this machine; source applies in hardware mode only",
+                e.agent
+            );
+        }
+        let source = source.filter(|_| hardware).map(|(ip, port)| PoseSource { ip, port });
         let input = PoseInput::bind(address, timeout, source).map_err(|err| format!("pose input {address}: {err}"))?;
         Ok(Some(BasePose { input, address, off_max: (0.0, 0.0), off_last: None, ticks_alone: 0 }))
     }
