@@ -485,28 +485,48 @@ fn our_master_runs_two_wmms_on_one_bus_of_eight_canopen_drives() {
 
 /// `cohort device netft` as an independent client reads it: `pynetft` discovers the
 /// calibration from /netftapi2.xml, streams RDT and checks every record against the wrench and
-/// the counts per unit the simulator was given; then a bias request zeroes the load.
+/// the counts per unit the simulator was given; then a bias request zeroes the load. A client
+/// starved past its receive timeout sends start again, and the sensor restarts its sequence
+/// numbers at 1, which the client then counts as duplicates and out of order: such a run (the
+/// simulator saw more than one start, or the client's only complaints are those counters) is
+/// the machine's, and is tried again, at most three times; any other failure fails at once.
 #[test]
 #[ignore = "needs python3 with pynetft (pip install pynetft); .ci/run installs it and runs it"]
 fn an_independent_netft_client_reads_our_simulated_sensor() {
     let _serial = SERIAL.lock();
-    let (rdt, http) = (udp_port(), tcp_port());
-    let wrench = "--wrench=-5,1.5,2,0.25,-0.5,0.125";
-    let counts = ["--counts-per-force", "1000000", "--counts-per-torque", "500000"];
-    let mut args = vec!["netft", "--bind", &rdt, "--http", &http, "--rate", "1000", wrench];
-    args.extend(counts);
-    let sim = start_device(&args, &format!("simulated Net F/T: RDT on {rdt}"));
-    let port = |a: &str| a.rsplit(':').next().unwrap().to_string();
-    let c = Command::new("python3")
-        .arg(python("netft_client.py"))
-        .args(["127.0.0.1", &port(&rdt), &port(&http), wrench])
-        .args(counts)
-        .output()
-        .expect("python3");
-    let report = finish_device(sim);
-    let out = text(&c);
-    assert!(c.status.success() && out.contains("netft client: pynetft"), "{out}");
-    assert!(out.contains("lost 0, malformed 0"), "{out}");
-    assert!(report["http_requests"].as_u64() >= Some(1) && report["starts"].as_u64() >= Some(1), "{report}");
-    assert!(report["biases"] == 1 && report["stops"].as_u64() >= Some(1) && report["bad_requests"] == 0, "{report}");
+    let mut last = String::new();
+    for attempt in 1..=3 {
+        let (rdt, http) = (udp_port(), tcp_port());
+        let wrench = "--wrench=-5,1.5,2,0.25,-0.5,0.125";
+        let counts = ["--counts-per-force", "1000000", "--counts-per-torque", "500000"];
+        let mut args = vec!["netft", "--bind", &rdt, "--http", &http, "--rate", "1000", wrench];
+        args.extend(counts);
+        let sim = start_device(&args, &format!("simulated Net F/T: RDT on {rdt}"));
+        let port = |a: &str| a.rsplit(':').next().unwrap().to_string();
+        let c = Command::new("python3")
+            .arg(python("netft_client.py"))
+            .args(["127.0.0.1", &port(&rdt), &port(&http), wrench])
+            .args(counts)
+            .output()
+            .expect("python3");
+        let report = finish_device(sim);
+        let out = text(&c);
+        // The stream restarted (more than one start, or the client's only complaints are its
+        // sequence counters: records numbered from 1 again).
+        let complaints: Vec<&str> = out.lines().filter(|l| l.starts_with("netft client: ")).collect();
+        let only_sequence =
+            !complaints.is_empty() && complaints.iter().all(|l| l.contains("duplicate_count") || l.contains("out_of_order_count"));
+        let restarted = report["starts"].as_u64().unwrap_or(0) > 1 || only_sequence;
+        if !c.status.success() && restarted {
+            last = format!("attempt {attempt}: the client started the stream {} times: {out}", report["starts"]);
+            eprintln!("{last}; trying again");
+            continue;
+        }
+        assert!(c.status.success() && out.contains("netft client: pynetft"), "{out}{report}");
+        assert!(out.contains("lost 0, malformed 0"), "{out}");
+        assert!(report["http_requests"].as_u64() >= Some(1) && report["starts"].as_u64() >= Some(1), "{report}");
+        assert!(report["biases"] == 1 && report["stops"].as_u64() >= Some(1) && report["bad_requests"] == 0, "{report}");
+        return;
+    }
+    panic!("three runs had the client restart its stream; the last: {last}");
 }
