@@ -24,32 +24,12 @@ fn launch(file: &str, run: &Path, extra: &[&str]) -> Output {
     cohort(&args)
 }
 
-/// The run's only device trouble was a simulated Net F/T's watchdog (a robot's force sensor
-/// fault, nothing malformed on any device link): the machine held it silent, not a defect.
-fn sensor_stalled(run: &Path) -> bool {
-    let Ok(text) = std::fs::read_to_string(run.join("io.json")) else { return false };
-    let Ok(io) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
-    let agents = io["agents"].as_array().cloned().unwrap_or_default();
-    let faulted = agents.iter().any(|a| a["faults"].as_array().is_some_and(|f| f.iter().any(|f| f == "force sensor fault")));
-    let clean = agents.iter().all(|a| a["can"]["malformed"] == 0 && a["netft"]["malformed"] == 0 && a["master"]["malformed"] == 0);
-    faulted && clean
-}
-
-/// A lock-step run through the devices, tried up to three times while the only trouble is the
-/// machine (a stall past the simulated Net F/T's 5 ms watchdog; each retry says so).
+/// A lock-step run through the devices, retried while the machine stalled a simulated Net
+/// F/T ([`common::retry_sensor_stalls`]).
 fn launch_lockstep(file: &str, run: &Path, extra: &[&str]) -> Output {
-    for attempt in 1..=3 {
-        let _ = std::fs::remove_dir_all(run);
-        let mut args = vec!["--mode", "lockstep"];
-        args.extend_from_slice(extra);
-        let o = launch(file, run, &args);
-        let stalled = !o.status.success() && sensor_stalled(run) && !text(&o).contains("panicked");
-        if !stalled || attempt == 3 {
-            return o;
-        }
-        eprintln!("attempt {attempt}: the machine held a simulated Net F/T silent past its 5 ms watchdog; trying again");
-    }
-    unreachable!()
+    let mut args = vec!["--mode", "lockstep"];
+    args.extend_from_slice(extra);
+    common::retry_sensor_stalls(run, || launch(file, run, &args))
 }
 
 /// Every robot's drives: `drives` of them, each left switch on disabled / pre-operational as

@@ -105,9 +105,7 @@ impl RobotCodec {
     /// and, given an `external` base pose measured this period, is re-anchored on it (see
     /// [`RobotCodec::external_pose`]: how far odometry was from it is returned).
     pub fn sensing_with(&mut self, s: &StationSample, external: Option<Vector3<f64>>) -> (Sensing, Option<(f64, f64)>) {
-        if let RobotCodec::Wmm { odometry, .. } = self {
-            odometry.update(s.q[0], s.q[1]);
-        }
+        self.observe(s);
         let off = external.and_then(|p| self.external_pose(p));
         (self.sensing_at(s), off)
     }

@@ -155,7 +155,7 @@ pub fn run(args: &super::RoleArgs) -> Result<(), String> {
                 })?;
             }
             if let Some(h) = &mut hil {
-                h.measure(k, &plant);
+                h.measure(k);
             }
             plant_out.send_with(|m| {
                 m.tick = k;

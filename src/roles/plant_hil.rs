@@ -28,6 +28,9 @@ struct Robot {
     devices: SimRobotDevices,
     /// Exact sensors: what the devices measure is the model's true state.
     truth: Sensors,
+    /// That true reading of the state the devices hold now (read once per state, at
+    /// [`Hil::feed`]; measured, compared and fed from here).
+    state: Option<Sensing>,
     /// How far the IO process's base pose (a WMM's odometry) was from the true one: the
     /// largest and the last distance (m) and heading difference (rad).
     drift: Option<Drift>,
@@ -58,14 +61,14 @@ struct Drift {
 }
 
 impl Robot {
-    /// What this robot's devices measure of the model now, and its true base pose.
-    fn view(&mut self, plant: &PlantModel) -> Option<(DeviceView, Option<nalgebra::Vector3<f64>>)> {
-        let truth = plant.sense(self.agent, &mut self.truth);
-        let pose = match &truth {
+    /// What this robot's devices measure of the state they hold, and its true base pose.
+    fn view(&self) -> Option<(DeviceView, Option<nalgebra::Vector3<f64>>)> {
+        let truth = self.state.as_ref()?;
+        let pose = match truth {
             Sensing::Wmm(o) => Some(nalgebra::Vector3::new(o.q[0], o.q[1], o.q[2])),
             _ => None,
         };
-        DeviceView::of(&truth).map(|v| (v, pose))
+        DeviceView::of(truth).map(|v| (v, pose))
     }
 }
 
@@ -113,6 +116,7 @@ impl Hil {
                 agent: e.agent,
                 devices,
                 truth: Sensors::new(NoiseConfig::default(), e.agent),
+                state: None,
                 drift: None,
                 readings: readings(e.agent)?,
                 latest: None,
@@ -130,9 +134,9 @@ impl Hil {
     }
 
     /// The devices measure the state of tick `k` (call before announcing the tick).
-    pub fn measure(&mut self, k: u64, plant: &PlantModel) {
+    pub fn measure(&mut self, k: u64) {
         for r in self.robots.iter_mut() {
-            let Some((view, pose)) = r.view(plant) else { continue };
+            let Some((view, pose)) = r.view() else { continue };
             if let (Some(m), Some(pose)) = (&mut r.mocap, pose) {
                 m.step(k, pose);
             }
@@ -177,7 +181,7 @@ impl Hil {
                 // The base pose the robot's computer has (odometry) against the true one, on
                 // the ticks whose reading is in (a late one is of an earlier state).
                 let in_time = r.latest.is_some_and(|m| m.tick == k);
-                if let (true, Sensing::Wmm(seen), Sensing::Wmm(true_)) = (in_time, s, plant.sense(r.agent, &mut r.truth)) {
+                if let (true, Sensing::Wmm(seen), Some(Sensing::Wmm(true_))) = (in_time, s, r.state) {
                     let (m, rad) = ((seen.q.fixed_rows::<2>(0) - true_.q.fixed_rows::<2>(0)).norm(), seen.q[2] - true_.q[2]);
                     let d = r.drift.get_or_insert_with(Drift::default);
                     *d = Drift { max_m: d.max_m.max(m), max_rad: d.max_rad.max(rad.abs()), last_m: m, last_rad: rad };
@@ -193,7 +197,8 @@ impl Hil {
     /// The encoders read the state after the step.
     pub fn feed(&mut self, plant: &PlantModel) {
         for r in self.robots.iter_mut() {
-            if let Some((v, _)) = r.view(plant) {
+            r.state = Some(plant.sense(r.agent, &mut r.truth));
+            if let Some((v, _)) = r.view() {
                 r.devices.feed_joints(&v.q[..v.joints], &v.qd[..v.joints]);
             }
         }

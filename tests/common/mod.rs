@@ -94,3 +94,31 @@ pub fn pid_with_args(words: &[&str]) -> Option<i32> {
         words.iter().all(|w| args.iter().any(|a| a == w)).then_some(pid)
     })
 }
+
+/// The run's only device trouble was a simulated Net F/T's watchdog (a robot's force sensor
+/// fault, nothing malformed on any device link): the machine held it silent, not a defect.
+pub fn sensor_stalled(run: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(run.join("io.json")) else { return false };
+    let Ok(io) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
+    let agents = io["agents"].as_array().cloned().unwrap_or_default();
+    let faulted = agents.iter().any(|a| a["faults"].as_array().is_some_and(|f| f.iter().any(|f| f == "force sensor fault")));
+    let clean = agents.iter().all(|a| a["can"]["malformed"] == 0 && a["netft"]["malformed"] == 0 && a["master"]["malformed"] == 0);
+    faulted && clean
+}
+
+/// A run through the simulated devices into `run` (`launch` runs it), tried up to three times
+/// while the only trouble is the machine: the Net F/T's watchdog is 5 ms of wall-clock
+/// silence, which a stalled VM can exceed even in lock-step (each retry says so); any other
+/// failure, or three stalls in a row, is returned as it is.
+pub fn retry_sensor_stalls(run: &Path, launch: impl Fn() -> Output) -> Output {
+    for attempt in 1..=3 {
+        let _ = std::fs::remove_dir_all(run);
+        let o = launch();
+        let stalled = !o.status.success() && sensor_stalled(run) && !text(&o).contains("panicked");
+        if !stalled || attempt == 3 {
+            return o;
+        }
+        eprintln!("attempt {attempt}: the machine held a simulated Net F/T silent past its 5 ms watchdog; trying again");
+    }
+    unreachable!()
+}

@@ -209,10 +209,10 @@ impl Slot {
 
     /// Its drives all enabled and answering, its sensor streaming (start-up is over).
     pub fn up(&self, master: &Master) -> bool {
-        let force_up = self.force.as_ref().is_none_or(|c| c.latest().is_some() && !c.tare_pending());
-        master.robot_enabled(master.robot_of(self.drives.start)) && self.last.drives_fresh && force_up
+        master.robot_enabled(master.robot_of(self.drives.start)) && self.last.drives_fresh && self.force_streaming()
     }
 
+    /// Its sensor (if any) streams, its tare done.
     pub fn force_streaming(&self) -> bool {
         self.force.as_ref().is_none_or(|c| c.latest().is_some() && !c.tare_pending())
     }
